@@ -1,0 +1,26 @@
+# Set up and go:  make demo   |   make test
+.PHONY: help bootstrap test demo lock clean
+
+PYTEST_ARGS ?=
+
+help:
+	@echo "make demo       one unloading trial of the simulated rig (bag + summary)"
+	@echo "make test       bootstrap, then pytest (tests/ and jaw_sim_pkg/test/)"
+	@echo "make bootstrap  create/refresh .venv and build ros2_ws (idempotent)"
+	@echo "make lock       re-resolve requirements.in into requirements.lock"
+	@echo "make clean      remove .venv and ros2_ws/{build,install,log,env.sh}"
+
+bootstrap:
+	bash tools/bootstrap.sh
+
+test:
+	bash tools/run_tests.sh $(PYTEST_ARGS)
+
+demo:
+	bash tools/demo.sh
+
+lock:
+	bash tools/lock_requirements.sh
+
+clean:
+	rm -rf .venv ros2_ws/build ros2_ws/install ros2_ws/log ros2_ws/env.sh

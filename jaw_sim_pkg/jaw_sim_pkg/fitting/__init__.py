@@ -1,0 +1,1 @@
+"""Parameter fitting: reconstruction of the paper's missing values, and refits to recordings."""

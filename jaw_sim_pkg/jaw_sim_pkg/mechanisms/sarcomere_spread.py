@@ -1,0 +1,16 @@
+"""Gaussian spread of sarcomere length: a flattened force-length curve."""
+
+from .base import Mechanism, MechanismParameter
+
+
+class SarcomereSpread(Mechanism):
+    name = 'sarcomere_spread'
+    summary = ('All sarcomeres were given one length; a normal spread among parallel fibres '
+               'flattens and widens the active force-length curve.')
+    description = ('Sarcomere lengths differ among and along fibres, so the muscle\'s '
+                   'force-length curve is an average of shifted curves: flatter at the top and '
+                   'wider at the flanks, which changes the force gained or lost with length.')
+    literature = ('Otten (1987b) sarcomere model; Walker and Schrodt (1974); Slager et al. '
+                  '(1997) Appendix, Fig. A1')
+    parameters = (MechanismParameter('sarcomere_length_spread', '1', 0.0, 0.2, (0.05, 0.15),
+                                     'relative SD of sarcomere length'),)

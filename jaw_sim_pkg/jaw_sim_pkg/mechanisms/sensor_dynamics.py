@@ -1,0 +1,20 @@
+"""Strain-gauge and position-sensor dynamics: filtering and lag of the recordings."""
+
+from .base import Mechanism, MechanismParameter
+
+
+class SensorDynamics(Mechanism):
+    name = 'sensor_dynamics'
+    summary = ('The recordings were compared with the model as if the sensors were ideal; the '
+               'strain-gauge amplifier low-passes the force and the position signal lags.')
+    description = ('A strain-gauge bridge amplifier has a finite bandwidth (a first-order lag) '
+                   'and a displacement transducer with its conditioning delays the signal, so '
+                   'fast force drops look slower and later than they are.')
+    literature = ('Doebelin, Measurement Systems (2004), ch. 3; Nagashima et al. (1997) set-up '
+                  'as described by Slager et al. (1997)')
+    parameters = (
+        MechanismParameter('strain_gauge_time_constant', 's', 0.0, 1.0e-3, (2e-4, 8e-4),
+                           'first-order lag of the force signal'),
+        MechanismParameter('position_sensor_delay', 's', 0.0, 1.0e-3, (1e-4, 5e-4),
+                           'delay of the position signal'),
+    )

@@ -1,0 +1,21 @@
+"""Short-range stiffness of attached cross-bridges."""
+
+from .base import Mechanism, MechanismParameter
+
+
+class ShortRangeStiffness(Mechanism):
+    name = 'short_range_stiffness'
+    summary = ('Attached cross-bridges make active fibres stiff for the first fraction of a '
+               'percent of a length change; the Hill model has no such elastic response.')
+    description = ('At the start of a length change, attached cross-bridges are strained '
+                   'elastically before they detach, so force changes far more steeply than the '
+                   'force-velocity curve predicts, up to an elastic limit of about 1 % of the '
+                   'fibre length.')
+    literature = ('Rack and Westbury (1974), J. Physiol. 240:331-350; Miles and Wilkinson (1982) '
+                  'as cited by Slager et al. (1997)')
+    parameters = (
+        MechanismParameter('short_range_stiffness', 'R Fmax per optimal fibre length', 0.0, 200.0,
+                           (20.0, 120.0), 'stiffness per unit recruitment and Fmax'),
+        MechanismParameter('short_range_extent', 'optimal fibre lengths', 0.003, 0.03,
+                           (0.005, 0.02), 'elastic limit'),
+    )

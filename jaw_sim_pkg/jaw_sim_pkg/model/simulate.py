@@ -1,0 +1,165 @@
+"""
+Offline simulation of unloading trials: one trial, or many in one parallel call.
+
+A trial starts from the exact static bite (``equilibrium.static_state``), holds it for
+``static_s``, releases at t = 0, and runs until the lower bar (free jaw: the mandible) reaches
+the travel distance, then ``after_impact_s`` more with the bar on its end stop (device only).
+Output rows come every ``dt_s`` (the paper's 0.1 ms), each from ``n_sub`` internal steps.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numba
+import numpy as np
+
+from . import layout as L
+from ._jit import njit, njit_parallel
+from .conditions import Condition
+from .dynamics import evaluate
+from .equilibrium import static_state
+from .integrator import advance
+from .parameters import defaults
+
+DT_S = 1e-4
+N_SUB = 2
+
+
+@njit
+def _run(p, aux, y, dt, n_sub, n_static, after_impact_s, t_max_s, out, summary):
+    """Integrate one trial into ``out``; summary = (rows, t_impact, v_impact, ok)."""
+    n = y.shape[0]
+    free_jaw = (int(aux[L.FLAGS]) & L.FREE_JAW) != 0
+    i_pos = L.MANDIBLE_POSITION if free_jaw else L.LOWER_BAR_POSITION
+    i_vel = L.MANDIBLE_VELOCITY if free_jaw else L.LOWER_BAR_VELOCITY
+    travel = aux[L.TRAVEL]
+    dy = np.empty(n)
+    y_new = np.empty(n)
+    h = dt / n_sub
+    max_rows = out.shape[0]
+    t0 = -n_static * dt
+    aux[L.RELEASED] = 0.0
+    evaluate(t0, y, p, aux, dy, out[0])
+    row = 1
+    t_impact = np.nan
+    v_impact = np.nan
+    t_end = t_max_s
+    ok = 1.0
+    k = 0
+    while row < max_rows:
+        t_k = t0 + k * dt
+        if k == n_static:
+            aux[L.RELEASED] = 1.0
+        for s in range(n_sub):
+            ts = t_k + s * h
+            if not advance(ts, y, h, p, aux, y_new):
+                ok = 0.0
+                break
+            if aux[L.RELEASED] > 0.5 and np.isnan(t_impact) and y_new[i_pos] >= travel:
+                # crossing inside the sub-step: linear in velocity, cubic Hermite in position
+                x0, x1, v0, v1 = y[i_pos], y_new[i_pos], y[i_vel], y_new[i_vel]
+                lo, hi = 0.0, 1.0
+                for _ in range(50):
+                    s_ = 0.5 * (lo + hi)
+                    h00 = 2 * s_ ** 3 - 3 * s_ ** 2 + 1
+                    h10 = s_ ** 3 - 2 * s_ ** 2 + s_
+                    h01 = -2 * s_ ** 3 + 3 * s_ ** 2
+                    h11 = s_ ** 3 - s_ ** 2
+                    xs = h00 * x0 + h10 * h * v0 + h01 * x1 + h11 * h * v1
+                    if xs < travel:
+                        lo = s_
+                    else:
+                        hi = s_
+                s_ = 0.5 * (lo + hi)
+                t_impact = ts + s_ * h
+                v_impact = v0 + s_ * (v1 - v0)
+                t_end = min(t_max_s, t_impact + (0.0 if free_jaw else after_impact_s))
+            y[:] = y_new
+        if ok == 0.0:
+            break
+        k += 1
+        t_next = t0 + k * dt
+        evaluate(t_next, y, p, aux, dy, out[row])
+        row += 1
+        if t_next >= t_end - 1e-12:
+            break
+    summary[0] = row
+    summary[1] = t_impact
+    summary[2] = v_impact
+    summary[3] = ok
+
+
+@njit_parallel
+def _run_batch(P, AUX, Y, dt, n_sub, n_static, after_impact_s, t_max_s, OUT, SUM):
+    for b in numba.prange(P.shape[0]):
+        _run(P[b], AUX[b], Y[b], dt, n_sub, n_static, after_impact_s, t_max_s, OUT[b], SUM[b])
+
+
+@dataclasses.dataclass
+class Trial:
+    """One simulated trial: the recorded channels and its summary numbers (SI units)."""
+
+    condition: Condition
+    data: np.ndarray            # rows x layout.CHANNELS
+    impact_time_s: float
+    impact_velocity_m_s: float
+    converged: bool
+    recruitment: tuple          # (closer, opener) constant recruitment
+
+    def __getitem__(self, channel: str) -> np.ndarray:
+        return self.data[:, L.CH[channel]]
+
+    @property
+    def t(self) -> np.ndarray:
+        return self.data[:, 0]
+
+    def at(self, channel: str, t_s: float) -> float:
+        """Channel value interpolated at time ``t_s`` (s from release)."""
+        return float(np.interp(t_s, self.t, self[channel]))
+
+    def value_at_impact(self, channel: str) -> float:
+        return self.at(channel, self.impact_time_s)
+
+
+def _n_rows(static_s, t_max_s, dt):
+    return int(round(static_s / dt)) + int(np.ceil(t_max_s / dt)) + 2
+
+
+def simulate_batch(conditions, params=None, *, static_s=0.005, after_impact_s=0.010,
+                   t_max_s=0.2, dt_s=DT_S, n_sub=N_SUB, aux_hooks=None) -> list[Trial]:
+    """
+    Simulate many trials in one parallel call.
+
+    ``params`` is one parameter vector for all trials or an array (n_trials x n_params).
+    ``aux_hooks``, one callable or None per trial, may edit a trial's auxiliary vector after
+    the static equilibrium is set (the plug-in mechanisms' time tables).
+    Raises ConditionError (a ValueError) for a condition the model cannot hold.
+    """
+    conditions = list(conditions)
+    nb = len(conditions)
+    p = defaults() if params is None else np.asarray(params, dtype=np.float64)
+    P = np.array(np.broadcast_to(p, (nb, p.shape[-1])), dtype=np.float64)
+    AUX = np.empty((nb, L.N_AUX))
+    Y = np.empty((nb, L.N_STATE))
+    for b, c in enumerate(conditions):
+        Y[b], AUX[b] = static_state(P[b], c)
+        if aux_hooks is not None and aux_hooks[b] is not None:
+            aux_hooks[b](AUX[b])
+    n_static = int(round(static_s / dt_s))
+    rows = _n_rows(static_s, t_max_s, dt_s)
+    OUT = np.full((nb, rows, L.N_CHANNELS), np.nan)
+    SUM = np.zeros((nb, 4))
+    recruit = AUX[:, [L.CLOSER_RECRUITMENT, L.OPENER_RECRUITMENT]].copy()
+    _run_batch(P, AUX, Y, dt_s, n_sub, n_static, after_impact_s, t_max_s, OUT, SUM)
+    trials = []
+    for b, c in enumerate(conditions):
+        n = int(SUM[b, 0])
+        trials.append(Trial(c, OUT[b, :n].copy(), float(SUM[b, 1]), float(SUM[b, 2]),
+                            bool(SUM[b, 3] > 0.5), (float(recruit[b, 0]), float(recruit[b, 1]))))
+    return trials
+
+
+def simulate(condition: Condition, params=None, **kw) -> Trial:
+    """Simulate one trial (see ``simulate_batch`` for the keywords)."""
+    return simulate_batch([condition], params, **kw)[0]

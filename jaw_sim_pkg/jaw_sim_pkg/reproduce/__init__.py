@@ -1,0 +1,1 @@
+"""Reproduction of the paper's reported numbers: claims, sensitivity analysis, table, figures."""

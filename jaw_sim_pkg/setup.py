@@ -1,0 +1,43 @@
+"""Build script of the ament_python package jaw_sim_pkg."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = 'jaw_sim_pkg'
+
+# The one list of executables: (name, 'module:function').  Each becomes a console script in
+# install/jaw_sim_pkg/lib/jaw_sim_pkg/<name>, i.e. what `ros2 run jaw_sim_pkg <name>` starts.
+# Only list executables whose module exists (the `rig` node is added with its module).
+EXECUTABLES = [
+    ('rig', 'jaw_sim_pkg.nodes.rig:main'),
+    ('trigger', 'jaw_sim_pkg.nodes.trigger:main'),
+    ('summary', 'jaw_sim_pkg.summary:main'),
+    ('jaw_simulator', 'jaw_sim_pkg.nodes.simulator_node:main'),
+    ('unloading_device', 'jaw_sim_pkg.nodes.device_node:main'),
+    ('recorder', 'jaw_sim_pkg.nodes.recorder_node:main'),
+]
+
+setup(
+    name=PACKAGE,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    # Data files inside the Python package (read next to the modules, e.g. model/data/*.json).
+    package_data={PACKAGE: ['*/data/*']},
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
+        ('share/' + PACKAGE, ['package.xml']),
+        ('share/' + PACKAGE + '/config', sorted(glob('config/*.yaml') + glob('config/*.md'))),
+        ('share/' + PACKAGE + '/launch', sorted(glob('launch/*.launch.py'))),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='Jaw Rig Team',
+    maintainer_email='jaw-rig@example.org',
+    description='Simulated jaw unloading rig: jaw model coupled to an unloading device model.',
+    license='Apache-2.0',
+    tests_require=['pytest'],
+    entry_points={
+        'console_scripts': [f'{name} = {target}' for name, target in EXECUTABLES],
+    },
+)

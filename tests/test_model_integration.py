@@ -1,0 +1,50 @@
+"""The fixed-step Radau integrator: step-halving convergence and agreement with solve_ivp."""
+
+import numpy as np
+import pytest
+
+from jaw_sim_pkg.model import Condition, simulate, simulate_batch
+from jaw_sim_pkg.model.reference import channels_at, simulate_reference
+
+CASES = [Condition(100.0, 0.0335, 0.0037), Condition(100.0, 0.0245, 0.0037),
+         Condition(40.0, 0.0335, 0.0011), Condition(100.0, 0.0335, 0.008, free_jaw=True)]
+
+
+@pytest.mark.parametrize('cond', CASES, ids=lambda c: c.label)
+def test_halving_the_internal_step_changes_impact_velocity_below_0p1_percent(cond):
+    v = [simulate(cond, n_sub=n).impact_velocity_m_s for n in (2, 4)]
+    assert np.isfinite(v).all()
+    assert abs(v[1] - v[0]) / abs(v[1]) < 1e-3
+
+
+@pytest.mark.parametrize('cond', CASES, ids=lambda c: c.label)
+def test_agrees_with_solve_ivp_radau(cond):
+    tr = simulate(cond)
+    t_imp, v_imp, sol, aux = simulate_reference(cond, method='Radau', rtol=1e-8)
+    assert tr.impact_time_s == pytest.approx(t_imp, rel=1e-3)
+    assert tr.impact_velocity_m_s == pytest.approx(v_imp, rel=1e-3)
+    m = (tr.t > 0) & (tr.t < t_imp)
+    ref = channels_at(sol, aux, None, tr.t[m])
+    # force trace within 0.1 % of the initial force everywhere in the movement
+    err = np.max(np.abs(ref[:, 1] - tr.data[m, 1])) / cond.fstart_n
+    assert err < 1e-3
+    err_bar = np.max(np.abs(ref[:, 9] - tr.data[m, 9])) / cond.travel_m
+    assert err_bar < 1e-3
+
+
+def test_batch_equals_single_trials():
+    conds = CASES[:3]
+    batch = simulate_batch(conds)
+    for c, b in zip(conds, batch):
+        s = simulate(c)
+        assert np.array_equal(s.data, b.data)
+        assert s.impact_velocity_m_s == b.impact_velocity_m_s
+
+
+def test_batch_accepts_one_parameter_set_per_trial():
+    from jaw_sim_pkg.model.parameters import INDEX, defaults
+    p = np.repeat(defaults()[None], 2, axis=0)
+    p[1, INDEX['lower_bar_mass']] *= 2.0
+    a, b = simulate_batch([Condition()] * 2, p)
+    # a heavier lower bar is slower at impact
+    assert b.impact_velocity_m_s < a.impact_velocity_m_s
