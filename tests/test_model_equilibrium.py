@@ -27,13 +27,22 @@ def test_static_bite_is_an_exact_equilibrium(cond):
     assert 0 < aux[L.CLOSER_RECRUITMENT] < 1 and 0 < aux[L.OPENER_RECRUITMENT] < 1
 
 
-def test_no_start_up_transient_during_the_static_phase():
+def test_no_start_up_transient_when_the_static_bite_is_integrated():
+    # integrate the held bite itself (as the rig does) for 10 ms: nothing may drift
+    from jaw_sim_pkg.model.integrator import step_block
+    p = defaults()
+    for cond in CONDITIONS:
+        y, aux = static_state(p, cond)
+        y0 = y.copy()
+        out = np.empty((100, L.N_CHANNELS))
+        step_block(-0.01, y, 1e-4, 100, 2, p, aux, out)
+        assert np.ptp(out[:, L.CH['f_output_n']]) < 1e-9 * cond.fstart_n
+        assert np.max(np.abs(y - y0)) < 1e-12
+    # and the offline simulation's hold shows the bite force exactly
     tr = simulate(Condition(), static_s=0.005)
     hold = tr.t < 0
     assert hold.sum() >= 50
-    assert np.ptp(tr['f_output_n'][hold]) < 1e-9 * 100
-    assert np.ptp(tr['closer_fibre_length_m'][hold]) < 1e-12
-    assert np.max(np.abs(tr['lower_bar_position_m'][hold])) == 0.0
+    assert np.all(tr['f_output_n'][hold] == pytest.approx(100.0, rel=1e-12))
 
 
 def test_reference_geometry_reproduces_the_papers_fibre_lengths():

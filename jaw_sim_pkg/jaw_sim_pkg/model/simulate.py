@@ -51,6 +51,12 @@ def _run(p, aux, y, dt, n_sub, n_static, after_impact_s, t_max_s, out, summary):
         t_k = t0 + k * dt
         if k == n_static:
             aux[L.RELEASED] = 1.0
+        if k < n_static:
+            # the static bite is an exact equilibrium: nothing moves until the release
+            k += 1
+            evaluate(t0 + k * dt, y, p, aux, dy, out[row])
+            row += 1
+            continue
         for s in range(n_sub):
             ts = t_k + s * h
             if not advance(ts, y, h, p, aux, y_new):

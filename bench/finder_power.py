@@ -1,0 +1,108 @@
+"""
+Blind benchmark of the mismatch finder on concealed-effect sets (issue 6, item 7).
+
+For every library mechanism, sets are synthesized at several magnitudes (fractions of the
+mechanism's physiological range) and seeds, plus null sets; the finder runs blind on each.
+Prints the confusion matrix (truth x verdict/mechanism), the false-alarm rate on null sets,
+the identification rate per magnitude (power curve) with the smallest magnitude identified
+in >= 90 % of the sets, and the refit residual in the located window relative to the noise
+floor.  Not a test: it takes minutes to hours depending on the options.
+
+    python bench/finder_power.py [--seeds 5] [--magnitudes 0.25 0.5 0.75 1.0] [--null 10]
+                                 [--protocol small|standard] [--out bench/out/finder.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import json
+import pathlib
+import sys
+import time
+
+import numpy as np
+
+from jaw_sim_pkg.diagnosis import explain
+from jaw_sim_pkg.diagnosis.dataset import group
+from jaw_sim_pkg.diagnosis.synth import Protocol, synthesize
+from jaw_sim_pkg.mechanisms import LIBRARY
+
+PROTOCOLS = {
+    'small': Protocol(fstarts_n=(40.0, 100.0), mouth_openings_m=(0.0245, 0.0335),
+                      travels_m=(0.0037,), subjects=2, repeats=2),
+    'standard': Protocol(),
+}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split('\n')[1])
+    ap.add_argument('--seeds', type=int, default=5)
+    ap.add_argument('--magnitudes', type=float, nargs='+', default=[0.25, 0.5, 0.75, 1.0])
+    ap.add_argument('--null', type=int, default=10, help='number of null sets')
+    ap.add_argument('--protocol', choices=list(PROTOCOLS), default='small')
+    ap.add_argument('--mechanisms', nargs='+', default=list(LIBRARY))
+    ap.add_argument('--out', default='bench/out/finder.json')
+    a = ap.parse_args(argv)
+    proto = PROTOCOLS[a.protocol]
+    runs = [('none', 0.0, 1000 + s) for s in range(a.null)]
+    runs += [(m, mag, 100 * i + s) for m in a.mechanisms for i, mag in enumerate(a.magnitudes)
+             for s in range(a.seeds)]
+    results = []
+    t_start = time.time()
+    for k, (mech, mag, seed) in enumerate(runs):
+        t0 = time.time()
+        trials, answer = synthesize(mech, seed, mag, proto)
+        d = explain.diagnose(group(trials))
+        called = d.chosen.mechanism.name if d.chosen else d.verdict
+        ratio = (d.chosen.window_rms / d.chosen.window_floor) if d.chosen else float('nan')
+        results.append({'truth': mech, 'magnitude': mag, 'seed': seed, 'verdict': d.verdict,
+                        'called': called, 'window_ratio': ratio, 'seconds': time.time() - t0})
+        print(f'[{k + 1}/{len(runs)}] {mech:24s} m={mag:.2f} seed={seed:4d} -> {called:24s} '
+              f'({time.time() - t0:.0f} s)', flush=True)
+    out = pathlib.Path(a.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(results, indent=1))
+    print(report(results, a.mechanisms, a.magnitudes))
+    print(f'total {time.time() - t_start:.0f} s; results in {out}')
+    return 0
+
+
+def report(results, mechanisms, magnitudes) -> str:
+    cols = ['match', 'unexplained'] + list(LIBRARY)
+    conf = collections.defaultdict(collections.Counter)
+    for r in results:
+        conf[r['truth']][r['called']] += 1
+    lines = ['## Confusion matrix (rows: concealed; columns: what the finder said)', '',
+             '| concealed | ' + ' | '.join(cols) + ' |', '|---' * (len(cols) + 1) + '|']
+    for truth in ['none'] + list(mechanisms):
+        lines.append(f'| {truth} | ' + ' | '.join(str(conf[truth][c]) for c in cols) + ' |')
+    nulls = [r for r in results if r['truth'] == 'none']
+    if nulls:
+        fa = sum(r['verdict'] != 'match' for r in nulls) / len(nulls)
+        lines += ['', f'False alarms on null sets: {fa:.0%} of {len(nulls)} (target <= 10 %)']
+    lines += ['', '## Identification rate against magnitude (power curve)', '',
+              '| mechanism | ' + ' | '.join(f'{m:g}' for m in magnitudes)
+              + ' | smallest >= 90 % | upper half |', '|---' * (len(magnitudes) + 3) + '|']
+    for mech in mechanisms:
+        rates = []
+        for m in magnitudes:
+            rs = [r for r in results if r['truth'] == mech and r['magnitude'] == m]
+            rates.append(np.mean([r['called'] == mech for r in rs]) if rs else np.nan)
+        ok = [m for m, rate in zip(magnitudes, rates) if rate >= 0.9]
+        upper = [r for r in results if r['truth'] == mech and r['magnitude'] >= 0.5]
+        up = np.mean([r['called'] == mech for r in upper]) if upper else np.nan
+        lines.append(f'| {mech} | ' + ' | '.join(f'{x:.0%}' for x in rates)
+                     + f' | {min(ok) if ok else "none"} | {up:.0%} |')
+    ratios = [r['window_ratio'] for r in results if r['called'] == r['truth']]
+    if ratios:
+        lines += ['', f'Refit residual in the located window / noise floor (correct calls): '
+                  f'median {np.median(ratios):.2f}, max {np.max(ratios):.2f} (target <= 1.5)']
+    secs = [r['seconds'] for r in results]
+    lines.append(f'Diagnosis time per set: median {np.median(secs):.0f} s, '
+                 f'max {np.max(secs):.0f} s')
+    return '\n'.join(lines)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

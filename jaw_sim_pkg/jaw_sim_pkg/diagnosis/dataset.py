@@ -1,0 +1,122 @@
+"""
+Recordings as the finder sees them: trials grouped by condition, aligned to the release.
+
+A trial is what the rig records: the strain-gauge force and the lower-bar position sensor at
+a fixed sample rate, with t = 0 at the release.  Conditions group the repeats (all subjects
+and repeats of one Fstart / mouth opening / travel); their mean and its standard error over
+trials are what the model is fitted to.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+from scipy.signal import savgol_filter
+
+from ..model import Condition
+
+SMOOTH_WINDOW_S = 1.1e-3   # Savitzky-Golay window of the velocity estimate
+PRE_S = 3e-3               # static hold kept before the release
+POST_IMPACT_S = 3e-3       # kept after the impact
+
+
+@dataclasses.dataclass
+class TrialRecord:
+    """One recorded trial (SI units), t = 0 at the release."""
+
+    condition: Condition
+    t_s: np.ndarray
+    force_n: np.ndarray
+    position_m: np.ndarray
+    subject: str = ''
+    repeat: int = 0
+    source: str = ''
+
+
+def velocity(position_m: np.ndarray, dt_s: float) -> np.ndarray:
+    """
+    Smoothing differentiator (Savitzky-Golay, cubic, ~1 ms) of a position signal [m/s].
+
+    Plain differencing of a noisy position overestimates the peak velocity (the paper's
+    Discussion); data and model go through the same filter so they compare alike.
+    """
+    n = int(round(SMOOTH_WINDOW_S / dt_s)) | 1
+    n = max(n, 5)
+    if position_m.shape[-1] < n:
+        return np.gradient(position_m, dt_s, axis=-1)
+    return savgol_filter(position_m, n, 3, deriv=1, delta=dt_s, axis=-1, mode='interp')
+
+
+@dataclasses.dataclass
+class ConditionData:
+    """All trials of one condition on a common time grid, with mean and standard error."""
+
+    condition: Condition
+    t_s: np.ndarray                 # common grid, s from release
+    force_n: np.ndarray             # trials x samples
+    position_m: np.ndarray
+    velocity_m_s: np.ndarray
+    impact_s: float                 # release to the (mean) first contact with the end stop
+
+    @property
+    def n(self) -> int:
+        return self.force_n.shape[0]
+
+    def mean(self, signal: str) -> np.ndarray:
+        return getattr(self, signal).mean(axis=0)
+
+    def stderr(self, signal: str) -> np.ndarray:
+        x = getattr(self, signal)
+        return x.std(axis=0, ddof=1) / np.sqrt(x.shape[0])
+
+    def spread(self, signal: str) -> np.ndarray:
+        return getattr(self, signal).std(axis=0, ddof=1)
+
+
+SIGNALS = ('force_n', 'position_m', 'velocity_m_s')
+SIGNAL_WORDS = {'force_n': 'force', 'position_m': 'position', 'velocity_m_s': 'velocity'}
+
+
+def condition_key(c: Condition) -> tuple:
+    return (round(c.fstart_n, 6), round(c.mouth_opening_m, 7), round(c.travel_m, 7),
+            c.free_jaw)
+
+
+def group(trials: list[TrialRecord], dt_s: float = 1e-4) -> list[ConditionData]:
+    """Group trials by condition onto a common grid from -PRE_S to impact + POST_IMPACT_S."""
+    if not trials:
+        raise ValueError('no trials to diagnose')
+    by: dict[tuple, list[TrialRecord]] = {}
+    for tr in trials:
+        by.setdefault(condition_key(tr.condition), []).append(tr)
+    out = []
+    for key in sorted(by):
+        group_ = by[key]
+        if len(group_) < 2:
+            raise ValueError(f'condition {group_[0].condition.label} has {len(group_)} trial; '
+                             'the noise estimate needs at least 2 repeats per condition')
+        cond = group_[0].condition
+        # impact: first sample where the position reaches the travel distance (per trial)
+        impacts = []
+        for tr in group_:
+            hit = np.nonzero((tr.t_s > 0) & (tr.position_m >= cond.travel_m))[0]
+            impacts.append(tr.t_s[hit[0]] if hit.size else tr.t_s[-1])
+        impact = float(np.median(impacts))
+        t_end = min(min(tr.t_s[-1] for tr in group_), impact + POST_IMPACT_S)
+        t = np.arange(-PRE_S, t_end + 0.5 * dt_s, dt_s)
+        f = np.array([np.interp(t, tr.t_s, tr.force_n) for tr in group_])
+        x = np.array([np.interp(t, tr.t_s, tr.position_m) for tr in group_])
+        out.append(ConditionData(cond, t, f, x, velocity(x, dt_s), impact))
+    return out
+
+
+def phase_edges(cd: ConditionData, model_force=None) -> dict:
+    """Return the phases of a trial [s]: static hold, force decay, coast, impact."""
+    f = cd.mean('force_n') if model_force is None else model_force
+    moving = cd.t_s >= 0
+    low = np.nonzero(moving & (f <= 0.1 * cd.condition.fstart_n))[0]
+    t_decay_end = cd.t_s[low[0]] if low.size else cd.impact_s
+    t_decay_end = min(t_decay_end, cd.impact_s)
+    return {'static hold': (cd.t_s[0], 0.0), 'force decay': (0.0, t_decay_end),
+            'coast': (t_decay_end, cd.impact_s), 'impact': (cd.impact_s, cd.t_s[-1])}

@@ -1,0 +1,172 @@
+"""
+The diagnosis report: JSON for scripts, markdown for people, PNG figures.
+
+JSON keys: verdict, mechanism, explanation, located {signal, t_start_ms, t_end_ms,
+conditions, signature}, fit {rms_before, rms_after, noise_floor, window_rms_before,
+window_rms_after, window_noise_floor, signal}, parameters {name: {value, sd}}, candidates.
+"""
+
+from __future__ import annotations
+
+import json
+import pathlib
+
+import numpy as np
+
+from . import locate as loc_mod
+from .dataset import SIGNAL_WORDS
+from .explain import Diagnosis
+
+
+def as_dict(d: Diagnosis) -> dict:
+    loc = d.location
+    signal = loc.signal if loc else 'force_n'
+    after_fit = d.chosen.fit if d.chosen else d.baseline
+    rb, floor = loc_mod.overall_rms(d.data, d.baseline.prediction, signal)
+    ra, _ = loc_mod.overall_rms(d.data, after_fit.prediction, signal)
+    fit = {'signal': SIGNAL_WORDS[signal], 'rms_before': rb, 'rms_after': ra, 'noise_floor': floor}
+    if loc:
+        wb, wf = loc_mod.window_rms(d.data, d.baseline.prediction, loc)
+        wa, _ = loc_mod.window_rms(d.data, after_fit.prediction, loc)
+        fit.update(window_rms_before=wb, window_rms_after=wa, window_noise_floor=wf)
+    if d.verdict == 'missing_physics':
+        m = d.chosen.mechanism
+        explanation = (f'{m.summary} Refitting with {m.name} removes the misfit ('
+                       f'{loc.signature}): the residual in the window falls from '
+                       f'{fit["window_rms_before"]:.3g} to {fit["window_rms_after"]:.3g} '
+                       f'against a noise floor of {fit["window_noise_floor"]:.3g}.')
+        pars = {k: {'value': v, 'sd': d.chosen.fit.uncertainty.get(k, float('nan'))}
+                for k, v in d.chosen.fit.values.items()}
+    elif d.verdict == 'unexplained':
+        explanation = (f'A misfit beyond noise remains ({loc.signature}) and no candidate '
+                       f'mechanism removes it. Data-driven description: {d.description}')
+        pars = {}
+    else:
+        explanation = ('The baseline model, refitted, matches the recordings within the noise '
+                       'estimated from the trial-to-trial spread; no misfit is located.')
+        pars = {}
+    base_pars = {k: {'value': float(d.baseline.params[i]), 'sd': d.baseline.uncertainty.get(k)}
+                 for k, i in _free_index(d.baseline)}
+    return {
+        'verdict': d.verdict,
+        'mechanism': d.chosen.mechanism.name if d.chosen else None,
+        'explanation': explanation,
+        'located': loc.as_dict() if loc else None,
+        'fit': fit,
+        'parameters': pars,
+        'baseline_parameters': base_pars,
+        'candidates': [{'mechanism': c.mechanism.name, 'accepted': bool(c.accepted),
+                        'delta_bic': c.delta_bic, 'window_rms_after': c.window_rms,
+                        'window_noise_floor': c.window_floor, 'values': c.fit.values}
+                       for c in d.candidates],
+        'conditions': [cd.condition.label for cd in d.data],
+        'trials': int(sum(cd.n for cd in d.data)),
+    }
+
+
+def _free_index(f):
+    from ..model.parameters import INDEX
+    from .refit import BASELINE_FREE
+    return [(n, INDEX[n]) for n in BASELINE_FREE]
+
+
+def markdown(rep: dict) -> str:
+    lines = [f'# Diagnosis: {rep["verdict"]}', '', rep['explanation'], '']
+    if rep['located']:
+        loc = rep['located']
+        lines += ['## Located misfit', '', f'- signal: {loc["signal"]}',
+                  f'- window: {loc["t_start_ms"]} to {loc["t_end_ms"]} ms from release',
+                  f'- worst conditions: {", ".join(loc["conditions"])}',
+                  f'- signature: {loc["signature"]}', '']
+    f = rep['fit']
+    lines += ['## Fit', '', '| | before | after | noise floor |', '|---|---|---|---|',
+              f'| overall RMS ({f["signal"]}) | {f["rms_before"]:.4g} | {f["rms_after"]:.4g} '
+              f'| {f["noise_floor"]:.4g} |']
+    if 'window_rms_before' in f:
+        lines.append(f'| located window RMS | {f["window_rms_before"]:.4g} | '
+                     f'{f["window_rms_after"]:.4g} | {f["window_noise_floor"]:.4g} |')
+    if rep['parameters']:
+        lines += ['', '## Fitted mechanism parameters', '', '| parameter | value | SD |',
+                  '|---|---|---|']
+        lines += [f'| {k} | {v["value"]:.4g} | {v["sd"]:.2g} |'
+                  for k, v in rep['parameters'].items()]
+    if rep['candidates']:
+        lines += ['', '## Candidates (same optimizer, budget and start)', '',
+                  '| mechanism | accepted | delta BIC | window RMS after | floor |',
+                  '|---|---|---|---|---|']
+        lines += [f'| {c["mechanism"]} | {"yes" if c["accepted"] else "no"} | '
+                  f'{c["delta_bic"]:.1f} | {c["window_rms_after"]:.4g} | '
+                  f'{c["window_noise_floor"]:.4g} |' for c in rep['candidates']]
+    return '\n'.join(lines) + '\n'
+
+
+def figures(d: Diagnosis, out_dir: pathlib.Path) -> list[pathlib.Path]:
+    """Overlay before/after and a residual map (time x condition) as PNG."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    out_dir.mkdir(parents=True, exist_ok=True)
+    loc = d.location
+    signal = loc.signal if loc else 'force_n'
+    after = d.chosen.fit if d.chosen else None
+    unit = {'force_n': ('N', 1.0), 'position_m': ('mm', 1e3), 'velocity_m_s': ('m/s', 1.0)}
+    u, k = unit[signal]
+    show = d.data[:4] if not loc else [cd for cd in d.data
+                                       if cd.condition.label in loc.conditions[:4]]
+    fig, axs = plt.subplots(1, len(show), figsize=(4.2 * len(show), 3.6), squeeze=False)
+    for ax, cd in zip(axs[0], show):
+        i = d.data.index(cd)
+        t = cd.t_s * 1e3
+        m, sd = cd.mean(signal) * k, cd.spread(signal) * k
+        ax.fill_between(t, m - sd, m + sd, color='0.85', label='recordings, mean +- SD')
+        ax.plot(t, m, 'k', lw=1)
+        ax.plot(t, d.baseline.prediction[i][signal] * k, 'C3', label='baseline refit')
+        if after is not None:
+            ax.plot(t, after.prediction[i][signal] * k, 'C0--',
+                    label=f'+ {d.chosen.mechanism.name}')
+        if loc:
+            ax.axvspan(loc.t_start_s * 1e3, loc.t_end_s * 1e3, color='C1', alpha=0.15)
+        ax.set(title=cd.condition.label, xlabel='time from release [ms]',
+               ylabel=f'{SIGNAL_WORDS[signal]} [{u}]')
+    axs[0][0].legend(fontsize=7)
+    fig.tight_layout()
+    p1 = out_dir / 'overlay.png'
+    fig.savefig(p1, dpi=100)
+    plt.close(fig)
+    grid, z = loc_mod.z_maps(d.data, d.baseline.prediction)[signal]
+    fig, axs = plt.subplots(1, 2 if after else 1, figsize=(11 if after else 6, 4), squeeze=False)
+    panels = [('baseline refit', d.baseline.prediction)]
+    if after:
+        panels.append((f'+ {d.chosen.mechanism.name}', after.prediction))
+    for ax, (title, pred) in zip(axs[0], panels):
+        g, zz = loc_mod.z_maps(d.data, pred)[signal]
+        im = ax.imshow(zz, aspect='auto', cmap='RdBu_r', vmin=-6, vmax=6,
+                       extent=[g[0] * 1e3, g[-1] * 1e3, len(d.data) - 0.5, -0.5])
+        ax.set_yticks(range(len(d.data)), [cd.condition.label for cd in d.data], fontsize=6)
+        ax.set(title=f'{SIGNAL_WORDS[signal]} residual / noise floor: {title}',
+               xlabel='time from release [ms]')
+        fig.colorbar(im, ax=ax)
+    fig.tight_layout()
+    p2 = out_dir / 'residual_map.png'
+    fig.savefig(p2, dpi=100)
+    plt.close(fig)
+    return [p1, p2]
+
+
+def write(d: Diagnosis, json_path=None, out_dir=None, with_figures=True) -> dict:
+    rep = as_dict(d)
+    if json_path:
+        pathlib.Path(json_path).write_text(json.dumps(rep, indent=2, default=_jsonable))
+    if out_dir:
+        out_dir = pathlib.Path(out_dir)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        (out_dir / 'report.md').write_text(markdown(rep))
+        if with_figures:
+            figures(d, out_dir)
+    return rep
+
+
+def _jsonable(x):
+    if isinstance(x, (np.floating, np.integer, np.bool_)):
+        return x.item()
+    raise TypeError(type(x))
