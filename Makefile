@@ -17,10 +17,20 @@ test:
 	bash tools/run_tests.sh $(PYTEST_ARGS)
 
 demo:
-	bash tools/demo.sh
+	@# one auto-triggered 100 N trial as fast as the machine allows, then the summary read
+	@# back from the bag it wrote (bags/<timestamp>_<condition>.mcap, the newest one)
+	bash tools/demo.sh -p auto_trigger:=true -p realtime:=false
+	@bash -c '. ros2_ws/env.sh && summary'
 
 lock:
 	bash tools/lock_requirements.sh
 
 clean:
 	rm -rf .venv ros2_ws/build ros2_ws/install ros2_ws/log ros2_ws/env.sh
+
+# Benchmarks (issue 7): bootstrap, OpenSim for the bench, then bench/run.py (~10 min; prints
+# the table of ratios and writes bench/out/results.md). Arguments: make bench BENCH_ARGS=--quick
+.PHONY: bench
+BENCH_ARGS ?=
+bench:
+	bash bench/run.sh $(BENCH_ARGS)

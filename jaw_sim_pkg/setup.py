@@ -16,6 +16,11 @@ EXECUTABLES = [
     ('jaw_simulator', 'jaw_sim_pkg.nodes.simulator_node:main'),
     ('unloading_device', 'jaw_sim_pkg.nodes.device_node:main'),
     ('recorder', 'jaw_sim_pkg.nodes.recorder_node:main'),
+    ('reproduce', 'jaw_sim_pkg.reproduce.cli:main'),
+    ('synth', 'jaw_sim_pkg.diagnosis.cli:synth_main'),
+    ('diagnose', 'jaw_sim_pkg.diagnosis.cli:diagnose_main'),
+    ('replay', 'jaw_sim_pkg.nodes.replay_node:main'),
+    ('experiment', 'jaw_sim_pkg.tools.experiment:main'),
 ]
 
 setup(

@@ -157,7 +157,10 @@ def simulate_batch(conditions, params=None, *, static_s=0.005, after_impact_s=0.
     OUT = np.full((nb, rows, L.N_CHANNELS), np.nan)
     SUM = np.zeros((nb, 4))
     recruit = AUX[:, [L.CLOSER_RECRUITMENT, L.OPENER_RECRUITMENT]].copy()
-    _run_batch(P, AUX, Y, dt_s, n_sub, n_static, after_impact_s, t_max_s, OUT, SUM)
+    if nb == 1:     # one trial: the parallel loop's thread start-up would cost more than it gives
+        _run(P[0], AUX[0], Y[0], dt_s, n_sub, n_static, after_impact_s, t_max_s, OUT[0], SUM[0])
+    else:
+        _run_batch(P, AUX, Y, dt_s, n_sub, n_static, after_impact_s, t_max_s, OUT, SUM)
     trials = []
     for b, c in enumerate(conditions):
         n = int(SUM[b, 0])

@@ -1,0 +1,248 @@
+"""
+Shared by the rig's nodes: QoS, topic types, rig parameters, and rig <-> message records.
+
+The conversions are exact (float64 in, float64 out), so the ROS rig and
+``rig.lockstep.run_offline`` see the same numbers.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from jaw_interfaces.msg import (BarStateBlock, DeviceResistance, JawState, LowerBarPosition,
+                                ResistanceBlock, StrainGaugeForce, TrialCondition, TrialEvent)
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+
+from .. import model
+from ..model import layout as L
+from ..rig import config as rc
+from ..rig.config import DT_S
+from ..rig.jaw_simulator import Linearization
+from ..rig.lockstep import BarBlock, Command, Event, ResistanceReply
+
+# Every rig topic: reliable, keep-all.  No sample may be dropped: the lockstep and the bag
+# (contiguous sample indices) rely on it.
+RELIABLE_ALL = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.VOLATILE, depth=0)
+# The trial condition is state: late joiners get the current one.
+LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                     reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+TOPIC_TYPES = {
+    rc.TOPIC_CLOCK: Clock,
+    rc.TOPIC_JAW_STATE: JawState,
+    rc.TOPIC_BAR_STATE_BLOCK: BarStateBlock,
+    rc.TOPIC_RESISTANCE_BLOCK: ResistanceBlock,
+    rc.TOPIC_RESISTANCE: DeviceResistance,
+    rc.TOPIC_STRAIN_GAUGE: StrainGaugeForce,
+    rc.TOPIC_POSITION: LowerBarPosition,
+    rc.TOPIC_EVENTS: TrialEvent,
+    rc.TOPIC_TRIAL_CONDITION: TrialCondition,
+}
+
+NS_PER_SAMPLE = 100_000   # 0.1 ms: sample n is exactly n * 100000 ns
+
+
+# --- parameters ----------------------------------------------------------------------------
+def declare_rig_parameters(node) -> dict:
+    """
+    Declare every rig parameter on ``node`` (any type accepted) and return name -> value.
+
+    Dynamic typing because ``-p initial_force:=100`` arrives as an INTEGER; the types and
+    ranges are checked by rig.config, which can say in one sentence what is wrong.
+    """
+    values = {}
+    for spec in rc.SPECS:
+        param = node.declare_parameter(
+            spec.name, spec.default,
+            ParameterDescriptor(description=spec.description, dynamic_typing=True))
+        values[spec.name] = _plain(param.value)
+    return values
+
+
+def unknown_overrides(node) -> list:
+    """Parameter names given with -p that no rig parameter (nor use_sim_time) answers to."""
+    known = set(rc.SPEC) | {'use_sim_time', 'start_type_description_service'}
+    return sorted(set(node._parameter_overrides) - known)
+
+
+def _plain(value):
+    if isinstance(value, (list, tuple)) or type(value).__name__ == 'array':
+        return list(value)
+    return value
+
+
+def config_from_node(node, params=None) -> rc.RigConfig:
+    """Declare the rig parameters on a node and validate them (raises ConfigError)."""
+    values = declare_rig_parameters(node)
+    unknown = unknown_overrides(node)
+    if unknown:
+        raise rc.ConfigError(f'unknown parameter {unknown[0]}; known parameters: '
+                             f'{", ".join(rc.SPEC)}.')
+    return rc.RigConfig.from_values(values, params)
+
+
+# --- time ------------------------------------------------------------------------------------
+def stamp_of_sample(n: int) -> Time:
+    ns = int(n) * NS_PER_SAMPLE
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def sample_of_stamp(stamp) -> int:
+    return (stamp.sec * 1_000_000_000 + stamp.nanosec) // NS_PER_SAMPLE
+
+
+# --- lockstep records <-> messages ---------------------------------------------------------
+def bar_block_to_msg(b: BarBlock) -> BarStateBlock:
+    m = BarStateBlock()
+    m.block_index = b.block_index
+    m.t_start_s = (b.first_sample - 1) * DT_S
+    m.dt_s = DT_S
+    m.steps = b.steps
+    m.lower_bar_position_m = b.x_m.tolist()
+    m.lower_bar_velocity_m_s = b.v_m_s.tolist()
+    m.f_output_n = b.f_n.tolist()
+    m.first_sample_index = b.first_sample
+    m.trial_index = b.trial_index
+    m.mandible_position_m = b.xm_m.tolist()
+    m.mandible_velocity_m_s = b.vm_m_s.tolist()
+    m.subject_phase = b.phase.tobytes()
+    return m
+
+
+def bar_block_from_msg(m: BarStateBlock) -> BarBlock:
+    return BarBlock(int(m.block_index), int(m.first_sample_index), int(m.trial_index),
+                    np.asarray(m.lower_bar_position_m, dtype=np.float64),
+                    np.asarray(m.lower_bar_velocity_m_s, dtype=np.float64),
+                    np.asarray(m.f_output_n, dtype=np.float64),
+                    np.asarray(m.mandible_position_m, dtype=np.float64),
+                    np.asarray(m.mandible_velocity_m_s, dtype=np.float64),
+                    np.frombuffer(bytes(m.subject_phase), dtype=np.uint8).copy())
+
+
+def condition_to_msg(c: model.Condition | None, p=None) -> TrialCondition:
+    m = TrialCondition()
+    if c is None:
+        return m
+    m.initial_force_n = float(c.fstart_n)
+    m.mouth_opening_m = float(c.mouth_opening_m)
+    m.travel_distance_m = float(c.travel_m)
+    p = model.defaults() if p is None else p
+    m.opener_force_n = float(p[model.parameters.INDEX['opener_force']]
+                             if c.opener_force_n is None else c.opener_force_n)
+    m.free_jaw = bool(c.free_jaw)
+    m.label = c.label
+    return m
+
+
+def condition_from_msg(m: TrialCondition, default: model.Condition) -> model.Condition:
+    """Turn a TrialCondition request into a Condition (fields <= 0: configured value)."""
+    def pick(value, fallback):
+        return float(value) if value > 0.0 else fallback
+    tuned = float(model.defaults()[model.parameters.INDEX['opener_force']])
+    opener = pick(m.opener_force_n, default.opener_force_n)
+    return model.Condition(
+        fstart_n=pick(m.initial_force_n, default.fstart_n),
+        mouth_opening_m=pick(m.mouth_opening_m, default.mouth_opening_m),
+        travel_m=pick(m.travel_distance_m, default.travel_m),
+        opener_force_n=None if opener is None or opener == tuned else opener,
+        free_jaw=bool(m.free_jaw) or default.free_jaw)
+
+
+def reply_to_msg(r: ResistanceReply, first_sample: int) -> ResistanceBlock:
+    m = ResistanceBlock()
+    m.block_index = r.block_index
+    m.t_start_s = (first_sample - 1) * DT_S
+    lin = r.lin
+    m.f_resistance_n = lin.f0_n
+    m.df_dx_n_per_m = lin.dfdx_n_m
+    m.df_dv_n_s_per_m = lin.dfdv_n_s_m
+    m.x_ref_m = lin.x0_m
+    m.v_ref_m_s = lin.v0_m_s
+    m.solenoid_holding = r.holding
+    m.first_sample_index = first_sample
+    m.steps = r.steps
+    m.df_dt_n_per_s = lin.dfdt_n_s
+    m.t_ref_s = lin.t0_s
+    m.rollback_sample_index = r.rollback_sample
+    m.command = int(r.command)
+    m.trial_index = r.trial_index
+    m.condition = condition_to_msg(r.condition)
+    return m
+
+
+def reply_from_msg(m: ResistanceBlock) -> ResistanceReply:
+    cond = None
+    if m.command == Command.START_TRIAL:
+        c = m.condition
+        tuned = float(model.defaults()[model.parameters.INDEX['opener_force']])
+        cond = model.Condition(c.initial_force_n, c.mouth_opening_m, c.travel_distance_m,
+                               None if c.opener_force_n == tuned else c.opener_force_n,
+                               bool(c.free_jaw))
+    lin = Linearization(m.f_resistance_n, m.df_dx_n_per_m, m.df_dv_n_s_per_m, m.df_dt_n_per_s,
+                        m.x_ref_m, m.v_ref_m_s, m.t_ref_s)
+    return ResistanceReply(int(m.block_index), int(m.steps), bool(m.solenoid_holding), lin,
+                           int(m.rollback_sample_index), Command(m.command),
+                           int(m.trial_index), cond)
+
+
+def event_to_msg(e: Event) -> TrialEvent:
+    m = TrialEvent()
+    m.header.stamp = stamp_of_sample(e.sample)
+    m.header.frame_id = 'rig'
+    m.event = int(e.kind)
+    m.trial_index = e.trial_index
+    m.value = e.value if math.isfinite(e.value) else float('nan')
+    m.detail = e.detail
+    m.sample_index = e.sample
+    m.by_service = e.by_service
+    return m
+
+
+def event_from_msg(m: TrialEvent) -> Event:
+    from ..rig.lockstep import EventKind
+    return Event(EventKind(m.event), int(m.trial_index), int(m.sample_index), float(m.value),
+                 m.detail, bool(m.by_service))
+
+
+# --- JawState from the model's channels ----------------------------------------------------
+_JAW_FIELDS = (
+    ('f_output_n', 'f_output_n'),
+    ('closer_active_force_n', 'closer_active_force_n'),
+    ('closer_passive_force_n', 'closer_passive_force_n'),
+    ('closer_tendon_force_n', 'closer_tendon_force_n'),
+    ('closer_fibre_length_m', 'closer_fibre_length_m'),
+    ('closer_fibre_velocity_m_s', 'closer_fibre_velocity_m_s'),
+    ('closer_tendon_length_m', 'closer_tendon_length_m'),
+    ('closer_tendon_velocity_m_s', 'closer_tendon_velocity_m_s'),
+    ('opener_active_force_n', 'opener_active_force_n'),
+    ('opener_passive_force_n', 'opener_passive_force_n'),
+    ('opener_tendon_force_n', 'opener_tendon_force_n'),
+    ('opener_fibre_length_m', 'opener_fibre_length_m'),
+    ('opener_fibre_velocity_m_s', 'opener_fibre_velocity_m_s'),
+    ('opener_tendon_length_m', 'opener_tendon_length_m'),
+    ('opener_tendon_velocity_m_s', 'opener_tendon_velocity_m_s'),
+    ('mandible_position_m', 'mandible_position_m'),
+    ('mandible_velocity_m_s', 'mandible_velocity_m_s'),
+    ('lower_bar_position_m', 'lower_bar_position_m'),
+    ('lower_bar_velocity_m_s', 'lower_bar_velocity_m_s'),
+)
+_JAW_SLOTS = tuple((field, L.CH[ch]) for field, ch in _JAW_FIELDS)
+
+
+def jaw_state_msg(n: int, counter: int, row: np.ndarray, recruitment) -> JawState:
+    m = JawState()
+    m.header.stamp = stamp_of_sample(n)
+    m.header.frame_id = 'jaw'
+    m.sample_index = counter
+    values = row.tolist()
+    for field, i in _JAW_SLOTS:
+        setattr(m, field, values[i])
+    m.closer_recruitment = float(recruitment[0])
+    m.opener_recruitment = float(recruitment[1])
+    return m

@@ -1,0 +1,199 @@
+"""
+The `replay` executable: play a rig bag's messages on their topics, as `ros2 bag play` does.
+
+    replay bags/F100_MO33.5_TD3.7_S01_R1.mcap
+    replay BAG --rate 0.1 --start-offset 0.15 --topics /sensors/strain_gauge /rig/events
+    replay BAG --loop                               # until Ctrl-C
+
+Messages go out in the order of their recorded (log) times, each topic in its recorded
+order, at the recorded pace times ``--rate``, each as the CDR bytes the recorder stored (no
+decode/encode round trip), with the QoS the bag's channels record (the trial condition
+latched).  ``--start-offset`` skips the
+first seconds of the bag.  ``--wait-for-subscribers`` holds the start until every played
+topic has a subscriber (reliable, volatile publishers deliver nothing to a subscriber that
+is not there yet).  Before it exits the replay waits until reliable subscribers acknowledged
+every message.
+
+A bag that cannot be played (missing, empty, corrupt, or without the asked topics) gives one
+line on stderr and exit code 2; a truncated bag is played up to its last complete message
+after a warning.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+import time
+import warnings
+
+ACK_TIMEOUT_S = 10.0
+
+
+def schedule(messages, rate: float = 1.0, start_offset_s: float = 0.0):
+    """
+    Return (seconds after the start, message) for one pass.
+
+    ``messages``: analysis.bags.RawMessage in recording (file) order.  They play in the order
+    of their log times, except that a topic never changes its recorded order: a message
+    stamped before the one recorded ahead of it on its topic (the rig's ARMED event, stamped
+    at the sample before its trial's LOADING) plays right after that one.  The first message
+    at or after the bag's start plus ``start_offset_s`` plays at 0; ties keep file order.
+    """
+    if rate <= 0.0:
+        raise ValueError(f'rate = {rate:g} must be > 0')
+    latest: dict = {}
+    keyed = []
+    for m in messages:
+        latest[m.topic] = max(latest.get(m.topic, m.log_time_ns), m.log_time_ns)
+        keyed.append((latest[m.topic], m))
+    keyed.sort(key=lambda km: km[0])          # stable: ties keep file order
+    if not keyed:
+        return []
+    t0 = keyed[0][0] + int(round(start_offset_s * 1e9))
+    return [((k - t0) * 1e-9 / rate, m) for k, m in keyed if k >= t0]
+
+
+def message_class(type_name: str):
+    """Return the generated Python class of 'pkg/msg/Type' (ImportError if not installed)."""
+    pkg, kind, name = type_name.split('/')
+    return getattr(importlib.import_module(f'{pkg}.{kind}'), name)
+
+
+def qos_of(channel_metadata: dict):
+    """Return the QoS the bag recorded for a channel (rosbag2's offered_qos_profiles)."""
+    import yaml
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+    text = channel_metadata.get('offered_qos_profiles', '')
+    try:
+        profiles = yaml.safe_load(text) if text else None
+    except yaml.YAMLError:
+        profiles = None
+    p = profiles[0] if isinstance(profiles, list) and profiles else {}
+    history = str(p.get('history', 'keep_all')).lower()
+    depth = int(p.get('depth', 0) or 0)
+    reliable = str(p.get('reliability', 'reliable')).lower() != 'best_effort'
+    latched = str(p.get('durability', 'volatile')).lower() == 'transient_local'
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST if history == 'keep_last' else HistoryPolicy.KEEP_ALL,
+        depth=max(depth, 1) if history == 'keep_last' else 0,
+        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=(DurabilityPolicy.TRANSIENT_LOCAL if latched
+                    else DurabilityPolicy.VOLATILE))
+
+
+def _parser() -> argparse.ArgumentParser:
+    first, examples = __doc__.strip().split('\n\n')[:2]
+    p = argparse.ArgumentParser(prog='replay', description=f'{first}\n\n{examples}',
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument('bag', help='MCAP bag to play')
+    p.add_argument('--rate', '-r', type=float, default=1.0,
+                   help='playback speed factor (default %(default)s = recorded pace)')
+    p.add_argument('--start-offset', type=float, default=0.0, metavar='S',
+                   help='start S seconds into the bag (default 0)')
+    p.add_argument('--loop', '-l', action='store_true', help='play again and again')
+    p.add_argument('--topics', nargs='+', metavar='TOPIC', help='play only these topics')
+    p.add_argument('--wait-for-subscribers', type=float, default=0.0, metavar='S',
+                   help='wait up to S seconds for a subscriber on every played topic')
+    p.add_argument('--delay', type=float, default=0.0, metavar='S',
+                   help='sleep S seconds after creating the publishers')
+    p.add_argument('--quiet', '-q', action='store_true', help='no summary line')
+    return p
+
+
+def _fail(text: str) -> int:
+    print(f'replay: {text}', file=sys.stderr)
+    return 2
+
+
+def main(args=None):
+    """Play a bag (see the module docstring)."""
+    argv = sys.argv[1:] if args is None else list(args)
+    ros_args = []
+    if '--ros-args' in argv:
+        i = argv.index('--ros-args')
+        argv, ros_args = argv[:i], argv[i:]
+    try:
+        opts = _parser().parse_args(argv)
+    except SystemExit as exc:
+        return 2 if exc.code else 0
+    if opts.rate <= 0.0:
+        return _fail(f'--rate {opts.rate:g}: must be > 0')
+    if opts.start_offset < 0.0:
+        return _fail(f'--start-offset {opts.start_offset:g}: must be >= 0')
+    from ..analysis import bags
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter('always', bags.TruncatedBagWarning)
+            sc = bags.scan(opts.bag)
+        for w in caught:
+            print(f'replay: warning: {w.message}', file=sys.stderr)
+    except bags.BagError as error:
+        return _fail(str(error))
+    topics = list(sc.channels) if opts.topics is None else opts.topics
+    unknown = [t for t in topics if t not in sc.channels]
+    if unknown:
+        return _fail(f'{opts.bag}: no topic {", ".join(unknown)} in the bag; it holds '
+                     f'{", ".join(sc.channels)}')
+    messages = [m for m in sc.messages if m.topic in set(topics)]
+    if not messages:
+        return _fail(f'{opts.bag}: no message on {", ".join(topics)}')
+    try:
+        types = {t: message_class(sc.channels[t].type) for t in topics}
+    except (ImportError, AttributeError, ValueError) as error:
+        return _fail(f'{opts.bag}: a message type is not available here ({error}); source '
+                     'ros2_ws/env.sh')
+    plan = schedule(messages, opts.rate, opts.start_offset)
+    if not plan:
+        return _fail(f'{opts.bag}: --start-offset {opts.start_offset:g} s is beyond the end '
+                     'of the bag')
+    return _play(opts, sc, topics, types, plan, ros_args)
+
+
+def _play(opts, sc, topics, types, plan, ros_args) -> int:
+    import rclpy
+    from rclpy.duration import Duration
+    from rclpy.executors import ExternalShutdownException
+    try:
+        rclpy.init(args=['replay'] + ros_args)
+    except Exception as error:  # noqa: BLE001  a malformed --ros-args line
+        return _fail(f'the command line is not valid ROS arguments ({error})'.replace('\n', ' '))
+    node = rclpy.create_node('replay')
+    played = 0
+    rounds = 0
+    try:
+        pubs = {t: node.create_publisher(types[t], t, qos_of(sc.channels[t].metadata))
+                for t in topics}
+        deadline = time.monotonic() + opts.wait_for_subscribers
+        while (opts.wait_for_subscribers > 0 and time.monotonic() < deadline
+               and not all(p.get_subscription_count() > 0 for p in pubs.values())):
+            time.sleep(0.01)
+        if opts.delay > 0:
+            time.sleep(opts.delay)
+        while True:
+            rounds += 1
+            start = time.monotonic()
+            for t_rel, m in plan:
+                wait = start + t_rel - time.monotonic()
+                if wait > 0:
+                    time.sleep(wait)
+                pubs[m.topic].publish(m.data)
+                played += 1
+            if not opts.loop:
+                break
+        for p in pubs.values():
+            p.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S))
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    if not opts.quiet:
+        print(f'replay: {played} messages on {len(topics)} topics from {opts.bag} '
+              f'({rounds} pass{"es" if rounds != 1 else ""}, rate {opts.rate:g})',
+              file=sys.stderr)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,155 @@
+"""
+ROS 2 node of the jaw simulator: a thin adapter over rig.lockstep.SimulatorEndpoint.
+
+Publishes /clock (simulated time), /jaw/state and the lockstep's BarStateBlock; takes the
+device's ResistanceBlock.  Simulated time only moves when the device answers a block, so no
+wall-clock race can change a result.  Pacing only decides *when* a block goes out:
+``realtime`` keeps simulated time behind the wall clock; without it the rig runs as fast as
+it can, except while it waits for the experimenter (subject holding or at rest), where it
+paces too, so that a human's trigger meets a bag of sensible size.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.task import Future
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+
+from jaw_interfaces.msg import BarStateBlock, JawState, ResistanceBlock
+
+from ..rig import config as rc
+from ..rig.config import ConfigError
+from ..rig.lockstep import SimulatorEndpoint
+from ..rig.subject import Phase
+from . import messages as mm
+
+_WAITING_PHASES = (Phase.HOLDING, Phase.REST)
+
+
+class SimulatorNode(Node):
+    """The jaw, the subject in it, and the simulated clock."""
+
+    def __init__(self, config: rc.RigConfig | None = None, params=None, ready=None,
+                 name: str = 'jaw_simulator', **kwargs):
+        super().__init__(name, **kwargs)
+        self.config = config if config is not None else mm.config_from_node(self, params)
+        self.endpoint = SimulatorEndpoint(self.config, params)
+        self._ready = ready          # extra start condition (the rig: recorder subscribed)
+        self.pub_clock = self.create_publisher(Clock, rc.TOPIC_CLOCK, mm.RELIABLE_ALL)
+        self.pub_state = self.create_publisher(JawState, rc.TOPIC_JAW_STATE, mm.RELIABLE_ALL)
+        self.pub_block = self.create_publisher(BarStateBlock, rc.TOPIC_BAR_STATE_BLOCK,
+                                               mm.RELIABLE_ALL)
+        self.create_subscription(ResistanceBlock, rc.TOPIC_RESISTANCE_BLOCK, self._on_reply,
+                                 mm.RELIABLE_ALL)
+        self.started = False
+        self.finished = False
+        self.done = Future()          # set after the last trial
+        self.published = {rc.TOPIC_CLOCK: 0, rc.TOPIC_JAW_STATE: 0, rc.TOPIC_BAR_STATE_BLOCK: 0}
+        self._state_counter = 0
+        self._next_block = None
+        self._pace_timer = None
+        self._anchor = None          # (wall s, simulated s) of the pacing
+        self._start_timer = self.create_timer(0.02, self._try_start)
+
+    # --- start: once the device listens and answers (and the recorder, if any, listens) -----
+    def _try_start(self) -> None:
+        if self.started:
+            return
+        if self.pub_block.get_subscription_count() < 1:
+            return
+        if self.count_publishers(rc.TOPIC_RESISTANCE_BLOCK) < 1:
+            return
+        if self._ready is not None and not self._ready():
+            return
+        self.started = True
+        self._start_timer.cancel()
+        self.destroy_timer(self._start_timer)
+        self._anchor = (time.monotonic(), 0.0) if self.config.realtime else None
+        self.get_logger().info(f'starting: {self.config.condition().label}, '
+                               f'realtime={self.config.realtime}')
+        self._send(self.endpoint.first_block())
+
+    # --- one exchange --------------------------------------------------------------------------
+    def _on_reply(self, msg: ResistanceBlock) -> None:
+        if self.finished or not self.started:
+            return
+        final, block = self.endpoint.on_resistance(mm.reply_from_msg(msg))
+        self._publish_final(final)
+        if block is None:
+            self.finished = True
+            self.get_logger().info('last trial done')
+            self.done.set_result(True)
+            return
+        delay = self._pace(block)
+        if delay > 0.0:
+            self._next_block = block
+            self._pace_timer = self.create_timer(delay, self._send_paced)
+        else:
+            self._send(block)
+
+    def _send_paced(self) -> None:
+        self.destroy_timer(self._pace_timer)
+        self._pace_timer = None
+        block, self._next_block = self._next_block, None
+        self._send(block)
+
+    def _send(self, block) -> None:
+        self.pub_block.publish(mm.bar_block_to_msg(block))
+        self.published[rc.TOPIC_BAR_STATE_BLOCK] += 1
+
+    def _pace(self, block) -> float:
+        """Seconds to wait before ``block`` goes out (0 when simulated time is behind)."""
+        t_end = (block.first_sample + block.steps - 1) * rc.DT_S
+        waiting = Phase(int(block.phase[-1])) in _WAITING_PHASES
+        if not self.config.realtime:
+            if not waiting:
+                self._anchor = None
+                return 0.0
+            if self._anchor is None:
+                self._anchor = (time.monotonic(), block.first_sample * rc.DT_S)
+        wall0, sim0 = self._anchor
+        return max(0.0, (t_end - sim0) - (time.monotonic() - wall0))
+
+    def _publish_final(self, final) -> None:
+        dec = self.config.state_decimation
+        first = final.first_sample
+        for i in range(len(final.rows)):
+            n = first + i
+            if n % dec == 0:
+                self.pub_state.publish(mm.jaw_state_msg(n, self._state_counter, final.rows[i],
+                                                        final.recruitment[i]))
+                self._state_counter += 1
+                self.published[rc.TOPIC_JAW_STATE] += 1
+        if len(final.rows):
+            self.pub_clock.publish(Clock(clock=mm.stamp_of_sample(first + len(final.rows) - 1)))
+            self.published[rc.TOPIC_CLOCK] += 1
+
+
+def main(args=None):
+    """Run the jaw simulator alone (the device and a recorder run elsewhere)."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        try:
+            node = SimulatorNode()
+        except ConfigError as error:
+            print(f'jaw_simulator: {error}', file=sys.stderr)
+            return 2
+        while rclpy.ok() and not node.finished:
+            rclpy.spin_once(node, timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,399 @@
+"""
+Rig parameters: names, CLI units, allowed ranges, and their validation.
+
+The command line speaks the experimenter's units (N, mm, Hz, ms); everything past
+``RigConfig.from_values`` is SI.  Every rejection is one sentence that names the parameter,
+the value and the allowed range, because that sentence is all a user sees (the rig prints it
+and exits with code 2).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+
+from .. import model
+from ..model import conditions as model_conditions
+from ..model import equilibrium
+from ..model.parameters import INDEX as P_INDEX
+
+DT_S = 1e-4                 # the model's output step (the paper's 0.1 ms)
+STEP_RATE_HZ = 10000        # 1 / DT_S; sensor rates are this divided by an integer
+N_SUB = 2                   # internal Radau steps per output step (as model.simulate)
+
+# Topics every node and the recorder agree on.
+TOPIC_CLOCK = '/clock'
+TOPIC_JAW_STATE = '/jaw/state'
+TOPIC_BAR_STATE_BLOCK = '/rig/bar_state_block'
+TOPIC_RESISTANCE_BLOCK = '/rig/resistance_block'
+TOPIC_RESISTANCE = '/device/resistance'
+TOPIC_STRAIN_GAUGE = '/sensors/strain_gauge'
+TOPIC_POSITION = '/sensors/lower_bar_position'
+TOPIC_EVENTS = '/rig/events'
+TOPIC_TRIAL_CONDITION = '/rig/trial_condition'
+SERVICE_ARM = '/device/arm_solenoid'
+SERVICE_RELEASE = '/device/release_solenoid'
+SERVICE_START_TRIAL = '/rig/start_trial'
+
+DEFAULT_TOPICS = (TOPIC_STRAIN_GAUGE, TOPIC_POSITION, TOPIC_RESISTANCE, TOPIC_JAW_STATE,
+                  TOPIC_EVENTS, TOPIC_TRIAL_CONDITION, TOPIC_CLOCK, TOPIC_BAR_STATE_BLOCK,
+                  TOPIC_RESISTANCE_BLOCK)
+
+
+class ConfigError(ValueError):
+    """A rig parameter outside what the rig allows; the message is one sentence."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Spec:
+    """One command-line parameter of the rig (value in CLI units)."""
+
+    name: str
+    default: object
+    kind: str            # 'float' | 'int' | 'bool' | 'str' | 'str_list'
+    unit: str            # CLI unit ('' for none)
+    lower: float | None = None
+    upper: float | None = None
+    to_si: float = 1.0   # multiply a CLI value by this for SI
+    description: str = ''
+
+
+_OPENER_TUNED_N = float(model.defaults()[P_INDEX['opener_force']])
+_F_LO, _F_HI = model_conditions.FSTART_RANGE_N
+_MO_LO, _MO_HI = model_conditions.MOUTH_OPENING_RANGE_M
+_TD_LO, _TD_HI = model_conditions.TRAVEL_RANGE_M
+_FO_LO, _FO_HI = model_conditions.OPENER_FORCE_RANGE_N
+
+SPECS = (
+    Spec('initial_force', 100.0, 'float', 'N', _F_LO, _F_HI, 1.0,
+         'static bite force (Fstart) the subject builds up and holds before the release'),
+    Spec('mouth_opening', 33.5, 'float', 'mm', _MO_LO * 1e3, _MO_HI * 1e3, 1e-3,
+         'incisor opening during the static bite'),
+    Spec('travel_distance', 3.7, 'float', 'mm', _TD_LO * 1e3, _TD_HI * 1e3, 1e-3,
+         'free travel of the lower bar from release to its end stop'),
+    Spec('opener_force', _OPENER_TUNED_N, 'float', 'N', _FO_LO, _FO_HI, 1.0,
+         'co-contraction force of the openers (default: the model\'s tuned Fopeners)'),
+    Spec('free_jaw', False, 'bool', '', description='the jaw moves without the lower bar'),
+    Spec('sample_rate_hz', 10000, 'float', 'Hz', 1.0, STEP_RATE_HZ, 1.0,
+         'sensor sample rate; must be 10000/k Hz so samples fall on the 0.1 ms steps'),
+    Spec('state_rate_hz', 1000, 'float', 'Hz', 1.0, STEP_RATE_HZ, 1.0,
+         'rate of /jaw/state (10000/k Hz); the sensors run at sample_rate_hz'),
+    Spec('noise', False, 'bool', '',
+         description='sensor imperfections on (noise, low-pass, quantization, calibration)'),
+    Spec('seed', 0, 'int', '', 0, 2**32 - 1, description='seed of every random stream'),
+    Spec('auto_trigger', False, 'bool', '',
+         description='the device arms itself at initial_force at each trial start'),
+    Spec('trials', 1, 'int', '', 1, 1000, description='trials to run before the rig exits'),
+    Spec('autostart', True, 'bool', '',
+         description='start trials by themselves (false: wait for /rig/start_trial)'),
+    Spec('realtime', True, 'bool', '',
+         description='pace simulated time to the wall clock (false: as fast as possible)'),
+    Spec('bag_path', '', 'str', '',
+         description='MCAP file to write ("" = bags/<timestamp>_<condition>.mcap, '
+                     '"none" = no recording)'),
+    Spec('topics', list(DEFAULT_TOPICS), 'str_list', '',
+         description='topics the recorder writes'),
+    Spec('block_steps', 10, 'int', 'steps', 1, 100, 1.0,
+         'lockstep block while the solenoid holds the bar (10 = 1 ms)'),
+    Spec('released_block_steps', 1, 'int', 'steps', 1, 100, 1.0,
+         'lockstep block after the release, where Fresistance changes within 1 ms'),
+    Spec('ramp_rate', 500.0, 'float', 'N/s', 10.0, 10000.0, 1.0,
+         'rate at which the subject builds up (and after the trial lowers) the bite force'),
+    Spec('tremor', 0.0, 'float', 'N', 0.0, 10.0, 1.0,
+         'RMS of the subject\'s physiological tremor (8-12 Hz) on the bite force'),
+    Spec('after_impact', 10.0, 'float', 'ms', 0.0, 200.0, 1e-3,
+         'recording after the lower bar reached its end stop (as model.simulate)'),
+    Spec('max_release', 200.0, 'float', 'ms', 5.0, 1000.0, 1e-3,
+         'longest time after release before the trial ends without an impact'),
+    Spec('gauge_noise', 0.2, 'float', 'N', 0.0, 50.0, 1.0,
+         'strain-gauge white noise (standard deviation) when noise is on'),
+    Spec('gauge_bandwidth', 2000.0, 'float', 'Hz', 1.0, 1e6, 1.0,
+         'first-order low-pass of the strain-gauge amplifier when noise is on'),
+    Spec('gauge_gain', 1.0, 'float', '', 0.5, 2.0, 1.0,
+         'calibration gain error of the strain gauge when noise is on (1 = exact)'),
+    Spec('gauge_offset', 0.0, 'float', 'N', -50.0, 50.0, 1.0,
+         'calibration offset of the strain gauge when noise is on'),
+    Spec('position_noise', 0.002, 'float', 'mm', 0.0, 1.0, 1e-3,
+         'position-sensor white noise (standard deviation) when noise is on'),
+    Spec('position_resolution', 0.001, 'float', 'mm', 0.0, 1.0, 1e-3,
+         'position-sensor quantization step when noise is on (0 = none)'),
+)
+SPEC = {s.name: s for s in SPECS}
+
+
+@dataclasses.dataclass(frozen=True)
+class SensorConfig:
+    """Sensor models (SI); ``enabled`` False makes every sensor exact."""
+
+    enabled: bool = False
+    gauge_noise_n: float = 0.2
+    gauge_bandwidth_hz: float = 2000.0
+    gauge_gain: float = 1.0
+    gauge_offset_n: float = 0.0
+    position_noise_m: float = 2e-6
+    position_resolution_m: float = 1e-6
+
+
+@dataclasses.dataclass(frozen=True)
+class RigConfig:
+    """Validated rig configuration, SI units (build it with ``from_values``)."""
+
+    initial_force_n: float = 100.0
+    mouth_opening_m: float = 0.0335
+    travel_m: float = 0.0037
+    opener_force_n: float | None = None     # None: the model's tuned Fopeners
+    free_jaw: bool = False
+    sample_rate_hz: float = 10000.0
+    state_rate_hz: float = 1000.0
+    noise: bool = False
+    seed: int = 0
+    auto_trigger: bool = False
+    trials: int = 1
+    autostart: bool = True
+    realtime: bool = True
+    bag_path: str = ''
+    topics: tuple = DEFAULT_TOPICS
+    block_steps: int = 10
+    released_block_steps: int = 1
+    ramp_rate_n_s: float = 500.0
+    tremor_n: float = 0.0
+    after_impact_s: float = 0.010
+    max_release_s: float = 0.200
+    sensors: SensorConfig = SensorConfig()
+
+    @property
+    def decimation(self) -> int:
+        """Integration steps per sensor sample."""
+        return int(round(STEP_RATE_HZ / self.sample_rate_hz))
+
+    @property
+    def state_decimation(self) -> int:
+        """Integration steps per /jaw/state message."""
+        return int(round(STEP_RATE_HZ / self.state_rate_hz))
+
+    def condition(self) -> model.Condition:
+        """Return the model's trial condition for this configuration."""
+        return model.Condition(fstart_n=self.initial_force_n, mouth_opening_m=self.mouth_opening_m,
+                               travel_m=self.travel_m, opener_force_n=self.opener_force_n,
+                               free_jaw=self.free_jaw)
+
+    def with_condition(self, cond: model.Condition) -> 'RigConfig':
+        """Return this configuration with another trial condition, validated as at the CLI."""
+        values = self.cli_values()
+        values.update(initial_force=cond.fstart_n, mouth_opening=cond.mouth_opening_m * 1e3,
+                      travel_distance=cond.travel_m * 1e3, free_jaw=bool(cond.free_jaw))
+        values['opener_force'] = (_OPENER_TUNED_N if cond.opener_force_n is None
+                                  else cond.opener_force_n)
+        return RigConfig.from_values(values)
+
+    def cli_values(self) -> dict:
+        """Name -> value in CLI units (the inverse of ``from_values``)."""
+        s = self.sensors
+        return {
+            'initial_force': self.initial_force_n, 'mouth_opening': self.mouth_opening_m * 1e3,
+            'travel_distance': self.travel_m * 1e3,
+            'opener_force': (_OPENER_TUNED_N if self.opener_force_n is None
+                             else self.opener_force_n),
+            'free_jaw': self.free_jaw, 'sample_rate_hz': self.sample_rate_hz,
+            'state_rate_hz': self.state_rate_hz,
+            'noise': self.noise, 'seed': self.seed, 'auto_trigger': self.auto_trigger,
+            'trials': self.trials, 'autostart': self.autostart, 'realtime': self.realtime,
+            'bag_path': self.bag_path, 'topics': list(self.topics),
+            'block_steps': self.block_steps, 'released_block_steps': self.released_block_steps,
+            'ramp_rate': self.ramp_rate_n_s, 'tremor': self.tremor_n,
+            'after_impact': self.after_impact_s * 1e3, 'max_release': self.max_release_s * 1e3,
+            'gauge_noise': s.gauge_noise_n, 'gauge_bandwidth': s.gauge_bandwidth_hz,
+            'gauge_gain': s.gauge_gain, 'gauge_offset': s.gauge_offset_n,
+            'position_noise': s.position_noise_m * 1e3,
+            'position_resolution': s.position_resolution_m * 1e3,
+        }
+
+    @staticmethod
+    def from_values(values: dict | None = None, params=None) -> 'RigConfig':
+        """
+        Validate CLI-unit values (missing names take their defaults) into a RigConfig.
+
+        Raises ConfigError with one sentence for the first value the rig cannot use.
+        """
+        values = dict(values or {})
+        unknown = sorted(set(values) - set(SPEC))
+        if unknown:
+            raise ConfigError(f'unknown parameter {unknown[0]}; known parameters: '
+                              f'{", ".join(SPEC)}.')
+        v = {s.name: _coerce(s, values.get(s.name, s.default)) for s in SPECS}
+        for s in SPECS:
+            if s.name != 'initial_force':   # judged against this opening's own range below
+                _check_range(s, v[s.name])
+        k = _steps_per_sample('sample_rate_hz', v['sample_rate_hz'])
+        k_state = _steps_per_sample('state_rate_hz', v['state_rate_hz'])
+        opener = v['opener_force']
+        cfg = RigConfig(
+            initial_force_n=v['initial_force'], mouth_opening_m=v['mouth_opening'] * 1e-3,
+            travel_m=v['travel_distance'] * 1e-3,
+            opener_force_n=None if opener == _OPENER_TUNED_N else opener,
+            free_jaw=v['free_jaw'], sample_rate_hz=STEP_RATE_HZ / k,
+            state_rate_hz=STEP_RATE_HZ / k_state, noise=v['noise'],
+            seed=v['seed'], auto_trigger=v['auto_trigger'], trials=v['trials'],
+            autostart=v['autostart'], realtime=v['realtime'], bag_path=v['bag_path'],
+            topics=tuple(v['topics']), block_steps=v['block_steps'],
+            released_block_steps=v['released_block_steps'], ramp_rate_n_s=v['ramp_rate'],
+            tremor_n=v['tremor'], after_impact_s=v['after_impact'] * 1e-3,
+            max_release_s=v['max_release'] * 1e-3,
+            sensors=SensorConfig(
+                enabled=v['noise'], gauge_noise_n=v['gauge_noise'],
+                gauge_bandwidth_hz=v['gauge_bandwidth'], gauge_gain=v['gauge_gain'],
+                gauge_offset_n=v['gauge_offset'], position_noise_m=v['position_noise'] * 1e-3,
+                position_resolution_m=v['position_resolution'] * 1e-3))
+        check_condition(cfg.condition(), params)
+        return cfg
+
+
+def _steps_per_sample(name: str, rate_hz: float) -> int:
+    k = int(round(STEP_RATE_HZ / rate_hz))
+    if k < 1 or abs(STEP_RATE_HZ / k - rate_hz) > 1e-9 * rate_hz:
+        raise ConfigError(
+            f'{name} = {rate_hz:g} Hz does not fall on the 0.1 ms integration steps; allowed: '
+            '10000/k Hz for an integer k >= 1, such as 10000, 5000, 2500, 2000 or 1000 Hz.')
+    return k
+
+
+def _fmt(value) -> str:
+    return f'{value:g}' if isinstance(value, float) else repr(value)
+
+
+def _range_text(s: Spec) -> str:
+    unit = f' {s.unit}' if s.unit else ''
+    return f'{s.lower:g}-{s.upper:g}{unit}'
+
+
+def _coerce(s: Spec, value):
+    """Type-check one value; integers are accepted for float parameters (``-p f:=100``)."""
+    unit = f' ({s.unit})' if s.unit else ''
+    if s.kind == 'float':
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f'{s.name} = {value!r} is not a number{unit}; allowed range: '
+                              f'{_range_text(s)}.')
+        value = float(value)
+        if not math.isfinite(value):
+            raise ConfigError(f'{s.name} = {value} is not a finite number; allowed range: '
+                              f'{_range_text(s)}.')
+        return value
+    if s.kind == 'int':
+        if isinstance(value, float) and value.is_integer():
+            value = int(value)
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f'{s.name} = {value!r} is not an integer; allowed range: '
+                              f'{_range_text(s)}.')
+        return value
+    if s.kind == 'bool':
+        if not isinstance(value, bool):
+            raise ConfigError(f'{s.name} = {value!r} is not a boolean; allowed: true or false.')
+        return value
+    if s.kind == 'str':
+        if not isinstance(value, str):
+            raise ConfigError(f'{s.name} = {value!r} is not a string.')
+        return value
+    if s.kind == 'str_list':
+        if isinstance(value, str):
+            value = [t for t in value.replace(',', ' ').split() if t]
+        if not isinstance(value, (list, tuple)) or not all(isinstance(t, str) for t in value):
+            raise ConfigError(f'{s.name} = {value!r} is not a list of topic names.')
+        if not value or not all(t.startswith('/') for t in value):
+            raise ConfigError(f'{s.name} = {list(value)!r} must name at least one topic, each '
+                              'starting with "/".')
+        return list(value)
+    raise AssertionError(s.kind)
+
+
+def _check_range(s: Spec, value) -> None:
+    if s.lower is None or s.kind not in ('float', 'int'):
+        return
+    if not (s.lower <= value <= s.upper):
+        unit = f' {s.unit}' if s.unit else ''
+        raise ConfigError(f'{s.name} = {_fmt(value)}{unit} is outside the allowed range '
+                          f'{_range_text(s)}.')
+
+
+def _holdable(p, cond) -> bool:
+    try:
+        equilibrium.static_state(p, cond)
+        return True
+    except model.ConditionError:
+        return False
+
+
+def lowest_holdable_force_n(p, cond: model.Condition) -> float:
+    """
+    Smallest bite force [N] with the closers' recruitment >= 0 under ``cond``'s geometry.
+
+    At wide openings the stretched closers press the teeth on the bars by their passive force
+    alone; no static equilibrium exists below it (static_state says recruitment < 0).  The
+    subject's ramp starts there, at zero recruitment.
+    """
+    lo_f = model_conditions.FSTART_RANGE_N[0]
+    if _holdable(p, dataclasses.replace(cond, fstart_n=lo_f)):
+        return lo_f
+    lo, hi = lo_f, cond.fstart_n
+    if not _holdable(p, cond):
+        # some force between the passive one and the capacity is holdable at most openings
+        hi = equilibrium.closer_capacity_n(p, cond.mouth_opening_m)
+        if not _holdable(p, dataclasses.replace(cond, fstart_n=max(hi, lo_f))):
+            return math.inf
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if _holdable(p, dataclasses.replace(cond, fstart_n=mid)) else (mid, hi)
+    return hi
+
+
+def highest_holdable_force_n(p, cond: model.Condition) -> float:
+    """Largest bite force [N] the closers can give under ``cond`` (full recruitment)."""
+    if cond.opener_force_n is None:
+        return equilibrium.closer_capacity_n(p, cond.mouth_opening_m)
+    lo, hi = lowest_holdable_force_n(p, cond), model_conditions.FSTART_RANGE_N[1]
+    if _holdable(p, dataclasses.replace(cond, fstart_n=hi)):
+        return hi
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if _holdable(p, dataclasses.replace(cond, fstart_n=mid)) else (lo, mid)
+    return lo
+
+
+def check_condition(cond: model.Condition, params=None) -> None:
+    """Raise ConfigError (one sentence) when the subject cannot hold ``cond``'s bite."""
+    p = model.defaults() if params is None else params
+    try:
+        # the geometry first: the bite force is judged against this opening's own range
+        dataclasses.replace(cond, fstart_n=model_conditions.FSTART_RANGE_N[0]).validate()
+    except model.ConditionError as error:
+        raise ConfigError(f'{error}.') from None
+    f_lo, f_hi = model_conditions.FSTART_RANGE_N
+    if f_lo <= cond.fstart_n <= f_hi and _holdable(p, cond):
+        return
+    lo = lowest_holdable_force_n(p, dataclasses.replace(cond, fstart_n=min(max(
+        cond.fstart_n, f_lo), f_hi)))
+    hi = highest_holdable_force_n(p, cond)
+    mo = cond.mouth_opening_m * 1e3
+    if not math.isfinite(lo) or lo > hi:
+        raise ConfigError(f'mouth_opening = {mo:g} mm allows no static bite with '
+                          f'opener_force = {_opener(p, cond):g} N; choose another opening.')
+    if cond.fstart_n > hi and hi < f_hi:
+        raise ConfigError(f'initial_force = {cond.fstart_n:g} N is beyond what the closers can '
+                          f'give at mouth_opening = {mo:g} mm; allowed range: '
+                          f'{lo:.1f}-{hi:.1f} N.')
+    if lo <= f_lo or hi >= f_hi and cond.fstart_n > f_hi:
+        raise ConfigError(f'initial_force = {cond.fstart_n:g} N is outside the allowed range '
+                          f'{lo:.1f}-{hi:.1f} N at mouth_opening = {mo:g} mm.')
+    raise ConfigError(f'initial_force = {cond.fstart_n:g} N is below the bite force that the '
+                      f'stretched closers\' passive force alone gives at mouth_opening = '
+                      f'{mo:g} mm; allowed range: {lo:.1f}-{hi:.1f} N.')
+
+
+def _opener(p, cond):
+    return p[P_INDEX['opener_force']] if cond.opener_force_n is None else cond.opener_force_n
+
+
+def default_bag_path(cond: model.Condition, directory: str = 'bags', now: float | None = None):
+    """bags/<timestamp>_<condition label>.mcap (local time, second resolution)."""
+    stamp = time.strftime('%Y%m%dT%H%M%S', time.localtime(time.time() if now is None else now))
+    return f'{directory}/{stamp}_{cond.label}.mcap'

@@ -1,0 +1,1 @@
+"""Command-line tools of the rig that need no running rig: experiment, offline bags."""

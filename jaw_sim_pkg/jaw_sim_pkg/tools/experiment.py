@@ -1,0 +1,517 @@
+"""
+The `experiment` executable: the paper's unloading protocol on the simulated rig.
+
+    experiment --out bags/experiment                       # 48 conditions x 10 subjects x 5
+    experiment --out /tmp/e --conditions fig5 --subjects 1 --repeats 2 --via rig
+
+Each trial (condition x virtual subject x repeat) is one rig run with auto_trigger (release
+at Fstart), sensor noise on and a seed of its own, recorded into one bag
+``<condition>_S<subject>_R<repeat>.mcap``.  ``index.csv`` lists every bag with its condition,
+subject, repeat, seed and SHA-256; ``experiment.json`` holds the protocol.  A rerun with the
+same seed and rig parameters skips every trial whose bag is complete and listed
+(resumable), so more conditions, subjects or repeats extend an experiment; a bag being
+written is ``*.mcap.part`` until it is complete.
+
+Virtual subjects differ in the model's tuned parameters by the physiological spread of
+``diagnosis.synth.SUBJECT_SPREAD`` (seeded per subject); repeats differ in the cocontraction
+(Fopeners, trial-to-trial SD) and in the sensor noise.
+
+``--via offline`` (default) runs ``rig.lockstep.run_offline`` and writes the bag with the
+recorder's writer; ``--via rig`` runs the rig's ROS nodes (simulator, device, recorder) in
+this process for each trial.  Both give the same messages (tests/test_experiment.py).
+
+Exit codes: 0 done, 1 a trial failed, 2 bad arguments or an output folder holding another
+protocol; one line on stderr, no traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import dataclasses
+import hashlib
+import itertools
+import json
+import math
+import os
+import pathlib
+import sys
+import time
+
+import numpy as np
+
+MEASUREMENT_TOPICS = None   # filled from offline_bag on first use (it imports the rig)
+INDEX_FIELDS = ('file', 'condition', 'fstart_n', 'mouth_opening_m', 'travel_m', 'subject',
+                'repeat', 'seed', 'via', 'messages', 'sha256')
+FIG5_CONDITIONS = tuple((f, mo, td) for f in (40.0, 100.0) for mo in (24.5, 33.5)
+                        for td in (1.1, 3.7))
+RIG_TIMEOUT_S = 300.0
+
+
+class ExperimentError(Exception):
+    """A problem the user must fix (bad arguments, another protocol in the folder)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class TrialPlan:
+    """One trial of the protocol."""
+
+    condition: object          # model.Condition
+    subject: int               # 1-based
+    repeat: int                # 1-based
+    seed: int
+
+    @property
+    def name(self) -> str:
+        """File name of the trial's bag."""
+        return f'{self.condition.label}_S{self.subject:02d}_R{self.repeat}.mcap'
+
+
+def parse_conditions(text: str | None, fstarts=None, openings_mm=None, travels_mm=None):
+    """
+    Return the conditions to run.
+
+    ``text``: 'all' (the paper's 48), 'fig5' (the 8 of Fig. 5), or comma-separated labels
+    such as F40_MO24.5_TD1.1; None takes the grid of ``fstarts`` x ``openings_mm`` x
+    ``travels_mm`` (each defaulting to the paper's values).  mm only here, at the edge.
+    """
+    from ..model import Condition, conditions as mc
+    if text in (None, '', 'all'):
+        fs = fstarts or mc.FSTARTS_N
+        mos = [m * 1e-3 for m in openings_mm] if openings_mm else mc.MOUTH_OPENINGS_M
+        tds = [t * 1e-3 for t in travels_mm] if travels_mm else mc.TRAVELS_M
+        return [Condition(float(f), float(m), float(t)) for f, m, t in
+                itertools.product(fs, mos, tds)]
+    if text == 'fig5':
+        return [Condition(f, mo * 1e-3, td * 1e-3) for f, mo, td in FIG5_CONDITIONS]
+    out = []
+    for label in (s.strip() for s in text.split(',') if s.strip()):
+        try:
+            f, mo, td = label.split('_')
+            if not (f[0] == 'F' and mo[:2] == 'MO' and td[:2] == 'TD'):
+                raise ValueError
+            out.append(Condition(float(f[1:]), float(mo[2:]) * 1e-3, float(td[2:]) * 1e-3))
+        except ValueError:
+            raise ExperimentError(f'--conditions: {label!r} is not a condition label like '
+                                  'F40_MO24.5_TD1.1 (or all, fig5)') from None
+    if not out:
+        raise ExperimentError('--conditions names no condition')
+    return out
+
+
+def _seed(*parts) -> int:
+    """Return a 32-bit seed from the experiment seed and a trial's coordinates."""
+    return int(np.random.SeedSequence([int(p) for p in parts]).generate_state(1)[0])
+
+
+def subject_parameters(seed: int, subject: int) -> np.ndarray:
+    """Parameter vector of virtual subject ``subject`` (1-based): tuned values varied."""
+    from ..diagnosis.synth import SUBJECT_SPREAD
+    from ..model.parameters import INDEX, REGISTRY, defaults
+    rng = np.random.default_rng(np.random.SeedSequence([seed, 0x5b1ec7, subject]))
+    p = defaults().copy()
+    for name, rel_sd in SUBJECT_SPREAD.items():
+        reg = REGISTRY[name]
+        p[INDEX[name]] = float(np.clip(p[INDEX[name]] * (1.0 + rel_sd * rng.standard_normal()),
+                                       reg.lower, reg.upper))
+    return p
+
+
+def trial_parameters(subject_p: np.ndarray, plan: TrialPlan) -> np.ndarray:
+    """Return the subject's parameters with this repeat's cocontraction (Fopeners) variation."""
+    from ..diagnosis.synth import OPENER_FORCE_TRIAL_SD_N
+    from ..model.parameters import INDEX, REGISTRY
+    rng = np.random.default_rng(np.random.SeedSequence([plan.seed, 0x0be4e7]))
+    p = subject_p.copy()
+    reg = REGISTRY['opener_force']
+    p[INDEX['opener_force']] = float(np.clip(
+        p[INDEX['opener_force']] + OPENER_FORCE_TRIAL_SD_N * rng.standard_normal(),
+        reg.lower, reg.upper))
+    return p
+
+
+def plan(conditions, subjects: int, repeats: int, seed: int) -> list[TrialPlan]:
+    """Every trial, subject by subject, condition by condition, repeat by repeat."""
+    out = []
+    for s in range(1, subjects + 1):
+        for ci, c in enumerate(conditions):
+            for r in range(1, repeats + 1):
+                key = (round(c.fstart_n * 1e3), round(c.mouth_opening_m * 1e7),
+                       round(c.travel_m * 1e7))
+                out.append(TrialPlan(c, s, r, _seed(seed, s, *key, r)))
+    return out
+
+
+def rig_config(p: TrialPlan, params, rig_values: dict, bag_path: str):
+    """Return the rig configuration of one trial (raises rig.config.ConfigError)."""
+    from ..rig.config import RigConfig
+    values = {'noise': True, 'auto_trigger': True, 'realtime': False, 'trials': 1,
+              'autostart': True, **rig_values,
+              'initial_force': p.condition.fstart_n,
+              'mouth_opening': p.condition.mouth_opening_m * 1e3,
+              'travel_distance': p.condition.travel_m * 1e3,
+              'seed': p.seed, 'bag_path': bag_path, 'topics': list(_topics())}
+    return RigConfig.from_values(values, params)
+
+
+def _topics():
+    global MEASUREMENT_TOPICS
+    if MEASUREMENT_TOPICS is None:
+        from .offline_bag import MEASUREMENT_TOPICS as topics
+        MEASUREMENT_TOPICS = topics
+    return MEASUREMENT_TOPICS
+
+
+def experiment_metadata(p: TrialPlan, params, via: str, protocol_seed: int) -> dict:
+    """Return the jaw_experiment record: who, which repeat, the subject's parameters."""
+    from ..diagnosis.synth import SUBJECT_SPREAD
+    from ..model.parameters import INDEX
+    md = {'subject': f'S{p.subject:02d}', 'repeat': p.repeat, 'condition': p.condition.label,
+          'trial_seed': p.seed, 'experiment_seed': protocol_seed, 'via': via}
+    for name in SUBJECT_SPREAD:
+        md[f'param.{name}'] = repr(float(params[INDEX[name]]))
+    return md
+
+
+# --- recording one trial --------------------------------------------------------------------
+def record_offline(config, params, path: str, metadata: dict) -> dict:
+    """Run the trial with rig.lockstep.run_offline and write its bag; messages per topic."""
+    from ..rig.lockstep import run_offline
+    from . import offline_bag
+    run = run_offline(config, params=params)
+    return offline_bag.write(path, run, config, params,
+                             {'jaw_experiment': metadata})
+
+
+class RigSession:
+    """The rig's ROS nodes, created per trial inside one rclpy context."""
+
+    def __init__(self):
+        import rclpy
+        from rclpy.context import Context
+        self.context = Context()
+        rclpy.init(context=self.context)
+
+    def record(self, config, params, path: str, metadata: dict,
+               timeout_s: float = RIG_TIMEOUT_S) -> dict:
+        """Run one trial on the simulator, device and recorder nodes; messages per topic."""
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.logging import LoggingSeverity
+
+        from ..nodes.device_node import DeviceNode
+        from ..nodes.recorder_node import RecorderNode
+        from ..nodes.simulator_node import SimulatorNode
+        ctx = self.context
+        executor = SingleThreadedExecutor(context=ctx)
+        nodes = []
+        recorder = None
+        try:
+            recorder = RecorderNode(config, params, path=path, context=ctx)
+            nodes.append(recorder)
+            device = DeviceNode(config, params, context=ctx)
+            simulator = SimulatorNode(config, params, ready=recorder.subscribed, context=ctx)
+            nodes += [device, simulator]
+            for node in nodes:
+                # the nodes' INFO lines (one per event) would break up the progress bar
+                node.get_logger().set_level(LoggingSeverity.WARN)
+                executor.add_node(node)
+            deadline = time.monotonic() + timeout_s
+            while ctx.ok() and not simulator.finished:
+                if time.monotonic() > deadline:
+                    raise RuntimeError(f'the rig did not finish the trial in {timeout_s:g} s')
+                executor.spin_once(timeout_sec=0.1)
+            # every message the nodes published must be in the bag before it is closed
+            expected = {t: n for node in (simulator, device)
+                        for t, n in node.published.items() if t in recorder.received}
+            deadline = time.monotonic() + 10.0
+            while any(recorder.received[t] < n for t, n in expected.items()):
+                if time.monotonic() > deadline:
+                    lost = {t: n - recorder.received[t] for t, n in expected.items()}
+                    raise RuntimeError(f'messages not recorded: {lost}')
+                executor.spin_once(timeout_sec=0.05)
+            recorder.writer.add_metadata('jaw_experiment', metadata)
+            return dict(recorder.writer.counts)
+        finally:
+            if recorder is not None:
+                recorder.close()
+            for node in nodes:
+                executor.remove_node(node)
+                node.destroy_node()
+            executor.shutdown()
+
+    def close(self):
+        """Shut the context down."""
+        self.context.try_shutdown()
+
+
+# --- index and resume ------------------------------------------------------------------------
+def sha256(path) -> str:
+    """Hex SHA-256 of a file."""
+    h = hashlib.sha256()
+    with open(path, 'rb') as f:
+        for block in iter(lambda: f.read(1 << 20), b''):
+            h.update(block)
+    return h.hexdigest()
+
+
+def read_index(out: pathlib.Path) -> dict:
+    """Return file -> row of index.csv (empty when there is none)."""
+    path = out / 'index.csv'
+    if not path.exists():
+        return {}
+    with open(path, newline='', encoding='utf-8') as f:
+        return {row['file']: row for row in csv.DictReader(f)}
+
+
+def write_index(out: pathlib.Path, rows: dict, order: list) -> None:
+    """Write index.csv atomically (a kill never leaves half an index)."""
+    tmp = out / 'index.csv.part'
+    with open(tmp, 'w', newline='', encoding='utf-8') as f:
+        w = csv.DictWriter(f, fieldnames=INDEX_FIELDS)
+        w.writeheader()
+        for name in order:
+            if name in rows:
+                w.writerow({k: rows[name].get(k, '') for k in INDEX_FIELDS})
+        for name in sorted(set(rows) - set(order)):
+            w.writerow({k: rows[name].get(k, '') for k in INDEX_FIELDS})
+    os.replace(tmp, out / 'index.csv')
+
+
+def _complete(path: pathlib.Path) -> dict | None:
+    """Messages per topic of a readable, uncut bag whose trial reached TRIAL_DONE, else None."""
+    import warnings
+
+    from ..analysis import bags
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter('ignore', bags.TruncatedBagWarning)
+            sc = bags.scan(path)
+            events = bags.decode(sc, (bags.TOPIC_EVENTS,)).get(bags.TOPIC_EVENTS, [])
+    except bags.BagError:
+        return None
+    if sc.truncated or not any(m.event == bags.TRIAL_DONE for _, m in events):
+        return None
+    return sc.counts()
+
+
+def _experiment_record(path) -> dict:
+    from ..analysis import bags
+    try:
+        return bags.scan(path).metadata.get('jaw_experiment', {})
+    except bags.BagError:
+        return {}
+
+
+def _index_row(p: TrialPlan, via: str, counts: dict, digest: str) -> dict:
+    c = p.condition
+    return {'file': p.name, 'condition': c.label, 'fstart_n': repr(c.fstart_n),
+            'mouth_opening_m': repr(c.mouth_opening_m), 'travel_m': repr(c.travel_m),
+            'subject': f'S{p.subject:02d}', 'repeat': p.repeat, 'seed': p.seed, 'via': via,
+            'messages': sum(counts.values()), 'sha256': digest}
+
+
+def protocol_record(args, conditions) -> dict:
+    """Return what makes two runs one experiment (not ``--via``: both give one result)."""
+    return {'conditions': [c.label for c in conditions], 'subjects': args.subjects,
+            'repeats': args.repeats, 'seed': args.seed,
+            'rig_parameters': dict(sorted(args.rig_values.items()))}
+
+
+def _check_protocol(out: pathlib.Path, proto: dict) -> None:
+    path = out / 'experiment.json'
+    if path.exists():
+        try:
+            old = json.loads(path.read_text(encoding='utf-8'))
+        except ValueError:
+            raise ExperimentError(f'{path}: not valid JSON; remove it or use another --out')
+        # a trial's bag depends on the seed and the rig's parameters only (not on which
+        # other trials run): more conditions, subjects or repeats extend the same experiment
+        old_core = {k: old.get(k) for k in ('seed', 'rig_parameters')}
+        new_core = {k: proto[k] for k in old_core}
+        if old_core != new_core:
+            diff = ', '.join(f'{k} {old_core[k]!r} there, {new_core[k]!r} now'
+                             for k in old_core if old_core[k] != new_core[k])
+            raise ExperimentError(f'{out} holds an experiment with another protocol ({diff}); '
+                                  'use another --out to keep both')
+        proto = {**proto,
+                 'conditions': list(dict.fromkeys(old.get('conditions', [])
+                                                  + proto['conditions'])),
+                 'subjects': max(proto['subjects'], old.get('subjects') or 0),
+                 'repeats': max(proto['repeats'], old.get('repeats') or 0)}
+    tmp = out / 'experiment.json.part'
+    tmp.write_text(json.dumps(proto, indent=1) + '\n', encoding='utf-8')
+    os.replace(tmp, path)
+
+
+def run(args) -> int:
+    """Run (or resume) the experiment described by parsed ``args``."""
+    from tqdm import tqdm
+
+    from ..rig.config import ConfigError
+    conditions = parse_conditions(args.conditions, args.fstart, args.mouth_opening,
+                                  args.travel)
+    out = pathlib.Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    _check_protocol(out, protocol_record(args, conditions))
+    for stale in out.glob('*.mcap.part'):     # a trial a kill interrupted: record it again
+        stale.unlink()
+    trials = plan(conditions, args.subjects, args.repeats, args.seed)
+    rows = read_index(out)
+    order = [p.name for p in trials]
+    todo = []
+    for p in trials:
+        bag = out / p.name
+        row = rows.get(p.name)
+        if bag.exists() and row and row.get('sha256') == sha256(bag):
+            continue
+        counts = _complete(bag) if bag.exists() else None
+        if counts is not None:
+            # recorded, but the kill came before the index was written
+            md = _experiment_record(bag)
+            rows[p.name] = _index_row(p, md.get('via', ''), counts, sha256(bag))
+            continue
+        rows.pop(p.name, None)
+        todo.append(p)
+    write_index(out, rows, order)
+    session = RigSession() if args.via == 'rig' and todo else None
+    subjects = {}
+    failed = 0
+    bar = tqdm(total=len(trials), initial=len(trials) - len(todo), unit='trial',
+               desc=f'experiment ({args.via})', file=sys.stderr, dynamic_ncols=True,
+               disable=args.quiet)
+    try:
+        for p in todo:
+            bar.set_postfix_str(p.name[:-5], refresh=False)
+            if p.subject not in subjects:
+                subjects[p.subject] = subject_parameters(args.seed, p.subject)
+            params = trial_parameters(subjects[p.subject], p)
+            part = out / (p.name + '.part')
+            try:
+                # the configuration (and so the bag's metadata) names the final file
+                cfg = rig_config(p, params, args.rig_values, str(out / p.name))
+            except ConfigError as error:
+                bar.write(f'experiment: {p.name}: skipped, the subject cannot hold this bite '
+                          f'({error})', file=sys.stderr)
+                failed += 1
+                bar.update(1)
+                continue
+            md = experiment_metadata(p, params, args.via, args.seed)
+            try:
+                if session is not None:
+                    counts = session.record(cfg, params, str(part), md)
+                else:
+                    counts = record_offline(cfg, params, str(part), md)
+            except (RuntimeError, OSError, ValueError) as error:
+                # one trial's failure must not cost the others; the rerun retries it
+                bar.write(f'experiment: {p.name}: failed ({type(error).__name__}: {error})',
+                          file=sys.stderr)
+                failed += 1
+                part.unlink(missing_ok=True)
+                bar.update(1)
+                continue
+            os.replace(part, out / p.name)
+            rows[p.name] = _index_row(p, args.via, counts, sha256(out / p.name))
+            write_index(out, rows, order)
+            bar.update(1)
+    finally:
+        bar.close()
+        if session is not None:
+            session.close()
+    done = sum(1 for p in trials if p.name in rows)
+    print(f'experiment: {done} of {len(trials)} trials recorded in {out} (index.csv)'
+          + (f'; {failed} failed' if failed else ''), file=sys.stderr)
+    return 1 if failed else 0
+
+
+def _rig_value(text: str):
+    """NAME=VALUE of a rig parameter (CLI units, as ``rig --ros-args -p``)."""
+    if '=' not in text:
+        raise argparse.ArgumentTypeError(f'{text!r} is not NAME=VALUE')
+    name, value = text.split('=', 1)
+    low = value.lower()
+    if low in ('true', 'false'):
+        return name, low == 'true'
+    for kind in (int, float):
+        try:
+            return name, kind(value)
+        except ValueError:
+            pass
+    return name, value
+
+
+def parser() -> argparse.ArgumentParser:
+    """Return the command line of `experiment`."""
+    first, examples = __doc__.strip().split('\n\n')[:2]
+    p = argparse.ArgumentParser(prog='experiment', description=f'{first}\n\n{examples}',
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument('--out', default='bags/experiment', help='folder of the bags and index.csv '
+                   '(default %(default)s)')
+    p.add_argument('--via', choices=('offline', 'rig'), default='offline',
+                   help='run_offline + the recorder\'s writer, or the rig\'s ROS nodes')
+    p.add_argument('--conditions', default=None,
+                   help='all (48), fig5 (8) or labels F40_MO24.5_TD1.1,... (default: the grid '
+                        'of --fstart x --mouth-opening x --travel)')
+    p.add_argument('--fstart', type=float, nargs='+', help='initial forces [N]')
+    p.add_argument('--mouth-opening', type=float, nargs='+', help='mouth openings [mm]')
+    p.add_argument('--travel', type=float, nargs='+', help='travel distances [mm]')
+    p.add_argument('--subjects', type=int, default=10, help='virtual subjects (default 10)')
+    p.add_argument('--repeats', type=int, default=5, help='repeats per condition (default 5)')
+    p.add_argument('--seed', type=int, default=0, help='experiment seed (default 0)')
+    p.add_argument('--rig-param', dest='rig_params', type=_rig_value, action='append',
+                   default=[], metavar='NAME=VALUE',
+                   help='rig parameter in CLI units, e.g. ramp_rate=2000 (repeatable)')
+    p.add_argument('--quiet', action='store_true', help='no progress bar')
+    return p
+
+
+def main(argv=None) -> int:
+    """Entry point of the `experiment` executable."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if '--ros-args' in argv:           # `ros2 run` may append ROS arguments; not ours
+        argv = argv[:argv.index('--ros-args')]
+    try:
+        args = parser().parse_args(argv)
+    except SystemExit as exc:
+        return 2 if exc.code else 0
+    args.rig_values = dict(args.rig_params)
+    try:
+        _validate(args)
+        return run(args)
+    except ExperimentError as error:
+        print(f'experiment: {error}', file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print('experiment: interrupted; run the same command again to resume',
+              file=sys.stderr)
+        return 130
+
+
+def _validate(args) -> None:
+    from ..rig.config import ConfigError, RigConfig, SPEC, check_condition
+    if args.subjects < 1 or args.repeats < 1:
+        raise ExperimentError('--subjects and --repeats must be at least 1')
+    fixed = {'initial_force', 'mouth_opening', 'travel_distance', 'seed', 'bag_path',
+             'topics', 'trials', 'autostart'}
+    for name in args.rig_values:
+        if name not in SPEC:
+            raise ExperimentError(f'--rig-param {name}: unknown rig parameter; known: '
+                                  f'{", ".join(sorted(set(SPEC) - fixed))}')
+        if name in fixed:
+            raise ExperimentError(f'--rig-param {name}: set by the protocol, not settable')
+    for opt, values in (('--fstart', args.fstart), ('--mouth-opening', args.mouth_opening),
+                        ('--travel', args.travel)):
+        if values and not all(math.isfinite(v) and v > 0 for v in values):
+            raise ExperimentError(f'{opt}: every value must be a positive number')
+    try:
+        RigConfig.from_values(args.rig_values)
+    except ConfigError as error:
+        raise ExperimentError(f'--rig-param: {error}') from None
+    for c in parse_conditions(args.conditions, args.fstart, args.mouth_opening, args.travel):
+        try:
+            check_condition(c)
+        except ConfigError as error:
+            raise ExperimentError(f'condition {c.label}: {error}') from None
+
+
+if __name__ == '__main__':
+    sys.exit(main())

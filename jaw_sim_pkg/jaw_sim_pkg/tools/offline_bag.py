@@ -1,0 +1,157 @@
+"""
+Write a ``rig.lockstep.run_offline`` result as the bag the ROS rig's recorder would write.
+
+The messages are built as the rig's nodes build them (stamps, frame ids, running sample
+counters, /jaw/state every ``state_decimation`` samples, the trial condition after each
+LOADING event) and go through the recorder's writer (``nodes.mcap_bag.McapBagWriter``) with
+the recorder's metadata.  The payloads are therefore byte for byte those of a ROS rig run
+with the same configuration; tests/test_experiment.py checks it.  Only the measurement
+topics can be written: the lockstep's own traffic (/clock, /rig/bar_state_block,
+/rig/resistance_block) is not part of an ``OfflineRun``.
+"""
+
+from __future__ import annotations
+
+from ..rig import config as rc
+
+MEASUREMENT_TOPICS = (rc.TOPIC_STRAIN_GAUGE, rc.TOPIC_POSITION, rc.TOPIC_RESISTANCE,
+                      rc.TOPIC_JAW_STATE, rc.TOPIC_EVENTS, rc.TOPIC_TRIAL_CONDITION)
+
+
+def recorder_metadata(config: rc.RigConfig, params) -> dict:
+    """
+    Return the 'jaw_rig' metadata record, as the recorder node writes it.
+
+    Mirrors ``nodes.recorder_node.RecorderNode.__init__`` (which builds it inline);
+    tests/test_experiment.py compares the two, so a change there shows here.
+    """
+    import json
+
+    from .. import model
+    from ..model.parameters import parameter_hash
+    from ..nodes import messages as mm
+    from ..nodes.recorder_node import software_version
+    p = model.defaults() if params is None else params
+    cond = config.condition()
+    return {
+        'software_version': software_version(),
+        'parameter_hash': parameter_hash(p),
+        'condition': cond.label,
+        'initial_force_n': cond.fstart_n, 'mouth_opening_m': cond.mouth_opening_m,
+        'travel_distance_m': cond.travel_m,
+        'opener_force_n': mm.condition_to_msg(cond, p).opener_force_n,
+        'free_jaw': cond.free_jaw,
+        'config_json': json.dumps(config.cli_values(), sort_keys=True),
+    }
+
+
+def messages(run, config: rc.RigConfig) -> list:
+    """
+    Return (log_time_ns, topic, message) of everything the rig publishes on recorded topics.
+
+    Each topic keeps the order in which its node publishes (the recorder's order too: one
+    reliable publisher per topic), so an event stamped at an earlier sample than the one
+    before it (ARMED at the sample before its trial's LOADING) stays after it.
+    """
+    from jaw_interfaces.msg import DeviceResistance, LowerBarPosition, StrainGaugeForce
+
+    from ..model import layout as L
+    from ..nodes import messages as mm
+    from ..rig.lockstep import EventKind
+    topics = set(config.topics)
+    out = []                      # (sort time, log time, topic, message)
+    ns = mm.NS_PER_SAMPLE
+    for j, n in enumerate(run.sample.tolist()):
+        stamp = mm.stamp_of_sample(n)
+        t = n * ns
+        counter = int(run.counter[j])
+        if rc.TOPIC_STRAIN_GAUGE in topics:
+            g = StrainGaugeForce()
+            g.header.stamp = stamp
+            g.header.frame_id = 'strain_gauge'
+            g.sample_index = counter
+            g.force_n = float(run.force_n[j])
+            g.bridge_signal_mv_per_v = float(run.bridge_mv_v[j])
+            out.append((t, t, rc.TOPIC_STRAIN_GAUGE, g))
+        if rc.TOPIC_POSITION in topics:
+            x = LowerBarPosition()
+            x.header.stamp = stamp
+            x.header.frame_id = 'lower_bar_position_sensor'
+            x.sample_index = counter
+            x.position_m = float(run.position_m[j])
+            out.append((t, t, rc.TOPIC_POSITION, x))
+        if rc.TOPIC_RESISTANCE in topics:
+            r = DeviceResistance()
+            r.header.stamp = stamp
+            r.header.frame_id = 'unloading_device'
+            r.sample_index = counter
+            r.solenoid_holding = bool(run.holding[j])
+            (r.f_resistance_n, r.f_offset_n, r.f_magnet_n, r.f_vibration_n,
+             r.f_end_n) = run.resistance[j].tolist()
+            out.append((t, t, rc.TOPIC_RESISTANCE, r))
+    latest = 0
+    for e in run.events:
+        latest = max(latest, e.sample * ns)
+        if rc.TOPIC_EVENTS in topics:
+            out.append((latest, e.sample * ns, rc.TOPIC_EVENTS, mm.event_to_msg(e)))
+        if e.kind == EventKind.LOADING and rc.TOPIC_TRIAL_CONDITION in topics:
+            # the device publishes the trial's condition right after its LOADING event; the
+            # recorder stamps an unstamped message with the latest simulated time it saw
+            out.append((latest, latest, rc.TOPIC_TRIAL_CONDITION,
+                        mm.condition_to_msg(config.condition())))
+    if rc.TOPIC_JAW_STATE in topics:
+        dec = config.state_decimation
+        recruit = run.jaw[:, [L.CH['closer_recruitment'], L.CH['opener_recruitment']]]
+        counter = 0
+        for i, n in enumerate(run.jaw_sample.tolist()):
+            if n % dec == 0:
+                out.append((n * ns, n * ns, rc.TOPIC_JAW_STATE,
+                            mm.jaw_state_msg(n, counter, run.jaw[i], recruit[i])))
+                counter += 1
+    rank = {t: i for i, t in enumerate(MEASUREMENT_TOPICS)}
+    # file order: by simulated time, the device's topics before the simulator's at a tie
+    # (a stable sort: within a topic the publication order stays)
+    out.sort(key=lambda m: (m[0], rank.get(m[2], len(rank))))
+    return [m[1:] for m in out]
+
+
+def write(path, run, config: rc.RigConfig, params=None, extra_metadata=None,
+          chunk_size: int | None = None) -> dict:
+    """
+    Write ``run`` to ``path`` as a rig bag; return the messages per topic.
+
+    ``chunk_size`` (bytes) overrides the recorder's chunk size (smaller chunks lose less
+    when a writer is killed; the tests use it to cut bags between chunks).
+    """
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    from ..nodes import messages as mm
+    from ..nodes.mcap_bag import McapBagWriter, type_name
+    missing = [t for t in config.topics if t not in MEASUREMENT_TOPICS]
+    if missing:
+        raise ValueError(f'the offline path cannot record {", ".join(missing)} (lockstep '
+                         f'traffic); record only {", ".join(MEASUREMENT_TOPICS)}')
+    w = McapBagWriter(str(path), **({} if chunk_size is None else {'chunk_size': chunk_size}))
+    try:
+        w.add_metadata('jaw_rig', recorder_metadata(config, params))
+        for topic in config.topics:
+            w.add_topic(topic, type_name(mm.TOPIC_TYPES[topic]),
+                        latched=topic == rc.TOPIC_TRIAL_CONDITION)
+        conditions = 0
+        for t, topic, msg in messages(run, config):
+            data = serialize_message(msg)
+            w.write(topic, data, t, t)
+            if topic == rc.TOPIC_TRIAL_CONDITION:
+                conditions += 1
+                c = deserialize_message(data, mm.TOPIC_TYPES[topic])
+                w.add_metadata(f'trial_condition_{conditions}', {
+                    'label': c.label, 'initial_force_n': c.initial_force_n,
+                    'mouth_opening_m': c.mouth_opening_m,
+                    'travel_distance_m': c.travel_distance_m,
+                    'opener_force_n': c.opener_force_n, 'free_jaw': c.free_jaw})
+        if extra_metadata:
+            for name, record in extra_metadata.items():
+                w.add_metadata(name, record)
+    finally:
+        w.close()
+    return dict(w.counts)

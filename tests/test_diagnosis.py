@@ -1,0 +1,152 @@
+"""
+The mismatch finder on concealed-effect sets: identify, stay quiet on null sets, say
+'unexplained' for physics it does not know; and its command-line contract."""
+
+import json
+import pathlib
+import subprocess
+
+import numpy as np
+import pytest
+
+from jaw_sim_pkg.diagnosis import explain
+from jaw_sim_pkg.diagnosis.dataset import group
+from jaw_sim_pkg.diagnosis.synth import Protocol, synthesize
+from jaw_sim_pkg.mechanisms import LIBRARY, load_plugin
+
+# each diagnosis refits nine models: minutes, not the suite's default 120 s per test
+pytestmark = pytest.mark.timeout(900)
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+PLUGIN = ROOT / 'examples' / 'tongue_pressure.py'
+UNKNOWN = ROOT / 'tests' / 'plugins' / 'contact_pulse.py'
+# small but discriminating: two forces x two openings, long travel; 2 subjects x 2 repeats
+PROTOCOL = Protocol(fstarts_n=(40.0, 100.0), mouth_openings_m=(0.0245, 0.0335),
+                    travels_m=(0.0037,), subjects=2, repeats=2)
+MAGNITUDE = 0.8      # upper half of the physiological range (the issue's target band)
+
+
+def _diagnose(mechanism, seed=11, plugin=None, extra=()):
+    trials, answer = synthesize(mechanism, seed, MAGNITUDE, PROTOCOL, plugin)
+    return explain.diagnose(group(trials), list(LIBRARY.values()) + list(extra)), answer
+
+
+NOT_IDENTIFIABLE = {
+    # the flattened force-length curve is absorbed by the refit of the tuned parameters: at
+    # magnitude 1.0 the baseline residual stays below 3.1 noise units (measured: small and
+    # 4-opening protocols), so the finder rightly says 'match'.  Strict: if it ever becomes
+    # identifiable, this test fails and the entry must go.
+    'sarcomere_spread': 'absorbed by the baseline refit in unloading recordings',
+}
+
+
+@pytest.mark.parametrize('name', [
+    pytest.param(n, marks=pytest.mark.xfail(reason=NOT_IDENTIFIABLE[n], strict=True))
+    if n in NOT_IDENTIFIABLE else n for n in LIBRARY])
+def test_each_library_mechanism_is_identified_when_concealed(name):
+    d, answer = _diagnose(name)
+    assert d.verdict == 'missing_physics', (d.verdict, d.location)
+    assert d.chosen.mechanism.name == name
+    # the chosen refit removes the located misfit: window residual within 1.5 x noise floor
+    assert d.chosen.window_rms <= 1.5 * d.chosen.window_floor
+    assert d.chosen.delta_bic >= explain.MIN_DELTA_BIC
+
+
+def test_null_set_gives_match():
+    d, _ = _diagnose('none', seed=5)
+    assert d.verdict == 'match'
+    assert d.location is None and d.chosen is None
+
+
+def test_unknown_plugin_physics_is_unexplained_in_the_right_window():
+    plugin = load_plugin(UNKNOWN)
+    d, answer = _diagnose('contact_pulse', plugin=plugin)
+    assert answer['mechanism'] == 'contact_pulse'
+    assert d.verdict == 'unexplained', [(c.mechanism.name, c.delta_bic) for c in d.candidates]
+    assert d.chosen is None
+    # the pulse is centred 7 ms after the release (SD 0.8 ms): the window must cover it
+    assert d.location.t_start_s <= 0.0075 and d.location.t_end_s >= 0.0065
+    assert d.location.t_start_s >= 0.002
+    assert 'R^2' in d.description
+
+
+def test_plugin_given_to_diagnose_is_identified():
+    plugin = load_plugin(PLUGIN)
+    d, answer = _diagnose('tongue_pressure', plugin=plugin, extra=(plugin,))
+    assert d.verdict == 'missing_physics' and d.chosen.mechanism.name == 'tongue_pressure'
+    hidden = answer['hidden_parameters']['tongue_force_n']
+    assert d.chosen.fit.values['tongue_force_n'] == pytest.approx(hidden, rel=0.25)
+
+
+def _run(*args, timeout=600):
+    return subprocess.run(list(args), capture_output=True, text=True, timeout=timeout,
+                          cwd=ROOT)
+
+
+def test_synth_writes_blind_bags_and_the_key_beside_the_folder(tmp_path):
+    sets = {}
+    for mech in ('hyoid_mobility', 'none'):
+        out = tmp_path / f'set_{mech}'
+        r = _run('synth', '--mechanism', mech, '--seed', '3', '--out', str(out),
+                 '--subjects', '1', '--repeats', '2', '--magnitude', '0.7')
+        assert r.returncode == 0, r.stderr
+        key = tmp_path / f'set_{mech}.answer.json'
+        assert json.loads(key.read_text())['mechanism'] == (None if mech == 'none' else mech)
+        assert not list(out.glob('*.json'))
+        sets[mech] = sorted(p.name for p in out.iterdir())
+        for p in out.iterdir():
+            blob = p.read_bytes()
+            for word in (b'hyoid', b'mechanism', b'answer'):
+                assert word not in blob
+    assert sets['hyoid_mobility'] == sets['none']       # same names, same number of files
+
+
+def test_diagnose_lists_the_library_name_first():
+    r = _run('diagnose', '--list-mechanisms', '--mechanism-file', str(PLUGIN))
+    assert r.returncode == 0
+    names = [line.split('\t')[0] for line in r.stdout.strip().splitlines()]
+    assert names == list(LIBRARY) + ['tongue_pressure']
+
+
+@pytest.mark.parametrize('content, expect', [(b'', 'empty file'),
+                                             (b'not a bag at all', 'not an MCAP file')])
+def test_corrupt_input_gives_one_clear_error(tmp_path, content, expect):
+    bad = tmp_path / 'bags'
+    bad.mkdir()
+    (bad / 'trial_0001.mcap').write_bytes(content)
+    r = _run('diagnose', str(bad), '--json', str(tmp_path / 'r.json'))
+    assert r.returncode == 2
+    assert expect in r.stderr and 'trial_0001.mcap' in r.stderr
+    assert 'Traceback' not in r.stderr
+
+
+def test_missing_folder_and_bad_plugin_give_one_clear_error(tmp_path):
+    r = _run('diagnose', str(tmp_path / 'nowhere'))
+    assert r.returncode == 2 and 'no such bag or folder' in r.stderr
+    bad = tmp_path / 'bad_plugin.py'
+    bad.write_text('raise RuntimeError("boom")\n')
+    r = _run('diagnose', '--list-mechanisms', '--mechanism-file', str(bad))
+    assert r.returncode == 2 and 'failed to import' in r.stderr and 'Traceback' not in r.stderr
+    r = _run('synth', '--mechanism', 'no_such', '--seed', '1', '--out', str(tmp_path / 'x'))
+    assert r.returncode == 2 and "mechanism 'no_such' is unknown" in r.stderr
+
+
+def test_report_json_has_the_contract_keys(tmp_path):
+    out = tmp_path / 'set'
+    r = _run('synth', '--mechanism', 'viscoelastic_suspension', '--seed', '2', '--out', str(out),
+             '--subjects', '2', '--repeats', '2', '--magnitude', '0.8', '--grid', 'small')
+    assert r.returncode == 0, r.stderr
+    rep_path = tmp_path / 'report.json'
+    r = _run('diagnose', str(out), '--json', str(rep_path), '--out-dir', str(tmp_path / 'rep'),
+             '--no-progress')
+    assert r.returncode == 0, r.stderr
+    rep = json.loads(rep_path.read_text())
+    assert rep['verdict'] == 'missing_physics' and rep['mechanism'] == 'viscoelastic_suspension'
+    assert rep['fit']['window_rms_after'] < rep['fit']['window_rms_before']
+    assert set(rep) >= {'verdict', 'mechanism', 'explanation', 'located', 'fit', 'parameters'}
+    assert set(rep['fit']) >= {'rms_before', 'rms_after', 'noise_floor'}
+    if rep['verdict'] != 'match':
+        assert set(rep['located']) >= {'signal', 't_start_ms', 't_end_ms', 'conditions'}
+    for png in ('overlay.png', 'residual_map.png'):
+        assert (tmp_path / 'rep' / png).read_bytes()[:4] == b'\x89PNG'
+    assert np.isfinite(rep['fit']['rms_before'])

@@ -1,0 +1,85 @@
+"""
+The notebooks in notebooks/ run (nbclient) on a small bag set, and are committed clean.
+
+Fig. 5 runs on the eight conditions x 1 virtual subject x 2 repeats; Fig. 6 on four of the
+conditions (``JAW_FIG6_CONDITIONS``).  Both write what they draw as CSV next to the PNG, so
+the test checks numbers, not only that a picture appeared.
+"""
+
+import pathlib
+
+import nbformat
+import numpy as np
+import pandas as pd
+import pytest
+from nbclient import NotebookClient
+
+from jaw_sim_pkg import model
+from jaw_sim_pkg.analysis import trials as T
+from jaw_sim_pkg.tools import experiment
+
+NOTEBOOKS = pathlib.Path(__file__).resolve().parents[1] / 'notebooks'
+ARGS = ['--conditions', 'fig5', '--subjects', '1', '--repeats', '2', '--seed', '5',
+        '--rig-param', 'ramp_rate=5000', '--quiet']
+FIG6 = ('F40_MO24.5_TD1.1', 'F40_MO33.5_TD3.7', 'F100_MO24.5_TD3.7', 'F100_MO33.5_TD1.1')
+
+
+@pytest.fixture(scope='module')
+def bagset(tmp_path_factory):
+    """The small Fig. 5 set (shared with the other modules through the session's temp)."""
+    out = tmp_path_factory.getbasetemp() / 'fig5_set'
+    assert experiment.main(['--out', str(out)] + ARGS) == 0
+    return out
+
+
+def _run(name, monkeypatch, env):
+    for k, v in env.items():
+        monkeypatch.setenv(k, str(v))
+    nb = nbformat.read(NOTEBOOKS / name, as_version=4)
+    NotebookClient(nb, timeout=100, kernel_name='python3',
+                   resources={'metadata': {'path': str(NOTEBOOKS)}}).execute()
+    return nb
+
+
+def test_committed_notebooks_have_no_outputs():
+    paths = sorted(NOTEBOOKS.glob('*.ipynb'))
+    assert {p.name for p in paths} >= {'fig5_traces.ipynb', 'fig6_impact_velocity.ipynb'}
+    for p in paths:
+        nb = nbformat.read(p, as_version=4)
+        for cell in nb.cells:
+            if cell.cell_type == 'code':
+                assert cell.outputs == [] and cell.execution_count is None, (
+                    f'{p.name} holds outputs; run python notebooks/strip_outputs.py')
+
+
+def test_fig5_notebook(bagset, tmp_path, monkeypatch):
+    nb = _run('fig5_traces.ipynb', monkeypatch, {'JAW_BAGS': bagset, 'JAW_FIG_DIR': tmp_path})
+    assert (tmp_path / 'fig5.png').stat().st_size > 20_000
+    bands = pd.read_csv(tmp_path / 'fig5_bands.csv')
+    assert bands['label'].nunique() == 8
+    assert set(bands['signal']) == {'force_n', 'velocity_m_s', 'position_m'}
+    assert bands.groupby(['label', 'signal'])['n'].max().eq(2).all()
+    # the band is the mean and SD of the two repeats (recomputed from the bags)
+    label = 'F100_MO33.5_TD3.7'
+    pair = [tr for tr in T.load(bagset, jaw_state=False) if tr.condition.label == label]
+    b = bands[(bands['label'] == label) & (bands['signal'] == 'position_m')]
+    a = T.aligned(pair, 'position_m', b['t_s'].to_numpy())
+    assert np.allclose(b['mean'], a.mean(axis=0), equal_nan=True)
+    assert np.allclose(b['sd'], a.std(axis=0, ddof=1), equal_nan=True)
+    text = ''.join(o.get('text', '') for c in nb.cells for o in c.get('outputs', []))
+    assert '16 trials in 16 bags, 8 conditions' in text
+
+
+def test_fig6_notebook(bagset, tmp_path, monkeypatch):
+    _run('fig6_impact_velocity.ipynb', monkeypatch,
+         {'JAW_BAGS': bagset, 'JAW_FIG_DIR': tmp_path, 'JAW_FIG6_CONDITIONS': ','.join(FIG6)})
+    assert (tmp_path / 'fig6.png').stat().st_size > 10_000
+    per = pd.read_csv(tmp_path / 'fig6.csv')
+    assert sorted(per['label']) == sorted(FIG6)
+    assert per['n'].eq(2).all()
+    sims = model.simulate_batch([model.Condition(r.fstart_n, r.mouth_opening_m, r.travel_m)
+                                 for r in per.itertuples()], t_max_s=0.08, after_impact_s=0.0)
+    assert np.allclose(per['model_m_s'], [s.impact_velocity_m_s for s in sims])
+    # the virtual subjects scatter around the model; the estimate is no plain difference
+    assert np.all(np.abs(per['recorded_m_s'] / per['model_m_s'] - 1) < 0.15)
+    assert np.all(per['plain_m_s'] > per['recorded_m_s'])
