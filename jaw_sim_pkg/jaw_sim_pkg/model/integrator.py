@@ -172,3 +172,25 @@ def step_block(t, y, dt, n_steps, n_sub, p, aux, out):
             t = t + h
         evaluate(t, y, p, aux, dy, out[i])
     return t
+
+
+@njit
+def hermite_crossing(x0, x1, v0, v1, h, level):
+    """Return the fraction s in [0, 1] of a step where the cubic Hermite position crosses level.
+
+    (x0, v0) and (x1, v1) are position and velocity at the step's ends, ``h`` its length;
+    bisection to machine precision.  The offline simulation and the rig's device both time the
+    impact on the end stop with it.
+    """
+    lo, hi = 0.0, 1.0
+    for _ in range(50):
+        s = 0.5 * (lo + hi)
+        h00 = 2 * s ** 3 - 3 * s ** 2 + 1
+        h10 = s ** 3 - 2 * s ** 2 + s
+        h01 = -2 * s ** 3 + 3 * s ** 2
+        h11 = s ** 3 - s ** 2
+        if h00 * x0 + h10 * h * v0 + h01 * x1 + h11 * h * v1 < level:
+            lo = s
+        else:
+            hi = s
+    return 0.5 * (lo + hi)

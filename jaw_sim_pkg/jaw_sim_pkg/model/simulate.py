@@ -19,7 +19,7 @@ from ._jit import njit, njit_parallel
 from .conditions import Condition
 from .dynamics import evaluate
 from .equilibrium import static_state
-from .integrator import advance
+from .integrator import advance, hermite_crossing
 from .parameters import defaults
 
 DT_S = 1e-4
@@ -63,21 +63,9 @@ def _run(p, aux, y, dt, n_sub, n_static, after_impact_s, t_max_s, out, summary):
                 ok = 0.0
                 break
             if aux[L.RELEASED] > 0.5 and np.isnan(t_impact) and y_new[i_pos] >= travel:
-                # crossing inside the sub-step: linear in velocity, cubic Hermite in position
+                # crossing inside the sub-step: cubic Hermite in position, linear in velocity
                 x0, x1, v0, v1 = y[i_pos], y_new[i_pos], y[i_vel], y_new[i_vel]
-                lo, hi = 0.0, 1.0
-                for _ in range(50):
-                    s_ = 0.5 * (lo + hi)
-                    h00 = 2 * s_ ** 3 - 3 * s_ ** 2 + 1
-                    h10 = s_ ** 3 - 2 * s_ ** 2 + s_
-                    h01 = -2 * s_ ** 3 + 3 * s_ ** 2
-                    h11 = s_ ** 3 - s_ ** 2
-                    xs = h00 * x0 + h10 * h * v0 + h01 * x1 + h11 * h * v1
-                    if xs < travel:
-                        lo = s_
-                    else:
-                        hi = s_
-                s_ = 0.5 * (lo + hi)
+                s_ = hermite_crossing(x0, x1, v0, v1, h, travel)
                 t_impact = ts + s_ * h
                 v_impact = v0 + s_ * (v1 - v0)
                 t_end = min(t_max_s, t_impact + (0.0 if free_jaw else after_impact_s))

@@ -67,6 +67,24 @@ def software_version() -> str:
     return f'jaw_sim_pkg {__version__}'
 
 
+def recorder_metadata(config: rc.RigConfig, params) -> dict:
+    """Return the bag's 'jaw_rig' metadata record (the ROS recorder and offline bags share it)."""
+    p = model.defaults() if params is None else params
+    cond = config.condition()
+    return {
+        'software_version': software_version(),
+        'parameter_hash': parameter_hash(p),
+        'condition': cond.label,
+        'initial_force_n': cond.fstart_n, 'mouth_opening_m': cond.mouth_opening_m,
+        'travel_distance_m': cond.travel_m,
+        'opener_force_n': mm.condition_to_msg(cond, p).opener_force_n,
+        'free_jaw': cond.free_jaw,
+        # every rig parameter in CLI units: RigConfig.from_values(json.loads(...)) rebuilds
+        # the configuration, e.g. to replay the bag with lockstep.run_offline
+        'config_json': json.dumps(config.cli_values(), sort_keys=True),
+    }
+
+
 class RecorderNode(Node):
     """Record the configured topics into one MCAP file until closed."""
 
@@ -78,18 +96,7 @@ class RecorderNode(Node):
         cond = self.config.condition()
         self.path = path or self.config.bag_path or rc.default_bag_path(cond)
         self.writer = McapBagWriter(self.path)
-        self.writer.add_metadata('jaw_rig', {
-            'software_version': software_version(),
-            'parameter_hash': parameter_hash(p),
-            'condition': cond.label,
-            'initial_force_n': cond.fstart_n, 'mouth_opening_m': cond.mouth_opening_m,
-            'travel_distance_m': cond.travel_m,
-            'opener_force_n': mm.condition_to_msg(cond, p).opener_force_n,
-            'free_jaw': cond.free_jaw,
-            # every rig parameter in CLI units: RigConfig.from_values(json.loads(...)) rebuilds
-            # the configuration, e.g. to replay the bag with lockstep.run_offline
-            'config_json': json.dumps(self.config.cli_values(), sort_keys=True),
-        })
+        self.writer.add_metadata('jaw_rig', recorder_metadata(self.config, p))
         self.received = {}
         self._drain = drain
         self._sim_time_ns = 0

@@ -37,6 +37,7 @@ import numpy as np
 
 from .. import model
 from ..model import layout as L
+from ..model.integrator import hermite_crossing
 from ..model.parameters import defaults
 from .config import DT_S, RigConfig
 from .device_model import (CommandRejected, DeviceParams, PositionSensor, ResistanceModel,
@@ -415,7 +416,7 @@ class DeviceEndpoint:
         pos, vel = (xm, vm) if free_jaw else (x, v)
         if math.isnan(self._impact_t_rel) and pos >= travel and prev is not None:
             p_pos, p_vel = (prev[5], prev[6]) if free_jaw else (prev[1], prev[2])
-            s = _hermite_crossing(p_pos, pos, p_vel, vel, DT_S, travel)
+            s = hermite_crossing(p_pos, pos, p_vel, vel, DT_S, travel)
             self._impact_t_rel = t_rel - DT_S + s * DT_S
             v_imp = p_vel + s * (vel - p_vel)
             self.solenoid.state = Solenoid.ON_END_STOP
@@ -454,22 +455,6 @@ class DeviceEndpoint:
             block_index=b.block_index + 1, steps=steps, holding=not released, lin=lin,
             rollback_sample=at, command=command, trial_index=self.trial_index,
             condition=self.condition if command == Command.START_TRIAL else None)
-
-
-def _hermite_crossing(x0, x1, v0, v1, h, level):
-    """Fraction s in [0, 1] of a step where the cubic Hermite position crosses ``level``."""
-    lo, hi = 0.0, 1.0
-    for _ in range(50):
-        s = 0.5 * (lo + hi)
-        h00 = 2 * s ** 3 - 3 * s ** 2 + 1
-        h10 = s ** 3 - 2 * s ** 2 + s
-        h01 = -2 * s ** 3 + 3 * s ** 2
-        h11 = s ** 3 - s ** 2
-        if h00 * x0 + h10 * h * v0 + h01 * x1 + h11 * h * v1 < level:
-            lo = s
-        else:
-            hi = s
-    return 0.5 * (lo + hi)
 
 
 # --- offline driver ------------------------------------------------------------------------

@@ -18,33 +18,6 @@ MEASUREMENT_TOPICS = (rc.TOPIC_STRAIN_GAUGE, rc.TOPIC_POSITION, rc.TOPIC_RESISTA
                       rc.TOPIC_JAW_STATE, rc.TOPIC_EVENTS, rc.TOPIC_TRIAL_CONDITION)
 
 
-def recorder_metadata(config: rc.RigConfig, params) -> dict:
-    """
-    Return the 'jaw_rig' metadata record, as the recorder node writes it.
-
-    Mirrors ``nodes.recorder_node.RecorderNode.__init__`` (which builds it inline);
-    tests/test_experiment.py compares the two, so a change there shows here.
-    """
-    import json
-
-    from .. import model
-    from ..model.parameters import parameter_hash
-    from ..nodes import messages as mm
-    from ..nodes.recorder_node import software_version
-    p = model.defaults() if params is None else params
-    cond = config.condition()
-    return {
-        'software_version': software_version(),
-        'parameter_hash': parameter_hash(p),
-        'condition': cond.label,
-        'initial_force_n': cond.fstart_n, 'mouth_opening_m': cond.mouth_opening_m,
-        'travel_distance_m': cond.travel_m,
-        'opener_force_n': mm.condition_to_msg(cond, p).opener_force_n,
-        'free_jaw': cond.free_jaw,
-        'config_json': json.dumps(config.cli_values(), sort_keys=True),
-    }
-
-
 def messages(run, config: rc.RigConfig) -> list:
     """
     Return (log_time_ns, topic, message) of everything the rig publishes on recorded topics.
@@ -133,6 +106,7 @@ def write(path, run, config: rc.RigConfig, params=None, extra_metadata=None,
                          f'traffic); record only {", ".join(MEASUREMENT_TOPICS)}')
     w = McapBagWriter(str(path), **({} if chunk_size is None else {'chunk_size': chunk_size}))
     try:
+        from ..nodes.recorder_node import recorder_metadata
         w.add_metadata('jaw_rig', recorder_metadata(config, params))
         for topic in config.topics:
             w.add_topic(topic, type_name(mm.TOPIC_TYPES[topic]),
