@@ -176,7 +176,8 @@ def step_block(t, y, dt, n_steps, n_sub, p, aux, out):
 
 @njit
 def hermite_crossing(x0, x1, v0, v1, h, level):
-    """Return the fraction s in [0, 1] of a step where the cubic Hermite position crosses level.
+    """
+    Return the fraction s in [0, 1] of a step where the cubic Hermite position crosses level.
 
     (x0, v0) and (x1, v1) are position and velocity at the step's ends, ``h`` its length;
     bisection to machine precision.  The offline simulation and the rig's device both time the
