@@ -12,8 +12,6 @@ from __future__ import annotations
 
 import sys
 
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 from jaw_interfaces.msg import (BarStateBlock, DeviceResistance, LowerBarPosition,
@@ -21,7 +19,6 @@ from jaw_interfaces.msg import (BarStateBlock, DeviceResistance, LowerBarPositio
 from jaw_interfaces.srv import ArmSolenoid, ReleaseSolenoid, StartTrial
 
 from ..rig import config as rc
-from ..rig.config import ConfigError
 from ..rig.device_model import CommandRejected
 from ..rig.lockstep import Command, DeviceEndpoint, EventKind
 from . import messages as mm
@@ -132,23 +129,7 @@ class DeviceNode(Node):
 
 def main(args=None):
     """Run the unloading device alone (the simulator runs elsewhere)."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        try:
-            node = DeviceNode()
-        except ConfigError as error:
-            print(f'unloading_device: {error}', file=sys.stderr)
-            return 2
-        while rclpy.ok() and not node.finished:
-            rclpy.spin_once(node, timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return mm.spin_until_finished(DeviceNode, 'unloading_device', args)
 
 
 if __name__ == '__main__':

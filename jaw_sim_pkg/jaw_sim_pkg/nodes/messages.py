@@ -246,3 +246,46 @@ def jaw_state_msg(n: int, counter: int, row: np.ndarray, recruitment) -> JawStat
     m.closer_recruitment = float(recruitment[0])
     m.opener_recruitment = float(recruitment[1])
     return m
+
+
+# --- entry points ----------------------------------------------------------------------------
+def split_ros_args(argv):
+    """Return (own arguments, ['--ros-args', ...]) of a command line."""
+    argv = list(argv)
+    if '--ros-args' in argv:
+        i = argv.index('--ros-args')
+        return argv[:i], argv[i:]
+    return argv, []
+
+
+def spin_until_finished(make_node, prog: str, args=None) -> int:
+    """
+    Run one node alone until it is finished (ros2/examples style ``main``).
+
+    Inits rclpy, builds the node (a configuration error: one line on stderr, exit code 2),
+    spins until ``node.finished`` or shutdown, and handles KeyboardInterrupt and
+    ExternalShutdownException.
+    """
+    import sys
+
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+
+    from ..rig.config import ConfigError
+    rclpy.init(args=args)
+    node = None
+    try:
+        try:
+            node = make_node()
+        except ConfigError as error:
+            print(f'{prog}: {error}', file=sys.stderr)
+            return 2
+        while rclpy.ok() and not node.finished:
+            rclpy.spin_once(node, timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0

@@ -108,11 +108,8 @@ def _fail(text: str) -> int:
 
 def main(args=None):
     """Play a bag (see the module docstring)."""
-    argv = sys.argv[1:] if args is None else list(args)
-    ros_args = []
-    if '--ros-args' in argv:
-        i = argv.index('--ros-args')
-        argv, ros_args = argv[:i], argv[i:]
+    from .messages import split_ros_args
+    argv, ros_args = split_ros_args(sys.argv[1:] if args is None else args)
     try:
         opts = _parser().parse_args(argv)
     except SystemExit as exc:

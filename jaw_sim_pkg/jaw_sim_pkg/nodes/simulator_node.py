@@ -14,8 +14,6 @@ from __future__ import annotations
 import sys
 import time
 
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.task import Future
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
@@ -23,7 +21,6 @@ from rosgraph_msgs.msg import Clock
 from jaw_interfaces.msg import BarStateBlock, JawState, ResistanceBlock
 
 from ..rig import config as rc
-from ..rig.config import ConfigError
 from ..rig.lockstep import SimulatorEndpoint
 from ..rig.subject import Phase
 from . import messages as mm
@@ -132,23 +129,7 @@ class SimulatorNode(Node):
 
 def main(args=None):
     """Run the jaw simulator alone (the device and a recorder run elsewhere)."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        try:
-            node = SimulatorNode()
-        except ConfigError as error:
-            print(f'jaw_simulator: {error}', file=sys.stderr)
-            return 2
-        while rclpy.ok() and not node.finished:
-            rclpy.spin_once(node, timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return mm.spin_until_finished(SimulatorNode, 'jaw_simulator', args)
 
 
 if __name__ == '__main__':

@@ -21,6 +21,7 @@ from rclpy.executors import ExternalShutdownException
 from jaw_interfaces.srv import ArmSolenoid, ReleaseSolenoid, StartTrial
 
 from ..rig import config as rc
+from . import messages as mm
 
 WAIT_S = 10.0
 
@@ -55,11 +56,7 @@ def call(node, srv_type, name, request, timeout_s=WAIT_S):
 
 
 def main(args=None):
-    argv = sys.argv[1:] if args is None else list(args)
-    ros_args = []
-    if '--ros-args' in argv:
-        i = argv.index('--ros-args')
-        argv, ros_args = argv[:i], argv[i:]
+    argv, ros_args = mm.split_ros_args(sys.argv[1:] if args is None else args)
     try:
         opts = _parser().parse_args(argv)
     except SystemExit as exc:
