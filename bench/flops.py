@@ -7,8 +7,9 @@ Three parts:
   path, counted by hand from the source (table below);
 * ``count_evaluations``: a counting run of the very same integration (``simulate._run``,
   ``integrator.advance``, ``radau_step``, ``jacobian``) with their pure-Python bodies
-  (numba's ``py_func``) and a counting wrapper around the compiled ``rhs``; it is checked to
-  give the same impact velocities as the compiled run;
+  (numba's ``py_func``) and a counting wrapper around the compiled rhs (``integrator.f``)
+  and output rows (``evaluate_into``); it is checked to give the same impact velocities as
+  the compiled run;
 * ``machine_rates``: the single-core rate of this machine for multiply/add (a BLAS dot
   product, and a numba multiply-add loop without SIMD reductions) and the time per call of
   exp, pow and sin in a numba loop.
@@ -16,7 +17,7 @@ Three parts:
 The limit then is ``evaluations x (flops / rate + exps t_exp + pows t_pow + sins t_sin)``
 (the "strict" variant counts each exp, pow and sin as ``TRANSCENDENTAL_FLOPS`` flops at the
 flop rate instead of its measured libm time): only the right-hand side, nothing of the
-integrator's own work (its 16 x 16 LU per step and the Newton updates,
+integrator's own work (its 16 x 16 LU per new Jacobian and the Newton updates,
 ``LINEAR_ALGEBRA_FLOPS`` below, are reported apart).
 
 Flop count of one rhs evaluation (``dynamics.evaluate``), counted from the source: +, -, *,
@@ -83,10 +84,10 @@ class Cost:
 
 RHS_COST = {'released': Cost(101, 9, 4, 1), 'held': Cost(77, 7, 4, 0)}
 TRANSCENDENTAL_FLOPS = 20   # a vectorized polynomial exp/pow/sin, for the strict limit
-# integrator work per Radau step that is *not* rhs: LU of the 16 x 16 Newton matrix
-# (2/3 n^3), forming it (4 x 64 products), and per Newton iteration two triangular solves
+# integrator work that is *not* rhs: LU of the 16 x 16 Newton matrix (2/3 n^3) and forming it
+# (4 x 64 products), once per new Jacobian, and per Newton iteration two triangular solves
 # (2 n^2) plus the residual (6 per stage component); reported, not part of the limit
-LINEAR_ALGEBRA_FLOPS = {'per_step': int(2 * 16 ** 3 / 3) + 4 * 64, 'per_newton': 2 * 16 ** 2 + 96}
+LINEAR_ALGEBRA_FLOPS = {'per_lu': int(2 * 16 ** 3 / 3) + 4 * 64, 'per_newton': 2 * 16 ** 2 + 96}
 
 
 # --- counting run -----------------------------------------------------------------------------
@@ -100,6 +101,7 @@ class Counts:
     evaluate_held: int = 0
     radau_steps: int = 0
     newton_iterations: int = 0
+    jacobians: int = 0
     impact_velocities_m_s: tuple = ()
 
     @property
@@ -114,39 +116,46 @@ class Counts:
 @contextlib.contextmanager
 def _counting(counts: Counts):
     """Swap the integrator's kernels for their Python bodies around a counting rhs."""
-    rhs_c, evaluate_c = integrator.rhs, sim_mod.evaluate
+    f_c, evaluate_c = integrator.f, sim_mod.evaluate_into
     step_c, jac_c, adv_c = integrator.radau_step, integrator.jacobian, sim_mod.advance
+    n_jac = [0]
 
-    def rhs(t, y, p, aux, dy):
+    def f(t, y, p, aux, dy, obs, tmp):
         if aux[L.RELEASED] > 0.5:
             counts.rhs_released += 1
         else:
             counts.rhs_held += 1
-        rhs_c(t, y, p, aux, dy)
+        f_c(t, y, p, aux, dy, obs, tmp)
 
-    def evaluate(t, y, p, aux, dy, obs):
+    def evaluate_into(t, y, p, aux, dy, obs, tmp):
         if aux[L.RELEASED] > 0.5:
             counts.evaluate_released += 1
         else:
             counts.evaluate_held += 1
-        evaluate_c(t, y, p, aux, dy, obs)
+        evaluate_c(t, y, p, aux, dy, obs, tmp)
 
-    def radau_step(t, y, h, p, aux, y_new):
+    def jacobian(t, y, p, aux, ws):
+        n_jac[0] += 1
+        jac_c.py_func(t, y, p, aux, ws)
+
+    def radau_step(t, y, h, p, aux, y_new, ws):
         counts.radau_steps += 1
-        before = counts.rhs
-        ok = step_c.py_func(t, y, h, p, aux, y_new)
-        # 1 rhs at the start, n per Jacobian, 2 per Newton iteration
-        counts.newton_iterations += (counts.rhs - before - 1 - y.shape[0]) // 2
+        before, jac_before = counts.rhs, n_jac[0]
+        ok = step_c.py_func(t, y, h, p, aux, y_new, ws)
+        # n + 1 rhs per Jacobian (f0 and the columns), 2 per Newton iteration
+        counts.newton_iterations += (counts.rhs - before
+                                     - (n_jac[0] - jac_before) * (y.shape[0] + 1)) // 2
         return ok
 
-    integrator.rhs, integrator.jacobian = rhs, jac_c.py_func
+    integrator.f, integrator.jacobian = f, jacobian
     integrator.radau_step = radau_step
-    sim_mod.evaluate, sim_mod.advance = evaluate, integrator.advance.py_func
+    sim_mod.evaluate_into, sim_mod.advance = evaluate_into, integrator.advance.py_func
     try:
         yield counts
     finally:
-        integrator.rhs, integrator.jacobian, integrator.radau_step = rhs_c, jac_c, step_c
-        sim_mod.evaluate, sim_mod.advance = evaluate_c, adv_c
+        counts.jacobians += n_jac[0]
+        integrator.f, integrator.jacobian, integrator.radau_step = f_c, jac_c, step_c
+        sim_mod.evaluate_into, sim_mod.advance = evaluate_c, adv_c
 
 
 def count_evaluations(conditions, params=None, *, static_s=0.005, after_impact_s=0.0,

@@ -705,7 +705,8 @@ def render(rows, ttab, agreement, binfo, finfo, rinfo, dinfo, rates, env0, env1,
     n_trials = len(binfo['durations_s'])
     L.append(
         f'* Ours: `model.simulate` / `model.simulate_batch` as shipped (numba, fixed-step '
-        f'Radau IIA, 2 internal steps per 0.1 ms output row), `after_impact_s=0`; "default '
+        f'Radau IIA, one 0.1 ms internal step per output row as the paper integrated; '
+        f'simplified Newton with the Jacobian kept between steps), `after_impact_s=0`; "default '
         f'threads" is numba\'s prange over {env0["numba_threads"]} threads, "1 thread" the '
         f'same call with `numba.set_num_threads(1)`: the like-for-like comparison with the '
         f'single-threaded baselines and the single-core flop limit.')
@@ -737,7 +738,7 @@ def render(rows, ttab, agreement, binfo, finfo, rinfo, dinfo, rates, env0, env1,
         f'counting rhs, same impact velocities) on {round(n_trials / k)} of {n_trials} '
         f'conditions: {c["rhs_released"]} released + {c["rhs_held"]} held rhs evaluations, '
         f'{c["evaluate_released"]} + {c["evaluate_held"]} output rows (released + held), '
-        f'{c["radau_steps"]} Radau steps, '
+        f'{c["radau_steps"]} Radau steps, {c["jacobians"]} Jacobians, '
         f'{c["newton_iterations"]} Newton iterations '
         f'({(c["rhs_released"] + c["rhs_held"]) / c["radau_steps"]:.1f} rhs '
         f'per step).  Rates measured now, single core: BLAS dot '
@@ -750,8 +751,8 @@ def render(rows, ttab, agreement, binfo, finfo, rinfo, dinfo, rates, env0, env1,
         f'"strict" one {flops.TRANSCENDENTAL_FLOPS} flops at the flop rate (a vectorized '
         f'polynomial); which of the two is "the" limit decides the flop-limit target.  '
         f'Not in either limit: the integrator\'s own '
-        f'linear algebra (~{flops.LINEAR_ALGEBRA_FLOPS["per_step"]} flops per step for the '
-        f'16 x 16 LU, ~{flops.LINEAR_ALGEBRA_FLOPS["per_newton"]} per Newton iteration).')
+        f'linear algebra (~{flops.LINEAR_ALGEBRA_FLOPS["per_lu"]} flops per 16 x 16 LU, one '
+        f'per Jacobian, ~{flops.LINEAR_ALGEBRA_FLOPS["per_newton"]} per Newton iteration).')
     if finfo:
         L.append(
             f'* Fit: Nelder-Mead (adaptive) in the logit-mapped bounds '

@@ -5,6 +5,7 @@ import pytest
 
 from jaw_sim_pkg.model import Condition, simulate, simulate_batch
 from jaw_sim_pkg.model.reference import channels_at, simulate_reference
+from jaw_sim_pkg.model.simulate import N_SUB
 
 CASES = [Condition(100.0, 0.0335, 0.0037), Condition(100.0, 0.0245, 0.0037),
          Condition(40.0, 0.0335, 0.0011), Condition(100.0, 0.0335, 0.008, free_jaw=True)]
@@ -12,7 +13,7 @@ CASES = [Condition(100.0, 0.0335, 0.0037), Condition(100.0, 0.0245, 0.0037),
 
 @pytest.mark.parametrize('cond', CASES, ids=lambda c: c.label)
 def test_halving_the_internal_step_changes_impact_velocity_below_0p1_percent(cond):
-    v = [simulate(cond, n_sub=n).impact_velocity_m_s for n in (2, 4)]
+    v = [simulate(cond, n_sub=n).impact_velocity_m_s for n in (N_SUB, 2 * N_SUB)]
     assert np.isfinite(v).all()
     assert abs(v[1] - v[0]) / abs(v[1]) < 1e-3
 

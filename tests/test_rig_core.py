@@ -38,7 +38,8 @@ def auto_run():
 @pytest.fixture(scope='module')
 def simulated(auto_run):
     c, _ = auto_run
-    return model.simulate(c.condition())
+    # the same internal step as the rig: this compares the device coupling, not the steps
+    return model.simulate(c.condition(), n_sub=rc.N_SUB)
 
 
 def _released_part(run):

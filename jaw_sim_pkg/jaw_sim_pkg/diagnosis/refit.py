@@ -87,7 +87,8 @@ def fit(data: list[ConditionData], mechanism: Mechanism | None = None, start=Non
         if key not in cache:
             p, vals = unpack(u)
             try:
-                cache[key] = residual_vector(data, predict(data, p, mechanism, vals))
+                cache[key] = residual_vector(data, predict(data, p, mechanism, vals,
+                                                           signals=FIT_SIGNALS))
             except (ConditionError, RuntimeError):
                 cache[key] = np.full(_n_res(data), 1e3)
         return cache[key]

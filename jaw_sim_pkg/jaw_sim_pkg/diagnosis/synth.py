@@ -29,6 +29,7 @@ DEFAULT_TRAVELS_M = (0.0011, 0.0037)
 SUBJECT_SPREAD = {'passive_scale': 0.03, 'tendon_shape': 0.02, 'closer_type2_fraction': 0.03,
                   'opener_type2_fraction': 0.02, 'opener_force': 0.03}
 OPENER_FORCE_TRIAL_SD_N = 0.15     # trial-to-trial variation of cocontraction
+SYNTH_N_SUB = 2                     # internal Radau steps per output step of the recordings
 FORCE_NOISE_N = 0.3                 # strain-gauge noise, SD
 POSITION_NOISE_M = 2e-6             # position-sensor noise, SD
 POSITION_RESOLUTION_M = 1e-6
@@ -90,8 +91,10 @@ def synthesize(mechanism: str | None, seed: int, magnitude: float | None = None,
                 meta.append((f'S{s + 1}', r + 1))
     dt = 1.0 / protocol.sample_rate_hz
     t_max = 0.05
+    # the recordings are integrated twice as finely as the finder's model (predict.N_SUB), so
+    # the finder never profits from sharing the data's discretization
     sims = simulate_batch(conds, np.array(params), static_s=0.01, t_max_s=t_max,
-                          after_impact_s=0.01, dt_s=dt,
+                          after_impact_s=0.01, dt_s=dt, n_sub=SYNTH_N_SUB,
                           aux_hooks=mechanism_hooks(mech, values, conds))
     trials = []
     for c, p, (subj, rep), tr in zip(conds, params, meta, sims):

@@ -17,5 +17,6 @@ _KEY = hashlib.sha256(b''.join(p.read_bytes() for p in sorted(_HERE.glob('*.py')
 _ROOT = pathlib.Path(os.environ.get('XDG_CACHE_HOME', pathlib.Path.home() / '.cache'))
 numba.config.CACHE_DIR = str(_ROOT / 'jaw_sim_pkg' / 'numba' / _KEY[:16])
 
-njit = numba.njit(cache=True, nogil=True)
-njit_parallel = numba.njit(cache=True, nogil=True, parallel=True)
+njit = numba.njit(cache=True, nogil=True, error_model='numpy')
+njit_parallel = numba.njit(cache=True, nogil=True, parallel=True, error_model='numpy')
+njit_inline = numba.njit(cache=True, nogil=True, error_model='numpy', inline='always')

@@ -18,7 +18,7 @@ import math
 import numpy as np
 
 from . import device, fibre, layout as L, tendinous_sheet, tooth_suspension
-from ._jit import njit
+from ._jit import njit, njit_inline
 from .parameters import INDEX as _P
 
 # parameter slots as compile-time constants
@@ -47,7 +47,7 @@ _SPREAD = _P['sarcomere_length_spread']
 _TS_C = _P['tooth_suspension_damping']
 
 
-@njit
+@njit_inline
 def fibre_force(l_fibre, v_fibre, l_static, recruitment, vmax, k, fmax, l_opt, p, flags, out3):
     """
     Fibre force [N] = active + passive; ``out3`` gets (active, passive, isometric active).
@@ -86,7 +86,7 @@ def fibre_force(l_fibre, v_fibre, l_static, recruitment, vmax, k, fmax, l_opt, p
     return active + passive
 
 
-@njit
+@njit_inline
 def resistance(t, x_bar, v_bar, p, aux, out5):
     """Fresistance and its components [N] at simulated time ``t`` (exact or linearized)."""
     t_rel = t - aux[L.T_RELEASE]
@@ -122,6 +122,17 @@ def table_value(aux, start, t_rel):
 @njit
 def evaluate(t, y, p, aux, dy, obs):
     """Fill the state derivative ``dy`` and the recorded channels ``obs`` (layout.CHANNELS)."""
+    evaluate_into(t, y, p, aux, dy, obs, np.empty(5))
+
+
+@njit
+def evaluate_into(t, y, p, aux, dy, obs, tmp):
+    """
+    Do what ``evaluate`` does, with ``tmp`` (5 floats) as scratch.
+
+    The integrator calls this form with scratch it allocated once per trial: an allocation
+    per right-hand side would cost as much as the physics.
+    """
     flags = int(aux[L.FLAGS])
     released = aux[L.RELEASED] > 0.5
     free_jaw = (flags & L.FREE_JAW) != 0
@@ -130,7 +141,6 @@ def evaluate(t, y, p, aux, dy, obs):
     vm = y[L.MANDIBLE_VELOCITY]
     xb = y[L.LOWER_BAR_POSITION]
     vb = y[L.LOWER_BAR_VELOCITY]
-    tmp = np.empty(5)
     t_rel = t - aux[L.T_RELEASE] if released else 0.0
 
     # closer recruitment: constant in the paper; reflex and deactivation mechanisms lower it

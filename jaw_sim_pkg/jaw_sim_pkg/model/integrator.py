@@ -4,15 +4,22 @@ Fixed-step two-stage Radau IIA (order 3, L-stable) for the stiff jaw system.
 Why implicit: the force-velocity slope acting on a 20 g internal mass gives time constants
 of a few microseconds, which explicit schemes must resolve.  Radau IIA damps those modes at
 any step and keeps third-order accuracy on the slow motion, so the output step of 0.1 ms
-needs only a couple of internal steps.  Newton iterations use a finite-difference Jacobian
-formed once per step; a step that does not converge (a contact switching on, say) is redone
-as smaller steps.
+needs only a couple of internal steps.
+
+The stage equations are solved by simplified Newton iterations, as in Hairer and Wanner's
+RADAU5: the finite-difference Jacobian and the LU factors of the Newton matrix are kept from
+step to step and formed again only when the iterations converge slowly or fail, and each step
+starts from the previous step's collocation polynomial extrapolated.  Only the convergence
+speed depends on how fresh the Jacobian is; every step is solved to the same tolerance.  A
+step that does not converge even with a fresh Jacobian (a contact switching on, say) is redone
+as smaller steps.  The scratch arrays and this reuse state live in a workspace, one per trial.
 """
 
 import numpy as np
 
-from ._jit import njit
-from .dynamics import evaluate, rhs
+from ._jit import njit, njit_inline
+from . import layout as L
+from .dynamics import evaluate_into
 
 # Radau IIA, 2 stages
 _A11, _A12, _A21, _A22 = 5.0 / 12.0, -1.0 / 12.0, 3.0 / 4.0, 1.0 / 4.0
@@ -20,7 +27,7 @@ _C1, _C2 = 1.0 / 3.0, 1.0
 
 # Newton tolerances per state component (m, m/s)
 _SCALE = np.array([1e-3, 1e-1, 1e-3, 1e-1, 1e-3, 1e-1, 1e-3, 1e-1])
-_NEWTON_TOL = 1e-10
+_NEWTON_TOL = 1e-11
 _NEWTON_MAXITER = 12
 
 
@@ -67,30 +74,74 @@ def _lu_solve(lu, piv, b):
         b[i] = s / lu[i, i]
 
 
+# workspace slots (see ``workspace``)
+_W_JAC_OK, _W_LU_H, _W_PRED_H, _W_ETA = 0, 1, 2, 3
+# form a new Jacobian for the next step when a step needed more iterations than this
+_REFRESH_ITERATIONS = 4
+# an iteration whose increment shrinks by less than this factor is taken as divergence
+_DIVERGENCE_RATE = 0.9
+# with a kept Jacobian, a rate above this means it is stale: form a new one and go on from
+# the current iterate rather than iterate slowly
+_STALE_RATE = 0.1
+
+
 @njit
-def jacobian(t, y, p, aux, f0, jac):
-    """Forward-difference Jacobian of ``rhs`` at (t, y)."""
+def workspace(n):
+    """
+    Return the scratch arrays of one trial's integration (allocated once, not per step).
+
+    (jac, newton matrix LU, pivots, stage increments z, y1, y2, f1, f2, residual, f0, yp, fp,
+    recorded-channel scratch, 5-float scratch, sub-step state, state flags).  The flags are
+    (Jacobian valid, step size of the LU (nan: none), step size of the predictor in z (nan:
+    none), the last step's Newton error factor eta = theta / (1 - theta)).
+    """
+    st = np.empty(4)
+    st[_W_JAC_OK] = 0.0
+    st[_W_LU_H] = np.nan
+    st[_W_PRED_H] = np.nan
+    st[_W_ETA] = 1.0
+    return (np.empty((n, n)), np.empty((2 * n, 2 * n)), np.empty(2 * n, dtype=np.int64),
+            np.zeros(2 * n), np.empty(n), np.empty(n), np.empty(n), np.empty(n),
+            np.empty(2 * n), np.empty(n), np.empty(n), np.empty(n), np.empty(L.N_CHANNELS),
+            np.empty(5), np.empty(n), st)
+
+
+@njit
+def invalidate(ws):
+    """Forget the Jacobian and the predictor (after the equations changed, e.g. the release)."""
+    st = ws[15]
+    st[_W_JAC_OK] = 0.0
+    st[_W_LU_H] = np.nan
+    st[_W_PRED_H] = np.nan
+
+
+@njit_inline
+def f(t, y, p, aux, dy, obs, tmp):
+    """Right-hand side into ``dy`` with scratch ``obs`` and ``tmp``: the integrator's one call."""
+    evaluate_into(t, y, p, aux, dy, obs, tmp)
+
+
+@njit
+def jacobian(t, y, p, aux, ws):
+    """Forward-difference Jacobian of the rhs at (t, y) into the workspace; f(t, y) into f0."""
+    jac, f0, yp, fp, obs, tmp = ws[0], ws[9], ws[10], ws[11], ws[12], ws[13]
     n = y.shape[0]
-    yp = y.copy()
-    fp = np.empty(n)
+    f(t, y, p, aux, f0, obs, tmp)
+    for j in range(n):
+        yp[j] = y[j]
     for j in range(n):
         dyj = 1.5e-8 * max(abs(y[j]), _SCALE[j])
         yp[j] = y[j] + dyj
-        rhs(t, yp, p, aux, fp)
+        f(t, yp, p, aux, fp, obs, tmp)
         for i in range(n):
             jac[i, j] = (fp[i] - f0[i]) / dyj
         yp[j] = y[j]
 
 
 @njit
-def radau_step(t, y, h, p, aux, y_new):
-    """One Radau IIA step of size ``h`` from (t, y) into ``y_new``; False if Newton failed."""
-    n = y.shape[0]
-    f0 = np.empty(n)
-    rhs(t, y, p, aux, f0)
-    jac = np.empty((n, n))
-    jacobian(t, y, p, aux, f0, jac)
-    m = np.zeros((2 * n, 2 * n))
+def _newton_matrix(h, ws):
+    jac, m, piv = ws[0], ws[1], ws[2]
+    n = jac.shape[0]
     for i in range(n):
         for j in range(n):
             m[i, j] = -h * _A11 * jac[i, j]
@@ -99,55 +150,122 @@ def radau_step(t, y, h, p, aux, y_new):
             m[n + i, n + j] = -h * _A22 * jac[i, j]
         m[i, i] += 1.0
         m[n + i, n + i] += 1.0
-    piv = np.empty(2 * n, dtype=np.int64)
-    if not _lu_factor(m, piv):
-        return False
-    # initial guess from the explicit slope
-    z = np.empty(2 * n)
-    for i in range(n):
-        z[i] = _C1 * h * f0[i]
-        z[n + i] = _C2 * h * f0[i]
-    y1 = np.empty(n)
-    y2 = np.empty(n)
-    f1 = np.empty(n)
-    f2 = np.empty(n)
-    g = np.empty(2 * n)
-    for _ in range(_NEWTON_MAXITER):
-        for i in range(n):
-            y1[i] = y[i] + z[i]
-            y2[i] = y[i] + z[n + i]
-        rhs(t + _C1 * h, y1, p, aux, f1)
-        rhs(t + _C2 * h, y2, p, aux, f2)
-        for i in range(n):
-            g[i] = -(z[i] - h * (_A11 * f1[i] + _A12 * f2[i]))
-            g[n + i] = -(z[n + i] - h * (_A21 * f1[i] + _A22 * f2[i]))
-        _lu_solve(m, piv, g)
-        err = 0.0
-        for i in range(2 * n):
-            z[i] += g[i]
-            e = abs(g[i]) / _SCALE[i % n]
-            if e > err:
-                err = e
-        if err < _NEWTON_TOL:
+    return _lu_factor(m, piv)
+
+
+# the stage polynomial through (0, 0), (c1, z1), (1, z2), evaluated at 1 + c1 and 1 + c2 = 2,
+# minus z2: the next step's starting increments, z_next = P z  (Lagrange weights)
+_P11 = (1.0 + _C1) * _C1 / (_C1 * (_C1 - 1.0))             # z1 -> z1_next
+_P12 = (1.0 + _C1) * (1.0 + _C1 - _C1) / (1.0 - _C1) - 1.0  # z2 -> z1_next
+_P21 = 2.0 * 1.0 / (_C1 * (_C1 - 1.0))                     # z1 -> z2_next
+_P22 = 2.0 * (2.0 - _C1) / (1.0 - _C1) - 1.0               # z2 -> z2_next
+
+
+@njit
+def radau_step(t, y, h, p, aux, y_new, ws):
+    """One Radau IIA step of size ``h`` from (t, y) into ``y_new``; False if Newton failed."""
+    m, piv, z, y1, y2, f1, f2, g, f0 = ws[1], ws[2], ws[3], ws[4], ws[5], ws[6], ws[7], ws[8], \
+        ws[9]
+    obs, tmp = ws[12], ws[13]
+    st = ws[15]
+    n = y.shape[0]
+    for _attempt in range(2):
+        fresh = st[_W_JAC_OK] == 0.0
+        if fresh:
+            jacobian(t, y, p, aux, ws)
+            st[_W_JAC_OK] = 1.0
+            st[_W_LU_H] = np.nan
+        if st[_W_LU_H] != h:
+            if not _newton_matrix(h, ws):
+                st[_W_JAC_OK] = 0.0
+                st[_W_PRED_H] = np.nan
+                return False
+            st[_W_LU_H] = h
+        if st[_W_PRED_H] != h:
+            if fresh:
+                # no history: start from the explicit slope
+                for i in range(n):
+                    z[i] = _C1 * h * f0[i]
+                    z[n + i] = _C2 * h * f0[i]
+            else:
+                for i in range(2 * n):
+                    z[i] = 0.0
+        # stop when the error left, estimated from the contraction rate theta as
+        # eta |increment| with eta = theta / (1 - theta), is below the tolerance (RADAU5's test)
+        eta = max(st[_W_ETA], 1e-16) ** 0.8
+        converged = False
+        slow = False
+        prev = np.inf
+        iters = 0
+        for _ in range(_NEWTON_MAXITER):
+            iters += 1
+            for i in range(n):
+                y1[i] = y[i] + z[i]
+                y2[i] = y[i] + z[n + i]
+            f(t + _C1 * h, y1, p, aux, f1, obs, tmp)
+            f(t + _C2 * h, y2, p, aux, f2, obs, tmp)
+            for i in range(n):
+                g[i] = -(z[i] - h * (_A11 * f1[i] + _A12 * f2[i]))
+                g[n + i] = -(z[n + i] - h * (_A21 * f1[i] + _A22 * f2[i]))
+            _lu_solve(m, piv, g)
+            err = 0.0
+            for i in range(2 * n):
+                z[i] += g[i]
+                e = abs(g[i]) / _SCALE[i % n]
+                if e > err:
+                    err = e
+            if not np.isfinite(err):
+                break
+            if iters > 1:
+                theta = err / prev
+                if theta > _DIVERGENCE_RATE:
+                    break
+                if not fresh and theta > _STALE_RATE:
+                    slow = True
+                    break
+                eta = theta / (1.0 - theta)
+            if (iters > 1 and eta * err < _NEWTON_TOL) or err < 1e-3 * _NEWTON_TOL:
+                converged = True
+                break
+            prev = err
+        if converged:
             for i in range(n):
                 y_new[i] = y[i] + z[n + i]
+            # extrapolate the stage polynomial: the next step's first guess
+            for i in range(n):
+                z1, z2 = z[i], z[n + i]
+                z[i] = _P11 * z1 + _P12 * z2
+                z[n + i] = _P21 * z1 + _P22 * z2
+            st[_W_PRED_H] = h
+            st[_W_ETA] = eta
+            if iters > _REFRESH_ITERATIONS:
+                st[_W_JAC_OK] = 0.0
             return True
+        if not slow:
+            st[_W_PRED_H] = np.nan      # diverged: start the retry afresh
+        if fresh:
+            break
+        st[_W_JAC_OK] = 0.0        # stale Jacobian: once more with a fresh one
+    st[_W_JAC_OK] = 0.0
     return False
 
 
 @njit
-def advance(t, y, h, p, aux, y_new):
+def advance(t, y, h, p, aux, y_new, ws):
     """Advance by ``h``, splitting into up to 64 sub-steps where Newton does not converge."""
+    ycur = ws[14]
     for level in range(7):
         k = 1 << level
         hk = h / k
-        ycur = y.copy()
+        for j in range(y.shape[0]):
+            ycur[j] = y[j]
         ok = True
         for i in range(k):
-            if not radau_step(t + i * hk, ycur, hk, p, aux, y_new):
+            if not radau_step(t + i * hk, ycur, hk, p, aux, y_new, ws):
                 ok = False
                 break
-            ycur[:] = y_new
+            for j in range(y.shape[0]):
+                ycur[j] = y_new[j]
         if ok:
             return True
     return False
@@ -159,18 +277,21 @@ def step_block(t, y, dt, n_steps, n_sub, p, aux, out):
     Advance ``n_steps`` output steps of ``dt`` (each as ``n_sub`` internal steps).
 
     Writes the channels after each output step into ``out[i]``; updates ``y`` in place and
-    returns the final time.  The rig's simulator node calls this once per block.
+    returns the final time.  The rig's simulator node calls this once per block (a fresh
+    workspace each time: the block's device linearization is new).
     """
-    y_new = np.empty(y.shape[0])
-    dy = np.empty(y.shape[0])
+    n = y.shape[0]
+    ws = workspace(n)
+    y_new = np.empty(n)
+    dy = np.empty(n)
     h = dt / n_sub
     for i in range(n_steps):
         for s in range(n_sub):
-            if not advance(t, y, h, p, aux, y_new):
+            if not advance(t, y, h, p, aux, y_new, ws):
                 raise RuntimeError('integration failed to converge')
             y[:] = y_new
             t = t + h
-        evaluate(t, y, p, aux, dy, out[i])
+        evaluate_into(t, y, p, aux, dy, out[i], ws[13])
     return t
 
 

@@ -5,6 +5,11 @@ A trial starts from the exact static bite (``equilibrium.static_state``), holds 
 ``static_s``, releases at t = 0, and runs until the lower bar (free jaw: the mandible) reaches
 the travel distance, then ``after_impact_s`` more with the bar on its end stop (device only).
 Output rows come every ``dt_s`` (the paper's 0.1 ms), each from ``n_sub`` internal steps.
+
+One internal step per row is the default: the paper integrated "with time steps of 0.1 ms",
+and the L-stable Radau IIA step of 0.1 ms stays within 2e-4 of a solve_ivp Radau solution at
+rtol 1e-10 in impact velocity and within 4e-4 Fstart in Foutput over the 48 conditions (two
+internal steps: 6e-5 and 5e-5; every claim of ``reproduce`` moves by less than 0.3 %).
 """
 
 from __future__ import annotations
@@ -17,13 +22,13 @@ import numpy as np
 from . import layout as L
 from ._jit import njit, njit_parallel
 from .conditions import Condition
-from .dynamics import evaluate
+from .dynamics import evaluate_into
 from .equilibrium import static_state
-from .integrator import advance, hermite_crossing
+from .integrator import advance, hermite_crossing, invalidate, workspace
 from .parameters import defaults
 
 DT_S = 1e-4
-N_SUB = 2
+N_SUB = 1   # internal steps per 0.1 ms output row (see above)
 
 
 @njit
@@ -36,11 +41,13 @@ def _run(p, aux, y, dt, n_sub, n_static, after_impact_s, t_max_s, out, summary):
     travel = aux[L.TRAVEL]
     dy = np.empty(n)
     y_new = np.empty(n)
+    ws = workspace(n)
+    tmp = ws[13]
     h = dt / n_sub
     max_rows = out.shape[0]
     t0 = -n_static * dt
     aux[L.RELEASED] = 0.0
-    evaluate(t0, y, p, aux, dy, out[0])
+    evaluate_into(t0, y, p, aux, dy, out[0], tmp)
     row = 1
     t_impact = np.nan
     v_impact = np.nan
@@ -51,15 +58,16 @@ def _run(p, aux, y, dt, n_sub, n_static, after_impact_s, t_max_s, out, summary):
         t_k = t0 + k * dt
         if k == n_static:
             aux[L.RELEASED] = 1.0
+            invalidate(ws)
         if k < n_static:
             # the static bite is an exact equilibrium: nothing moves until the release
             k += 1
-            evaluate(t0 + k * dt, y, p, aux, dy, out[row])
+            evaluate_into(t0 + k * dt, y, p, aux, dy, out[row], tmp)
             row += 1
             continue
         for s in range(n_sub):
             ts = t_k + s * h
-            if not advance(ts, y, h, p, aux, y_new):
+            if not advance(ts, y, h, p, aux, y_new, ws):
                 ok = 0.0
                 break
             if aux[L.RELEASED] > 0.5 and np.isnan(t_impact) and y_new[i_pos] >= travel:
@@ -74,7 +82,7 @@ def _run(p, aux, y, dt, n_sub, n_static, after_impact_s, t_max_s, out, summary):
             break
         k += 1
         t_next = t0 + k * dt
-        evaluate(t_next, y, p, aux, dy, out[row])
+        evaluate_into(t_next, y, p, aux, dy, out[row], tmp)
         row += 1
         if t_next >= t_end - 1e-12:
             break
@@ -142,7 +150,7 @@ def simulate_batch(conditions, params=None, *, static_s=0.005, after_impact_s=0.
             aux_hooks[b](AUX[b])
     n_static = int(round(static_s / dt_s))
     rows = _n_rows(static_s, t_max_s, dt_s)
-    OUT = np.full((nb, rows, L.N_CHANNELS), np.nan)
+    OUT = np.empty((nb, rows, L.N_CHANNELS))   # only the rows a trial writes are read
     SUM = np.zeros((nb, 4))
     recruit = AUX[:, [L.CLOSER_RECRUITMENT, L.OPENER_RECRUITMENT]].copy()
     if nb == 1:     # one trial: the parallel loop's thread start-up would cost more than it gives

@@ -20,7 +20,10 @@ from ..model.parameters import INDEX as P_INDEX
 
 DT_S = 1e-4                 # the model's output step (the paper's 0.1 ms)
 STEP_RATE_HZ = 10000        # 1 / DT_S; sensor rates are this divided by an integer
-N_SUB = 2                   # internal Radau steps per output step (as model.simulate)
+# internal Radau steps per output step: two, where the offline model takes one, because the
+# device enters each 0.1 ms block as a linearization of Fresistance (the magnet decays in
+# 0.1 ms), and the finer step keeps the rig within 0.1 um of the exact device model
+N_SUB = 2
 
 # Topics every node and the recorder agree on.
 TOPIC_CLOCK = '/clock'
