@@ -9,7 +9,7 @@ in >= 90 % of the sets, and the refit residual in the located window relative to
 floor.  Not a test: it takes minutes to hours depending on the options.
 
     python bench/finder_power.py [--seeds 5] [--magnitudes 0.25 0.5 0.75 1.0] [--null 10]
-                                 [--protocol small|standard] [--out bench/out/finder.json]
+                                 [--protocol standard|small] [--out bench/out/finder.json]
 """
 
 from __future__ import annotations
@@ -40,7 +40,7 @@ def main(argv=None) -> int:
     ap.add_argument('--seeds', type=int, default=5)
     ap.add_argument('--magnitudes', type=float, nargs='+', default=[0.25, 0.5, 0.75, 1.0])
     ap.add_argument('--null', type=int, default=10, help='number of null sets')
-    ap.add_argument('--protocol', choices=list(PROTOCOLS), default='small')
+    ap.add_argument('--protocol', choices=list(PROTOCOLS), default='standard')
     ap.add_argument('--mechanisms', nargs='+', default=list(LIBRARY))
     ap.add_argument('--out', default='bench/out/finder.json')
     a = ap.parse_args(argv)
@@ -57,7 +57,8 @@ def main(argv=None) -> int:
         called = d.chosen.mechanism.name if d.chosen else d.verdict
         ratio = (d.chosen.window_rms / d.chosen.window_floor) if d.chosen else float('nan')
         results.append({'truth': mech, 'magnitude': mag, 'seed': seed, 'verdict': d.verdict,
-                        'called': called, 'window_ratio': ratio, 'seconds': time.time() - t0})
+                        'called': called, 'detected_by': d.detected_by,
+                        'window_ratio': ratio, 'seconds': time.time() - t0})
         print(f'[{k + 1}/{len(runs)}] {mech:24s} m={mag:.2f} seed={seed:4d} -> {called:24s} '
               f'({time.time() - t0:.0f} s)', flush=True)
     out = pathlib.Path(a.out)
@@ -89,11 +90,17 @@ def report(results, mechanisms, magnitudes) -> str:
         for m in magnitudes:
             rs = [r for r in results if r['truth'] == mech and r['magnitude'] == m]
             rates.append(np.mean([r['called'] == mech for r in rs]) if rs else np.nan)
-        ok = [m for m, rate in zip(magnitudes, rates) if rate >= 0.9]
+        # smallest magnitude from which on every larger one is identified >= 90 % of the time
+        ok = [m for i, m in enumerate(magnitudes)
+              if all(rate >= 0.9 for rate in rates[i:]) and np.isfinite(rates[i])]
         upper = [r for r in results if r['truth'] == mech and r['magnitude'] >= 0.5]
         up = np.mean([r['called'] == mech for r in upper]) if upper else np.nan
         lines.append(f'| {mech} | ' + ' | '.join(f'{x:.0%}' for x in rates)
                      + f' | {min(ok) if ok else "none"} | {up:.0%} |')
+    wrong = [r for r in results if r['verdict'] == 'missing_physics'
+             and r['called'] != r['truth']]
+    lines += ['', f'Confident wrong names (missing_physics naming another mechanism, null sets '
+              f'included): {len(wrong)} of {len(results)}']
     ratios = [r['window_ratio'] for r in results if r['called'] == r['truth']]
     if ratios:
         lines += ['', f'Refit residual in the located window / noise floor (correct calls): '

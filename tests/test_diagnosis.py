@@ -31,18 +31,7 @@ def _diagnose(mechanism, seed=11, plugin=None, extra=()):
     return explain.diagnose(group(trials), list(LIBRARY.values()) + list(extra)), answer
 
 
-NOT_IDENTIFIABLE = {
-    # the flattened force-length curve is absorbed by the refit of the tuned parameters: at
-    # magnitude 1.0 the baseline residual stays below 3.1 noise units (measured: small and
-    # 4-opening protocols), so the finder rightly says 'match'.  Strict: if it ever becomes
-    # identifiable, this test fails and the entry must go.
-    'sarcomere_spread': 'absorbed by the baseline refit in unloading recordings',
-}
-
-
-@pytest.mark.parametrize('name', [
-    pytest.param(n, marks=pytest.mark.xfail(reason=NOT_IDENTIFIABLE[n], strict=True))
-    if n in NOT_IDENTIFIABLE else n for n in LIBRARY])
+@pytest.mark.parametrize('name', list(LIBRARY))
 def test_each_library_mechanism_is_identified_when_concealed(name):
     d, answer = _diagnose(name)
     assert d.verdict == 'missing_physics', (d.verdict, d.location)
@@ -50,6 +39,17 @@ def test_each_library_mechanism_is_identified_when_concealed(name):
     # the chosen refit removes the located misfit: window residual within 1.5 x noise floor
     assert d.chosen.window_rms <= 1.5 * d.chosen.window_floor
     assert d.chosen.delta_bic >= explain.MIN_DELTA_BIC
+
+
+def test_two_candidates_explaining_a_misfit_equally_well_name_neither():
+    """The margin rule: a best candidate within MIN_MARGIN_BIC of a rival is not named."""
+    def cand(name, d_bic, accepted=True):
+        return explain.Candidate(LIBRARY[name], None, 1.0, 1.0, d_bic, accepted)
+    clear = [cand('force_history', 60.0), cand('sarcomere_spread', 60.0 - 10.5)]
+    close = [cand('force_history', 60.0), cand('sarcomere_spread', 55.0, accepted=False)]
+    assert explain.choose(clear).mechanism.name == 'force_history'
+    assert explain.choose(close) is None
+    assert explain.choose([cand('force_history', 60.0, accepted=False)]) is None
 
 
 def test_null_set_gives_match():

@@ -1,13 +1,18 @@
 """
-Explain a located misfit: refit every candidate mechanism and choose the one that removes it.
+Explain a misfit: refit every candidate mechanism and choose the one that removes it.
 
-A candidate is accepted when its refit (same optimizer, same budget, same start as the
-baseline refit) (1) brings the residual in the located window to within ``WINDOW_FACTOR``
-times the noise floor there, and (2) lowers the BIC of the whole fit by at least
-``MIN_DELTA_BIC`` (residuals in noise units, counted as N/4 independent samples, so a
-mechanism's extra parameters must pay for themselves).  Among accepted candidates the lowest
-BIC wins.  With a located misfit and no accepted candidate the verdict is ``unexplained``
-and the residual is described by sparse regression on model states.
+Detection has two routes.  ``locate`` finds a misfit that stands out of the noise in a time
+window of many conditions; a misfit spread too thinly for that is found by likelihood: a
+candidate whose refit lowers the BIC of the whole fit by ``MIN_DELTA_BIC`` or more (residuals
+in noise units, counted as N/4 independent samples, so a mechanism's extra parameters must
+pay for themselves).  Every candidate is refitted (same optimizer, same budget, same start as
+the baseline refit).  A candidate is accepted when (1) its BIC gain reaches ``MIN_DELTA_BIC``
+and (2) its refit brings the residual in the located window (``locate``'s, or else where its
+own refit improved the fit, ``locate.footprint``) to within ``WINDOW_FACTOR`` times the noise
+floor there.  The best accepted candidate is named only when it beats every other candidate
+by ``MIN_MARGIN_BIC`` (a BIC difference of 10 is "very strong" evidence, Kass and Raftery
+1995); otherwise, or when nothing is accepted, a detected misfit is ``unexplained`` and the
+residual is described by sparse regression on model states: never a confident wrong name.
 """
 
 from __future__ import annotations
@@ -23,6 +28,7 @@ from .refit import DEFAULT_BUDGET, FitResult, fit
 
 WINDOW_FACTOR = 1.5
 MIN_DELTA_BIC = 10.0
+MIN_MARGIN_BIC = 10.0
 
 
 @dataclasses.dataclass
@@ -33,6 +39,7 @@ class Candidate:
     window_floor: float
     delta_bic: float          # baseline BIC - candidate BIC (positive: better)
     accepted: bool
+    location: loc_mod.Location | None = None   # the window it was judged on
 
 
 @dataclasses.dataclass
@@ -44,20 +51,39 @@ class Diagnosis:
     chosen: Candidate | None
     data: list
     description: str = ''     # data-driven residual description when unexplained
+    detected_by: str = ''     # 'locator' (z-map) or 'likelihood' (a candidate's BIC gain)
 
 
 def rank(data, baseline, location, mechanisms, budget, progress=None) -> list[Candidate]:
+    """Refit every candidate; judge each on ``location`` (or, if None, on its footprint)."""
     out = []
     b_bic = baseline.bic()
     for mech in mechanisms:
         f = fit(data, mech, start=baseline.params, budget=budget)
-        w, fl = loc_mod.window_rms(data, f.prediction, location)
         d = b_bic - f.bic()
-        out.append(Candidate(mech, f, w, fl, d, w <= WINDOW_FACTOR * fl and d >= MIN_DELTA_BIC))
+        where = location if location is not None else \
+            loc_mod.footprint(data, baseline.prediction, f.prediction)
+        if where is None:
+            w, fl = np.nan, np.nan
+        else:
+            w, fl = loc_mod.window_rms(data, f.prediction, where)
+        ok = where is not None and d >= MIN_DELTA_BIC and w <= WINDOW_FACTOR * fl
+        out.append(Candidate(mech, f, w, fl, d, bool(ok), where))
         if progress:
             progress(mech.name)
     out.sort(key=lambda c: (not c.accepted, -c.delta_bic))
     return out
+
+
+def choose(cands: list[Candidate]) -> Candidate | None:
+    """Return the best accepted candidate if it beats all others by MIN_MARGIN_BIC, else None."""
+    if not cands or not cands[0].accepted:
+        return None
+    best = cands[0]
+    rivals = [c.delta_bic for c in cands[1:]]
+    if rivals and best.delta_bic - max(rivals) < MIN_MARGIN_BIC:
+        return None
+    return best
 
 
 def diagnose(data: list[ConditionData], mechanisms=None, budget=DEFAULT_BUDGET,
@@ -67,17 +93,21 @@ def diagnose(data: list[ConditionData], mechanisms=None, budget=DEFAULT_BUDGET,
     if progress:
         progress('baseline')
     location = loc_mod.locate(data, baseline.prediction)
-    if location is None:
-        for _ in mechanisms:
-            if progress:
-                progress('skipped')
-        return Diagnosis('match', baseline, None, [], None, data)
+    how = 'locator' if location is not None else 'likelihood'
     cands = rank(data, baseline, location, mechanisms, budget, progress)
-    chosen = cands[0] if cands and cands[0].accepted else None
+    chosen = choose(cands)
     if chosen is not None:
-        return Diagnosis('missing_physics', baseline, location, cands, chosen, data)
+        return Diagnosis('missing_physics', baseline, chosen.location, cands, chosen, data,
+                         detected_by=how)
+    if location is None:
+        # nothing stands out of the noise; a candidate with a strong BIC gain still detects
+        # a misfit, which then is unexplained (not accepted, or not unambiguous)
+        strong = [c for c in cands if c.delta_bic >= MIN_DELTA_BIC and c.location is not None]
+        if not strong:
+            return Diagnosis('match', baseline, None, cands, None, data)
+        location = max(strong, key=lambda c: c.delta_bic).location
     desc = sparse_description(data, baseline, location)
-    return Diagnosis('unexplained', baseline, location, cands, None, data, desc)
+    return Diagnosis('unexplained', baseline, location, cands, None, data, desc, how)
 
 
 STATE_TERMS = ('closer_fibre_velocity_m_s', 'opener_fibre_velocity_m_s', 'closer_fibre_length_m',

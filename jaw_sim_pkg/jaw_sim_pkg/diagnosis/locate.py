@@ -98,6 +98,52 @@ def _locate(data, prediction):
     return Location(s, float(grid[a]), float(grid[b - 1]), labels, sig, excess)
 
 
+def footprint(data: list[ConditionData], before: list, after: list) -> Location | None:
+    """
+    Locate where a mechanism's refit improved the fit on a baseline refit.
+
+    For a misfit spread too thinly over conditions and time for ``locate``'s threshold, which
+    a candidate's information criterion finds instead.  Per signal, the improvement is the
+    drop of the squared smoothed residual (noise units), summed over conditions; the window
+    is the run around its peak above a quarter of the peak, on the signal with the largest
+    total drop.  None when nothing improved.
+    """
+    with warnings.catch_warnings():
+        warnings.simplefilter('ignore', RuntimeWarning)
+        zb, za = z_maps(data, before), z_maps(data, after)
+        best = None
+        for s in SIGNALS:
+            grid, z0 = zb[s]
+            # summed, not averaged, over conditions: late times, where only the longest
+            # conditions still run, must not weigh as much as times where all do
+            gain = np.nansum(z0 ** 2 - za[s][1] ** 2, axis=0)
+            total = float(np.clip(gain, 0.0, None).sum())
+            if total > 0.0 and (best is None or total > best[0]):
+                best = (total, s, gain)
+        if best is None:
+            return None
+        _, s, gain = best
+        grid, z0 = zb[s]
+        peak = int(np.argmax(gain))
+        above = gain >= 0.25 * gain[peak]
+        a = peak
+        while a > 0 and above[a - 1]:
+            a -= 1
+        b = peak + 1
+        while b < gain.size and above[b]:
+            b += 1
+        n_min = int(round(MIN_WINDOW_S / GRID_S))
+        if b - a < n_min:                   # at least the locator's shortest window
+            a = max(0, min(a, peak - n_min // 2))
+            b = min(gain.size, a + n_min)
+        zwin = z0[:, a:b]
+        worst = np.argsort(-np.nanmean(np.abs(zwin), axis=1))
+        labels = [data[i].condition.label for i in worst[:4]]
+        sig = signature(data, before, s, grid[a], grid[b - 1], zwin)
+        excess = float(np.nanmean(np.abs(zwin)))
+        return Location(s, float(grid[a]), float(grid[b - 1]), labels, sig, excess)
+
+
 def signature(data, prediction, signal, t0, t1, zwin) -> str:
     """Words for the misfit: direction, phase, and how it grows with the condition."""
     mean_z = np.nanmean(zwin, axis=1)

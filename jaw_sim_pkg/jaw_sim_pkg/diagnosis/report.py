@@ -38,8 +38,16 @@ def as_dict(d: Diagnosis) -> dict:
         pars = {k: {'value': v, 'sd': d.chosen.fit.uncertainty.get(k, float('nan'))}
                 for k, v in d.chosen.fit.values.items()}
     elif d.verdict == 'unexplained':
-        explanation = (f'A misfit beyond noise remains ({loc.signature}) and no candidate '
-                       f'mechanism removes it. Data-driven description: {d.description}')
+        accepted = [c for c in d.candidates if c.accepted]
+        if accepted:
+            rivals = ', '.join(f'{c.mechanism.name} (delta BIC {c.delta_bic:.0f})'
+                               for c in d.candidates[:2])
+            why = (f'candidates explain it about equally well ({rivals}), so none is '
+                   f'named')
+        else:
+            why = 'no candidate mechanism removes it'
+        explanation = (f'A misfit beyond noise remains ({loc.signature}) and {why}. '
+                       f'Data-driven description: {d.description}')
         pars = {}
     else:
         explanation = ('The baseline model, refitted, matches the recordings within the noise '
@@ -52,16 +60,22 @@ def as_dict(d: Diagnosis) -> dict:
         'mechanism': d.chosen.mechanism.name if d.chosen else None,
         'explanation': explanation,
         'located': loc.as_dict() if loc else None,
+        'detected_by': d.detected_by or None,
         'fit': fit,
         'parameters': pars,
         'baseline_parameters': base_pars,
         'candidates': [{'mechanism': c.mechanism.name, 'accepted': bool(c.accepted),
-                        'delta_bic': c.delta_bic, 'window_rms_after': c.window_rms,
-                        'window_noise_floor': c.window_floor, 'values': c.fit.values}
+                        'delta_bic': c.delta_bic, 'window_rms_after': _finite(c.window_rms),
+                        'window_noise_floor': _finite(c.window_floor), 'values': c.fit.values}
                        for c in d.candidates],
         'conditions': [cd.condition.label for cd in d.data],
         'trials': int(sum(cd.n for cd in d.data)),
     }
+
+
+def _finite(x):
+    """JSON has no NaN: None where a number is not defined."""
+    return float(x) if np.isfinite(x) else None
 
 
 def _free_index(f):
@@ -74,7 +88,12 @@ def markdown(rep: dict) -> str:
     lines = [f'# Diagnosis: {rep["verdict"]}', '', rep['explanation'], '']
     if rep['located']:
         loc = rep['located']
+        found = {'locator': 'stands out of the noise in the residual map',
+                 'likelihood': 'spread too thinly to stand out in the residual map; found by '
+                               'the BIC gain of a refit with a mechanism (window: where that '
+                               'refit improved the fit)'}.get(rep.get('detected_by'), '')
         lines += ['## Located misfit', '', f'- signal: {loc["signal"]}',
+                  f'- detected: {found}',
                   f'- window: {loc["t_start_ms"]} to {loc["t_end_ms"]} ms from release',
                   f'- worst conditions: {", ".join(loc["conditions"])}',
                   f'- signature: {loc["signature"]}', '']
@@ -95,9 +114,13 @@ def markdown(rep: dict) -> str:
                   '| mechanism | accepted | delta BIC | window RMS after | floor |',
                   '|---|---|---|---|---|']
         lines += [f'| {c["mechanism"]} | {"yes" if c["accepted"] else "no"} | '
-                  f'{c["delta_bic"]:.1f} | {c["window_rms_after"]:.4g} | '
-                  f'{c["window_noise_floor"]:.4g} |' for c in rep['candidates']]
+                  f'{c["delta_bic"]:.1f} | {_num(c["window_rms_after"])} | '
+                  f'{_num(c["window_noise_floor"])} |' for c in rep['candidates']]
     return '\n'.join(lines) + '\n'
+
+
+def _num(x) -> str:
+    return '-' if x is None else f'{x:.4g}'
 
 
 def figures(d: Diagnosis, out_dir: pathlib.Path) -> list[pathlib.Path]:

@@ -15,38 +15,108 @@ from __future__ import annotations
 import numpy as np
 
 from . import fibre, layout as L, tendinous_sheet, tooth_suspension
+from ._jit import njit
 from .conditions import Condition, ConditionError
 from .parameters import INDEX as P
 
 
-def _sheet_length(p, muscle, force_n):
-    return tendinous_sheet.length_at_force(
-        force_n, p[P[f'{muscle}_tendon_rest_length']], p[P['tendon_strain_at_fmax']],
-        p[P['tendon_shape']], p[P[f'{muscle}_fmax']])
+# parameter slots of each muscle: (tendon rest length, Fmax, optimal fibre length, type-2
+# fraction) for the closer (row 0) and the opener (row 1)
+_MUSCLE_SLOTS = np.array([[P[f'{m}_tendon_rest_length'], P[f'{m}_fmax'],
+                           P[f'{m}_optimal_fibre_length'], P[f'{m}_type2_fraction']]
+                          for m in ('closer', 'opener')], dtype=np.int64)
+_T_EPS, _T_SHAPE = P['tendon_strain_at_fmax'], P['tendon_shape']
+_FL_A, _FL_B, _FL_S, _SPREAD = P['fl_a'], P['fl_b'], P['fl_s'], P['sarcomere_length_spread']
+_PE_L, _PE_K, _PE_S = P['passive_slack_length'], P['passive_stiffness'], P['passive_scale']
+_K_SLOW, _K_FAST, _V_SLOW, _V_FAST = P['k_slow'], P['k_fast'], P['vmax_slow'], P['vmax_fast']
+_V_FLOOR = P['vmax_recruitment_floor']
+_F_REF, _F_OP = P['reference_bite_force'], P['opener_force']
+_K_TS = P['tooth_suspension_stiffness']
+_C_NORM_REF, _O_NORM_REF = P['closer_norm_fibre_length_ref'], P['opener_norm_fibre_length_ref']
+_MO_REF = P['reference_mouth_opening']
+# outcome codes of _static_core
+_OK, _NO_FIBRE, _BEYOND_CAPACITY, _PASSIVE_EXCEEDS = 0, 1, 2, 3
 
 
-def _static_fibre_force_per_recruitment(p, muscle, l_fibre_m, flags):
-    """Active force per unit recruitment and passive force [N] at rest at ``l_fibre_m``."""
-    fmax = p[P[f'{muscle}_fmax']]
-    ln = l_fibre_m / p[P[f'{muscle}_optimal_fibre_length']]
-    fl = 1.0 if flags & L.NO_ACTIVE_FORCE_LENGTH else fibre.active_force_length_spread(
-        ln, p[P['fl_a']], p[P['fl_b']], p[P['fl_s']], p[P['sarcomere_length_spread']])
-    fpe = fmax * fibre.passive_force(ln, p[P['passive_slack_length']], p[P['passive_stiffness']],
-                                     p[P['passive_scale']])
-    return fmax * fl, fpe
+@njit
+def _contact_core(p, mouth_opening_m):
+    f_ref = p[_F_REF]
+    f_op = p[_F_OP]
+    d0 = f_ref / p[_K_TS]   # the suspension's pre-compression at the reference bite
+    lc_ref = (p[_C_NORM_REF] * p[_MUSCLE_SLOTS[0, 2]] + d0
+              + tendinous_sheet.length_at_force(f_ref + f_op, p[_MUSCLE_SLOTS[0, 0]], p[_T_EPS],
+                                                p[_T_SHAPE], p[_MUSCLE_SLOTS[0, 1]]))
+    lo_ref = (p[_O_NORM_REF] * p[_MUSCLE_SLOTS[1, 2]] - d0
+              + tendinous_sheet.length_at_force(f_op, p[_MUSCLE_SLOTS[1, 0]], p[_T_EPS],
+                                                p[_T_SHAPE], p[_MUSCLE_SLOTS[1, 1]]))
+    dmo = mouth_opening_m - p[_MO_REF]
+    return lc_ref + dmo, lo_ref - dmo
 
 
 def contact_muscle_lengths(p: np.ndarray, mouth_opening_m: float) -> tuple[float, float]:
     """Closer and opener muscle lengths [m] with the teeth just touching at this opening."""
-    f_ref = p[P['reference_bite_force']]
-    f_op = p[P['opener_force']]
-    d0 = tooth_suspension.compression_at_force(f_ref, p[P['tooth_suspension_stiffness']])
-    lc_ref = (p[P['closer_norm_fibre_length_ref']] * p[P['closer_optimal_fibre_length']]
-              + _sheet_length(p, 'closer', f_ref + f_op) + d0)
-    lo_ref = (p[P['opener_norm_fibre_length_ref']] * p[P['opener_optimal_fibre_length']]
-              + _sheet_length(p, 'opener', f_op) - d0)
-    dmo = mouth_opening_m - p[P['reference_mouth_opening']]
-    return lc_ref + dmo, lo_ref - dmo
+    return _contact_core(np.ascontiguousarray(p, dtype=np.float64), float(mouth_opening_m))
+
+
+@njit
+def _static_core(p, fstart_n, f_op, d0, lc_mtu, lo_mtu, flags, state, aux, info):
+    """
+    Fill ``state`` and ``aux`` of the static bite; return an outcome code (_OK or an error).
+
+    On an error ``info`` gets (muscle: 0 closer, 1 opener; capacity or passive force [N]).
+    One compiled call: a call from Python into a numba kernel costs microseconds, and the
+    rig solves this once per loading sample.
+    """
+    r_c = 0.0
+    r_o = 0.0
+    for k in range(2):
+        i_rest, i_fmax, i_lopt = _MUSCLE_SLOTS[k, 0], _MUSCLE_SLOTS[k, 1], _MUSCLE_SLOTS[k, 2]
+        force = fstart_n + f_op if k == 0 else f_op
+        mtu = lc_mtu if k == 0 else lo_mtu
+        l_sheet = tendinous_sheet.length_at_force(force, p[i_rest], p[_T_EPS], p[_T_SHAPE],
+                                                  p[i_fmax])
+        l_fibre = mtu - l_sheet
+        info[0] = k
+        if l_fibre <= 0.0:
+            return _NO_FIBRE
+        ln = l_fibre / p[i_lopt]
+        fl = 1.0 if flags & L.NO_ACTIVE_FORCE_LENGTH else fibre.active_force_length_spread(
+            ln, p[_FL_A], p[_FL_B], p[_FL_S], p[_SPREAD])
+        per_r = p[i_fmax] * fl
+        f_pe = p[i_fmax] * fibre.passive_force(ln, p[_PE_L], p[_PE_K], p[_PE_S])
+        r = (force - f_pe) / per_r if per_r > 0 else np.inf
+        if r > 1.0:
+            info[1] = per_r + f_pe - (f_op if k == 0 else 0.0)
+            return _BEYOND_CAPACITY
+        if r < 0.0:
+            info[1] = f_pe
+            return _PASSIVE_EXCEEDS
+        if k == 0:
+            r_c = r
+            state[L.CLOSER_FIBRE_LENGTH] = l_fibre
+            aux[L.CLOSER_FIBRE_STATIC] = l_fibre
+            aux[L.CLOSER_TENDON_RIGID_LENGTH] = l_sheet
+        else:
+            r_o = r
+            state[L.OPENER_FIBRE_LENGTH] = l_fibre
+            aux[L.OPENER_FIBRE_STATIC] = l_fibre
+    for k in range(2):
+        i_lopt, i_frac = _MUSCLE_SLOTS[k, 2], _MUSCLE_SLOTS[k, 3]
+        r = r_c if k == 0 else r_o
+        i_k = L.CLOSER_K if k == 0 else L.OPENER_K
+        i_v = L.CLOSER_VMAX if k == 0 else L.OPENER_VMAX
+        aux[i_k] = fibre.interpolate_fibre_type(p[i_frac], p[_K_SLOW], p[_K_FAST])
+        vmax_full = fibre.interpolate_fibre_type(p[i_frac], p[_V_SLOW], p[_V_FAST])
+        aux[i_v] = fibre.vmax_of_recruitment(vmax_full * p[i_lopt], r, p[_V_FLOOR])
+    aux[L.CLOSER_RECRUITMENT] = r_c
+    aux[L.OPENER_RECRUITMENT] = r_o
+    aux[L.OPENER_FORCE] = f_op
+    aux[L.FLAGS] = float(flags)
+    aux[L.CLOSER_MTU_STATIC] = lc_mtu
+    aux[L.OPENER_MTU_STATIC] = lo_mtu
+    aux[L.SUSPENSION_PRECOMPRESSION] = d0
+    aux[L.T_RELEASE] = 0.0
+    return _OK
 
 
 def static_state(p: np.ndarray, cond: Condition) -> tuple[np.ndarray, np.ndarray]:
@@ -61,58 +131,30 @@ def static_state(p: np.ndarray, cond: Condition) -> tuple[np.ndarray, np.ndarray
     if cond.free_jaw:
         flags |= L.FREE_JAW
     f_op = p[P['opener_force']] if cond.opener_force_n is None else cond.opener_force_n
-    f_cl = cond.fstart_n + f_op
     d0 = tooth_suspension.compression_at_force(cond.fstart_n, p[P['tooth_suspension_stiffness']])
     lc_contact, lo_contact = contact_muscle_lengths(p, cond.mouth_opening_m)
-    lc_mtu, lo_mtu = lc_contact - d0, lo_contact + d0
-
     state = np.zeros(L.N_STATE)
     aux = np.zeros(L.N_AUX)
-    recruit = {}
-    for muscle, mtu, force in (('closer', lc_mtu, f_cl), ('opener', lo_mtu, f_op)):
-        l_sheet = _sheet_length(p, muscle, force)
-        l_fibre = mtu - l_sheet
-        if l_fibre <= 0.0:
-            raise ConditionError(f'the {muscle} fibres would have no length at mouth opening '
-                                 f'{cond.mouth_opening_m * 1e3:g} mm')
-        per_r, f_pe = _static_fibre_force_per_recruitment(p, muscle, l_fibre, flags)
-        r = (force - f_pe) / per_r if per_r > 0 else np.inf
-        if r > 1.0:
-            cap = per_r + f_pe - (f_op if muscle == 'closer' else 0.0)
+    info = np.zeros(2)
+    code = _static_core(np.ascontiguousarray(p, dtype=np.float64), float(cond.fstart_n),
+                        float(f_op), d0, lc_contact - d0, lo_contact + d0, flags, state, aux,
+                        info)
+    if code != _OK:
+        muscle = 'closer' if info[0] == 0 else 'opener'
+        at = f'at mouth opening {cond.mouth_opening_m * 1e3:g} mm'
+        force = cond.fstart_n + f_op if muscle == 'closer' else f_op
+        if code == _NO_FIBRE:
+            raise ConditionError(f'the {muscle} fibres would have no length {at}')
+        if code == _BEYOND_CAPACITY:
             raise ConditionError(
                 f'{"initial force" if muscle == "closer" else "opener force"} = {force:g} N '
-                f'is beyond what the {muscle}s can give at mouth opening '
-                f'{cond.mouth_opening_m * 1e3:g} mm (at most {cap:.1f} N)')
-        if r < 0.0:
-            raise ConditionError(
-                f'the {muscle}s\' passive force alone ({f_pe:.1f} N) exceeds the {muscle} force '
-                f'{force:g} N at mouth opening {cond.mouth_opening_m * 1e3:g} mm')
-        recruit[muscle] = r
-        idx = L.CLOSER_FIBRE_LENGTH if muscle == 'closer' else L.OPENER_FIBRE_LENGTH
-        state[idx] = l_fibre
-        aux[L.CLOSER_FIBRE_STATIC if muscle == 'closer' else L.OPENER_FIBRE_STATIC] = l_fibre
-        if muscle == 'closer':
-            aux[L.CLOSER_TENDON_RIGID_LENGTH] = l_sheet
-
-    for muscle, i_k, i_v, i_r in (('closer', L.CLOSER_K, L.CLOSER_VMAX, L.CLOSER_RECRUITMENT),
-                                  ('opener', L.OPENER_K, L.OPENER_VMAX, L.OPENER_RECRUITMENT)):
-        frac2 = p[P[f'{muscle}_type2_fraction']]
-        aux[i_k] = fibre.interpolate_fibre_type(frac2, p[P['k_slow']], p[P['k_fast']])
-        vmax_full = fibre.interpolate_fibre_type(frac2, p[P['vmax_slow']], p[P['vmax_fast']])
-        aux[i_v] = fibre.vmax_of_recruitment(
-            vmax_full * p[P[f'{muscle}_optimal_fibre_length']], recruit[muscle],
-            p[P['vmax_recruitment_floor']])
-        aux[i_r] = recruit[muscle]
-
+                f'is beyond what the {muscle}s can give {at} (at most {info[1]:.1f} N)')
+        raise ConditionError(
+            f'the {muscle}s\' passive force alone ({info[1]:.1f} N) exceeds the {muscle} force '
+            f'{force:g} N {at}')
     aux[L.FSTART] = cond.fstart_n
     aux[L.MOUTH_OPENING] = cond.mouth_opening_m
     aux[L.TRAVEL] = cond.travel_m
-    aux[L.OPENER_FORCE] = f_op
-    aux[L.FLAGS] = float(flags)
-    aux[L.CLOSER_MTU_STATIC] = lc_mtu
-    aux[L.OPENER_MTU_STATIC] = lo_mtu
-    aux[L.SUSPENSION_PRECOMPRESSION] = d0
-    aux[L.T_RELEASE] = 0.0
     return state, aux
 
 
