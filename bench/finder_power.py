@@ -8,7 +8,7 @@ the identification rate per magnitude (power curve) with the smallest magnitude 
 in >= 90 % of the sets, and the refit residual in the located window relative to the noise
 floor.  Not a test: it takes minutes to hours depending on the options.
 
-    python bench/finder_power.py [--seeds 5] [--magnitudes 0.25 0.5 0.75 1.0] [--null 10]
+    python bench/finder_power.py [--seeds 5] [--magnitudes 0.25 0.5 0.75 1.0] [--null 20]
                                  [--protocol standard|small] [--out bench/out/finder.json]
 """
 
@@ -38,25 +38,34 @@ PROTOCOLS = {
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[1])
     ap.add_argument('--seeds', type=int, default=5)
-    ap.add_argument('--magnitudes', type=float, nargs='+', default=[0.25, 0.5, 0.75, 1.0])
-    ap.add_argument('--null', type=int, default=10, help='number of null sets')
+    ap.add_argument('--magnitudes', type=float, nargs='+', default=[0.25, 0.5, 0.75, 1.0],
+                    help='upper edges of magnitude bins; each set draws its magnitude '
+                         'uniformly inside its bin (seeded), never on a grid the finder knows')
+    ap.add_argument('--null', type=int, default=20, help='number of null sets')
     ap.add_argument('--protocol', choices=list(PROTOCOLS), default='standard')
     ap.add_argument('--mechanisms', nargs='+', default=list(LIBRARY))
     ap.add_argument('--out', default='bench/out/finder.json')
     a = ap.parse_args(argv)
     proto = PROTOCOLS[a.protocol]
     runs = [('none', 0.0, 1000 + s) for s in range(a.null)]
-    runs += [(m, mag, 100 * i + s) for m in a.mechanisms for i, mag in enumerate(a.magnitudes)
+    edges = [0.0] + sorted(a.magnitudes)
+    runs += [(m, i, 100 * i + s) for m in a.mechanisms for i in range(len(edges) - 1)
              for s in range(a.seeds)]
     results = []
     t_start = time.time()
-    for k, (mech, mag, seed) in enumerate(runs):
+    for k, (mech, bin_, seed) in enumerate(runs):
         t0 = time.time()
+        if mech == 'none':
+            mag = 0.0
+        else:
+            lo, hi = edges[bin_], edges[bin_ + 1]
+            mag = float(np.random.default_rng([seed, 7]).uniform(lo, hi))
         trials, answer = synthesize(mech, seed, mag, proto)
         d = explain.diagnose(group(trials))
         called = d.chosen.mechanism.name if d.chosen else d.verdict
         ratio = (d.chosen.window_rms / d.chosen.window_floor) if d.chosen else float('nan')
-        results.append({'truth': mech, 'magnitude': mag, 'seed': seed, 'verdict': d.verdict,
+        results.append({'truth': mech, 'magnitude': mag, 'bin': bin_, 'seed': seed,
+                        'verdict': d.verdict,
                         'called': called, 'detected_by': d.detected_by,
                         'window_ratio': ratio, 'seconds': time.time() - t0})
         print(f'[{k + 1}/{len(runs)}] {mech:24s} m={mag:.2f} seed={seed:4d} -> {called:24s} '
@@ -64,12 +73,18 @@ def main(argv=None) -> int:
     out = pathlib.Path(a.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(results, indent=1))
-    print(report(results, a.mechanisms, a.magnitudes))
+    print(report(results, a.mechanisms, edges))
     print(f'total {time.time() - t_start:.0f} s; results in {out}')
     return 0
 
 
-def report(results, mechanisms, magnitudes) -> str:
+def _upper95(k, n):
+    """One-sided 95 % upper confidence bound of a rate k/n (Clopper-Pearson)."""
+    from scipy.stats import beta
+    return 1.0 if k >= n else float(beta.ppf(0.95, k + 1, n - k))
+
+
+def report(results, mechanisms, edges) -> str:
     cols = ['match', 'unexplained'] + list(LIBRARY)
     conf = collections.defaultdict(collections.Counter)
     for r in results:
@@ -80,23 +95,31 @@ def report(results, mechanisms, magnitudes) -> str:
         lines.append(f'| {truth} | ' + ' | '.join(str(conf[truth][c]) for c in cols) + ' |')
     nulls = [r for r in results if r['truth'] == 'none']
     if nulls:
-        fa = sum(r['verdict'] != 'match' for r in nulls) / len(nulls)
-        lines += ['', f'False alarms on null sets: {fa:.0%} of {len(nulls)} (target <= 10 %)']
+        n_fa = sum(r['verdict'] != 'match' for r in nulls)
+        lines += ['', f'False alarms on null sets: {n_fa} of {len(nulls)} '
+                  f'({n_fa / len(nulls):.0%}; target <= 10 %; 95 % upper bound '
+                  f'{_upper95(n_fa, len(nulls)):.0%})']
+    bins = [f'{edges[i]:g}-{edges[i + 1]:g}' for i in range(len(edges) - 1)]
     lines += ['', '## Identification rate against magnitude (power curve)', '',
-              '| mechanism | ' + ' | '.join(f'{m:g}' for m in magnitudes)
-              + ' | smallest >= 90 % | upper half |', '|---' * (len(magnitudes) + 3) + '|']
+              'Magnitude: fraction of the mechanism\'s physiological range, drawn uniformly '
+              'inside each bin.', '',
+              '| mechanism | ' + ' | '.join(bins)
+              + ' | identified >= 90 % from | upper half (>= 0.5) |',
+              '|---' * (len(bins) + 3) + '|']
     for mech in mechanisms:
         rates = []
-        for m in magnitudes:
-            rs = [r for r in results if r['truth'] == mech and r['magnitude'] == m]
+        for i in range(len(bins)):
+            rs = [r for r in results if r['truth'] == mech and r['bin'] == i]
             rates.append(np.mean([r['called'] == mech for r in rs]) if rs else np.nan)
-        # smallest magnitude from which on every larger one is identified >= 90 % of the time
-        ok = [m for i, m in enumerate(magnitudes)
-              if all(rate >= 0.9 for rate in rates[i:]) and np.isfinite(rates[i])]
+        # the lowest bin from which on every bin is identified >= 90 % of the time
+        ok = [edges[i] for i in range(len(bins))
+              if np.isfinite(rates[i]) and all(rate >= 0.9 for rate in rates[i:])]
         upper = [r for r in results if r['truth'] == mech and r['magnitude'] >= 0.5]
         up = np.mean([r['called'] == mech for r in upper]) if upper else np.nan
+        n_up = sum(r['called'] == mech for r in upper)
+        frm = f'{min(ok):g}' if ok else 'never'
         lines.append(f'| {mech} | ' + ' | '.join(f'{x:.0%}' for x in rates)
-                     + f' | {min(ok) if ok else "none"} | {up:.0%} |')
+                     + f' | {frm} | {up:.0%} ({n_up}/{len(upper)}) |')
     wrong = [r for r in results if r['verdict'] == 'missing_physics'
              and r['called'] != r['truth']]
     lines += ['', f'Confident wrong names (missing_physics naming another mechanism, null sets '

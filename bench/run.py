@@ -68,8 +68,9 @@ TUNED = tuple(n for n in NAMES if REGISTRY[n].kind == 'tuned'
 TARGET_IVP = 200.0              # 48-batch at least this much faster than 48 solve_ivp runs
 TARGET_OPENSIM = 10.0           # ... than 48 OpenSim runs
 TARGET_LIMIT = 10.0             # ... and within this factor of the flop limit
+TARGET_FINDER_S = 120.0         # issue 6: a 48-condition diagnosis, full library
 HIDDEN_MECHANISM = 'unloading_reflex'
-DECOYS = 2                      # candidate mechanisms besides the hidden one
+DECOYS = None                   # candidate mechanisms besides the hidden one (None: all)
 
 
 # --- timing -------------------------------------------------------------------------------------
@@ -426,11 +427,11 @@ def diagnosis_row(args, batch_info):
         synth.Protocol, synth.synthesize, dataset.group, explain.diagnose  # noqa: B018
     except (ImportError, AttributeError) as error:
         return Row(name, None, ours_text=f'not available yet ({error})'), {}
-    if args.diagnosis_decoys < 0:
+    if args.diagnosis_decoys is not None and args.diagnosis_decoys < 0:
         return Row(name, None, ours_text='skipped (--diagnosis-decoys -1)'), {}
     say('row 5 mismatch finder')
     proto = synth.Protocol(fstarts_n=mc.FSTARTS_N, mouth_openings_m=mc.MOUTH_OPENINGS_M,
-                           travels_m=mc.TRAVELS_M, subjects=1, repeats=2)
+                           travels_m=mc.TRAVELS_M, subjects=3, repeats=3)
     counted = {'calls': 0, 'trials': 0}
     original = predict.simulate_batch
 
@@ -441,16 +442,25 @@ def diagnosis_row(args, batch_info):
 
     fits = []
     try:
+        import tempfile
+        from jaw_sim_pkg.analysis.bags import read_trials
+        from jaw_sim_pkg.diagnosis.bag_writer import write_set
         t0 = time.perf_counter()
         trials, answer = synth.synthesize(HIDDEN_MECHANISM, seed=3, magnitude=0.6,
                                           protocol=proto)
-        data = dataset.group(trials)
+        tmp = tempfile.TemporaryDirectory(prefix='bench_finder_')
+        folder = pathlib.Path(tmp.name) / 'set'
+        write_set(folder, trials)
         t_synth = time.perf_counter() - t0
         others = [m for n, m in LIBRARY.items() if n != HIDDEN_MECHANISM]
-        candidates = [LIBRARY[HIDDEN_MECHANISM]] + others[:args.diagnosis_decoys]
+        n_decoys = len(others) if args.diagnosis_decoys is None else args.diagnosis_decoys
+        candidates = [LIBRARY[HIDDEN_MECHANISM]] + others[:n_decoys]
         predict.simulate_batch = counting
         t0 = time.perf_counter()
-        last = [t0]
+        # what ``diagnose DIR`` does: read the bags, group by condition, diagnose
+        data = dataset.group(read_trials(folder))
+        t_read = time.perf_counter() - t0
+        last = [time.perf_counter()]
 
         def progress(what):
             now = time.perf_counter()
@@ -459,16 +469,18 @@ def diagnosis_row(args, batch_info):
             say(f'row 5 fit {what} done ({now - t0:.0f} s)')
         d = explain.diagnose(data, mechanisms=candidates, progress=progress)
         total = time.perf_counter() - t0
+        tmp.cleanup()
     except Exception as error:  # the finder is in progress: report, do not stop the bench
         return Row(name, None, ours_text=f'failed: {type(error).__name__}: {error}'), {}
     finally:
         predict.simulate_batch = original
     chosen = d.chosen.mechanism.name if d.chosen else None
     cand_s = [s for w, s in fits[1:] if w != 'skipped']
-    full_s = (fits[0][1] + len(LIBRARY) * statistics.mean(cand_s)) if cand_s else total
+    full_s = (t_read + fits[0][1] + len(LIBRARY) * statistics.mean(cand_s)) if cand_s else total
     ivp_s = counted['trials'] * batch_info['ivp_per_trial_s']
     info = {'conditions': len(data), 'trials': len(trials), 'synthesis_s': t_synth,
-            'diagnose_s': total, 'fits': fits, 'verdict': d.verdict, 'chosen': chosen,
+            'diagnose_s': total, 'read_s': t_read, 'fits': fits, 'verdict': d.verdict,
+            'chosen': chosen,
             'hidden': answer['mechanism'], 'candidates': [m.name for m in candidates],
             'model_batches': counted['calls'], 'model_trials': counted['trials'],
             'full_library_estimate_s': full_s}
@@ -527,6 +539,12 @@ def targets(rows, agreement_ok, max_rel) -> tuple[str, list]:
                 fmt_ratio(q['limit_strict']), q['limit_strict'] <= TARGET_LIMIT)
     add(f'impact velocities ours vs solve_ivp within {AGREEMENT_REL:.1%}',
         f'max {max_rel:.2e} relative', agreement_ok)
+    finder = next((r for r in rows if r.name.startswith('5.') and r.ours is not None), None)
+    if finder is not None and 'fits' in finder.name and finder.name.endswith(
+            f'{1 + len(LIBRARY_NAMES())} fits)'):
+        secs = finder.ours.median
+        add(f'issue 6: 48-condition diagnosis, full library, from the bags, <= '
+            f'{TARGET_FINDER_S:g} s', f'{secs:.0f} s', secs <= TARGET_FINDER_S)
     return '\n'.join(out), verdicts
 
 
@@ -559,7 +577,8 @@ def main(argv=None) -> int:
     ap.add_argument('--fit-evaluations', type=int, default=FIT_EVALUATIONS)
     ap.add_argument('--rig-repeats', type=int, default=3)
     ap.add_argument('--diagnosis-decoys', type=int, default=DECOYS,
-                    help='candidate mechanisms besides the hidden one (-1: skip row 5)')
+                    help='candidate mechanisms besides the hidden one (default: all; -1: skip '
+                         'row 5)')
     args = ap.parse_args(argv)
     grid = model.experiment_grid()
     n = len(grid)
@@ -781,19 +800,24 @@ def render(rows, ttab, agreement, binfo, finfo, rinfo, dinfo, rates, env0, env1,
             + (f'  Errors: {rinfo["errors"]}' if rinfo.get('errors') else ''))
     if dinfo:
         fits = ', '.join(f'{w} {s:.0f} s' for w, s in dinfo['fits'])
+        full = len(dinfo['candidates']) == len(LIBRARY_NAMES())
         L.append(
             f'* Mismatch finder: `diagnosis.synth.synthesize("{dinfo["hidden"]}", seed=3, '
-            f'magnitude=0.6)` on the 48 grid conditions x 1 subject x 2 repeats '
-            f'({dinfo["trials"]} trials, synthesis {dinfo["synthesis_s"]:.1f} s, not '
-            f'timed), `dataset.group`, then `explain.diagnose` with the hidden mechanism and '
-            f'{len(dinfo["candidates"]) - 1} decoys ({", ".join(dinfo["candidates"])}) as '
-            f'candidates, default budget: verdict {dinfo["verdict"]}, chosen '
-            f'{dinfo["chosen"]} (hidden: {dinfo["hidden"]}).  Fits: {fits}.  '
-            f'{dinfo["model_batches"]} model batches, {dinfo["model_trials"]} simulated '
-            f'trials.  The decoys are fewer than the library\'s {len(LIBRARY_NAMES())} '
-            f'mechanisms to keep `make bench` within its ~10 min on a shared machine; all of '
-            f'them as candidates would take about {dinfo["full_library_estimate_s"]:.0f} s '
-            f'here (baseline fit + {len(LIBRARY_NAMES())} x the mean candidate fit).')
+            f'magnitude=0.6)` on the 48 grid conditions x 3 subjects x 3 repeats '
+            f'({dinfo["trials"]} trials) written as bags (synthesis and writing '
+            f'{dinfo["synthesis_s"]:.1f} s, not timed); timed is what `diagnose DIR` does: '
+            f'reading the bags and grouping them ({dinfo["read_s"]:.1f} s), then '
+            f'`explain.diagnose` with '
+            + ('the full library' if full else
+               f'the hidden mechanism and {len(dinfo["candidates"]) - 1} decoys')
+            + f' ({", ".join(dinfo["candidates"])}) as candidates, default budget: verdict '
+            f'{dinfo["verdict"]}, chosen {dinfo["chosen"]} (hidden: {dinfo["hidden"]}).  '
+            f'Fits: {fits}.  {dinfo["model_batches"]} model batches, '
+            f'{dinfo["model_trials"]} simulated trials (one per condition and evaluation: '
+            f'the fit is to condition means).'
+            + ('' if full else
+               f'  All {len(LIBRARY_NAMES())} mechanisms as candidates would take about '
+               f'{dinfo["full_library_estimate_s"]:.0f} s here.'))
     L.append('')
     return '\n'.join(L) + '\n'
 

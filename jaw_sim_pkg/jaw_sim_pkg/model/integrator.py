@@ -27,7 +27,12 @@ _C1, _C2 = 1.0 / 3.0, 1.0
 
 # Newton tolerances per state component (m, m/s)
 _SCALE = np.array([1e-3, 1e-1, 1e-3, 1e-1, 1e-3, 1e-1, 1e-3, 1e-1])
-_NEWTON_TOL = 1e-11
+# Newton stops when the error left is below ATOL x scale + RTOL x |stage increment| in every
+# component: relative to the step's own change while the jaw moves (1e-6 of it, some 1000
+# times below the step's truncation error), absolute near rest, where a held bite must not
+# drift on the Newton residual
+_NEWTON_ATOL = 1e-11
+_NEWTON_RTOL = 1e-6
 _NEWTON_MAXITER = 12
 
 
@@ -211,7 +216,7 @@ def radau_step(t, y, h, p, aux, y_new, ws):
             err = 0.0
             for i in range(2 * n):
                 z[i] += g[i]
-                e = abs(g[i]) / _SCALE[i % n]
+                e = abs(g[i]) / (_NEWTON_ATOL * _SCALE[i % n] + _NEWTON_RTOL * abs(z[i]))
                 if e > err:
                     err = e
             if not np.isfinite(err):
@@ -224,7 +229,7 @@ def radau_step(t, y, h, p, aux, y_new, ws):
                     slow = True
                     break
                 eta = theta / (1.0 - theta)
-            if (iters > 1 and eta * err < _NEWTON_TOL) or err < 1e-3 * _NEWTON_TOL:
+            if (iters > 1 and eta * err < 1.0) or err < 1e-3:
                 converged = True
                 break
             prev = err
