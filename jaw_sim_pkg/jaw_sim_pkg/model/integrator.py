@@ -256,10 +256,15 @@ def radau_step(t, y, h, p, aux, y_new, ws):
 
 
 @njit
-def advance(t, y, h, p, aux, y_new, ws):
-    """Advance by ``h``, splitting into up to 64 sub-steps where Newton does not converge."""
+def advance(t, y, h, p, aux, y_new, ws, first_level=0):
+    """
+    Advance by ``h``, splitting into up to 64 sub-steps where Newton does not converge.
+
+    ``first_level`` starts at 2**first_level sub-steps (where a switch of the equations is
+    known, such as the release, and a full step would only fail first).
+    """
     ycur = ws[14]
-    for level in range(7):
+    for level in range(first_level, 7):
         k = 1 << level
         hk = h / k
         for j in range(y.shape[0]):

@@ -29,6 +29,7 @@ from .parameters import defaults
 
 DT_S = 1e-4
 N_SUB = 1   # internal steps per 0.1 ms output row (see above)
+RELEASE_LEVEL = 2   # the first step after the release as 2**RELEASE_LEVEL sub-steps
 
 
 @njit
@@ -67,7 +68,10 @@ def _run(p, aux, y, dt, n_sub, n_static, after_impact_s, t_max_s, out, summary):
             continue
         for s in range(n_sub):
             ts = t_k + s * h
-            if not advance(ts, y, h, p, aux, y_new, ws):
+            # the release switches the device on: its first 0.1 ms in four sub-steps, which
+            # the Newton iterations of one full step would not survive
+            first = RELEASE_LEVEL if (k == n_static and s == 0) else 0
+            if not advance(ts, y, h, p, aux, y_new, ws, first):
                 ok = 0.0
                 break
             if aux[L.RELEASED] > 0.5 and np.isnan(t_impact) and y_new[i_pos] >= travel:
@@ -93,9 +97,21 @@ def _run(p, aux, y, dt, n_sub, n_static, after_impact_s, t_max_s, out, summary):
 
 
 @njit_parallel
-def _run_batch(P, AUX, Y, dt, n_sub, n_static, after_impact_s, t_max_s, OUT, SUM):
-    for b in numba.prange(P.shape[0]):
+def _run_batch(P, AUX, Y, dt, n_sub, n_static, after_impact_s, t_max_s, OUT, SUM, ORDER):
+    for i in numba.prange(P.shape[0]):
+        b = ORDER[i]
         _run(P[b], AUX[b], Y[b], dt, n_sub, n_static, after_impact_s, t_max_s, OUT[b], SUM[b])
+
+
+def _round_robin(n_trials: int, n_threads: int) -> np.ndarray:
+    """
+    Return the trial order that deals trials to the threads' contiguous chunks in turn.
+
+    prange gives each thread one contiguous chunk; in a condition grid the cost drifts with
+    the index (lower forces and longer travels run longer), so contiguous chunks are uneven
+    while dealt ones are not.
+    """
+    return np.concatenate([np.arange(k, n_trials, n_threads) for k in range(n_threads)])
 
 
 @dataclasses.dataclass
@@ -156,7 +172,8 @@ def simulate_batch(conditions, params=None, *, static_s=0.005, after_impact_s=0.
     if nb == 1:     # one trial: the parallel loop's thread start-up would cost more than it gives
         _run(P[0], AUX[0], Y[0], dt_s, n_sub, n_static, after_impact_s, t_max_s, OUT[0], SUM[0])
     else:
-        _run_batch(P, AUX, Y, dt_s, n_sub, n_static, after_impact_s, t_max_s, OUT, SUM)
+        _run_batch(P, AUX, Y, dt_s, n_sub, n_static, after_impact_s, t_max_s, OUT, SUM,
+                   _round_robin(nb, numba.get_num_threads()))
     trials = []
     for b, c in enumerate(conditions):
         n = int(SUM[b, 0])
