@@ -8,8 +8,8 @@ Three parts:
 * ``count_evaluations``: a counting run of the very same integration (``simulate._run``,
   ``integrator.advance``, ``radau_step``, ``jacobian``) with their pure-Python bodies
   (numba's ``py_func``) and a counting wrapper around the compiled rhs (``integrator.f``)
-  and output rows (``evaluate_into``); it is checked to give the same impact velocities as
-  the compiled run;
+  and output rows (``integrator.record``); it is checked to give the same impact velocities
+  as the compiled run;
 * ``machine_rates``: the single-core rate of this machine for multiply/add (a BLAS dot
   product, and a numba multiply-add loop without SIMD reductions) and the time per call of
   exp, pow and sin in a numba loop.
@@ -116,7 +116,7 @@ class Counts:
 @contextlib.contextmanager
 def _counting(counts: Counts):
     """Swap the integrator's kernels for their Python bodies around a counting rhs."""
-    f_c, evaluate_c = integrator.f, sim_mod.evaluate_into
+    f_c, evaluate_c, record_c = integrator.f, integrator.evaluate_into, sim_mod.record
     step_c, jac_c, adv_c = integrator.radau_step, integrator.jacobian, sim_mod.advance
     n_jac = [0]
 
@@ -142,20 +142,21 @@ def _counting(counts: Counts):
         counts.radau_steps += 1
         before, jac_before = counts.rhs, n_jac[0]
         ok = step_c.py_func(t, y, h, p, aux, y_new, ws)
-        # n + 1 rhs per Jacobian (f0 and the columns), 2 per Newton iteration
+        # n rhs per Jacobian (its f0 is the output row's), 2 per Newton iteration
         counts.newton_iterations += (counts.rhs - before
-                                     - (n_jac[0] - jac_before) * (y.shape[0] + 1)) // 2
+                                     - (n_jac[0] - jac_before) * y.shape[0]) // 2
         return ok
 
     integrator.f, integrator.jacobian = f, jacobian
-    integrator.radau_step = radau_step
-    sim_mod.evaluate_into, sim_mod.advance = evaluate_into, integrator.advance.py_func
+    integrator.radau_step, integrator.evaluate_into = radau_step, evaluate_into
+    sim_mod.record, sim_mod.advance = integrator.record.py_func, integrator.advance.py_func
     try:
         yield counts
     finally:
         counts.jacobians += n_jac[0]
         integrator.f, integrator.jacobian, integrator.radau_step = f_c, jac_c, step_c
-        sim_mod.evaluate_into, sim_mod.advance = evaluate_c, adv_c
+        integrator.evaluate_into = evaluate_c
+        sim_mod.record, sim_mod.advance = record_c, adv_c
 
 
 def count_evaluations(conditions, params=None, *, static_s=0.005, after_impact_s=0.0,

@@ -5,6 +5,8 @@ from __future__ import annotations
 import dataclasses
 import itertools
 
+from .layout import ABLATIONS
+
 # Range of validity of the lumped geometry: the paper simulated 24.5-33.5 mm; a few mm beyond
 # keeps the openers off their insufficiency and the closers below their capacity.
 MOUTH_OPENING_RANGE_M = (0.020, 0.038)
@@ -35,7 +37,6 @@ class Condition:
         _in('travel distance', self.travel_m, TRAVEL_RANGE_M, 'mm', 1e3)
         if self.opener_force_n is not None:
             _in('opener force (Fopeners)', self.opener_force_n, OPENER_FORCE_RANGE_N, 'N', 1.0)
-        from .layout import ABLATIONS
         if self.ablation is not None and self.ablation not in ABLATIONS:
             raise ConditionError(f'ablation {self.ablation!r} is unknown; allowed: '
                                  f'{", ".join(sorted(ABLATIONS))} or none')

@@ -80,7 +80,7 @@ def _lu_solve(lu, piv, b):
 
 
 # workspace slots (see ``workspace``)
-_W_JAC_OK, _W_LU_H, _W_PRED_H, _W_ETA = 0, 1, 2, 3
+_W_JAC_OK, _W_LU_H, _W_PRED_H, _W_ETA, _W_F0_AT = 0, 1, 2, 3, 4
 # form a new Jacobian for the next step when a step needed more iterations than this
 _REFRESH_ITERATIONS = 4
 # an iteration whose increment shrinks by less than this factor is taken as divergence
@@ -98,13 +98,15 @@ def workspace(n):
     (jac, newton matrix LU, pivots, stage increments z, y1, y2, f1, f2, residual, f0, yp, fp,
     recorded-channel scratch, 5-float scratch, sub-step state, state flags).  The flags are
     (Jacobian valid, step size of the LU (nan: none), step size of the predictor in z (nan:
-    none), the last step's Newton error factor eta = theta / (1 - theta)).
+    none), the last step's Newton error factor eta = theta / (1 - theta), the time at which
+    f0 holds the rhs of the current state (nan: none; see ``set_f0``)).
     """
-    st = np.empty(4)
+    st = np.empty(5)
     st[_W_JAC_OK] = 0.0
     st[_W_LU_H] = np.nan
     st[_W_PRED_H] = np.nan
     st[_W_ETA] = 1.0
+    st[_W_F0_AT] = np.nan
     return (np.empty((n, n)), np.empty((2 * n, 2 * n)), np.empty(2 * n, dtype=np.int64),
             np.zeros(2 * n), np.empty(n), np.empty(n), np.empty(n), np.empty(n),
             np.empty(2 * n), np.empty(n), np.empty(n), np.empty(n), np.empty(L.N_CHANNELS),
@@ -118,6 +120,18 @@ def invalidate(ws):
     st[_W_JAC_OK] = 0.0
     st[_W_LU_H] = np.nan
     st[_W_PRED_H] = np.nan
+    st[_W_F0_AT] = np.nan
+
+
+@njit_inline
+def record(t, y, p, aux, ws, obs):
+    """
+    Evaluate the recorded channels at (t, y) into ``obs``, keeping the rhs as f0.
+
+    A Jacobian formed at the next step's start (t, y) then needs no rhs of its own.
+    """
+    evaluate_into(t, y, p, aux, ws[9], obs, ws[13])
+    ws[15][_W_F0_AT] = t
 
 
 @njit_inline
@@ -131,7 +145,8 @@ def jacobian(t, y, p, aux, ws):
     """Forward-difference Jacobian of the rhs at (t, y) into the workspace; f(t, y) into f0."""
     jac, f0, yp, fp, obs, tmp = ws[0], ws[9], ws[10], ws[11], ws[12], ws[13]
     n = y.shape[0]
-    f(t, y, p, aux, f0, obs, tmp)
+    if ws[15][_W_F0_AT] != t:       # else ``record`` left f(t, y) there
+        f(t, y, p, aux, f0, obs, tmp)
     for j in range(n):
         yp[j] = y[j]
     for j in range(n):
@@ -293,7 +308,6 @@ def step_block(t, y, dt, n_steps, n_sub, p, aux, out):
     n = y.shape[0]
     ws = workspace(n)
     y_new = np.empty(n)
-    dy = np.empty(n)
     h = dt / n_sub
     for i in range(n_steps):
         for s in range(n_sub):
@@ -301,7 +315,7 @@ def step_block(t, y, dt, n_steps, n_sub, p, aux, out):
                 raise RuntimeError('integration failed to converge')
             y[:] = y_new
             t = t + h
-        evaluate_into(t, y, p, aux, dy, out[i], ws[13])
+        record(t, y, p, aux, ws, out[i])
     return t
 
 

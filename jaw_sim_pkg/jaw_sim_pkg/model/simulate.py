@@ -22,9 +22,8 @@ import numpy as np
 from . import layout as L
 from ._jit import njit, njit_parallel
 from .conditions import Condition
-from .dynamics import evaluate_into
 from .equilibrium import static_state
-from .integrator import advance, hermite_crossing, invalidate, workspace
+from .integrator import advance, hermite_crossing, invalidate, record, workspace
 from .parameters import defaults
 
 DT_S = 1e-4
@@ -40,15 +39,13 @@ def _run(p, aux, y, dt, n_sub, n_static, after_impact_s, t_max_s, out, summary):
     i_pos = L.MANDIBLE_POSITION if free_jaw else L.LOWER_BAR_POSITION
     i_vel = L.MANDIBLE_VELOCITY if free_jaw else L.LOWER_BAR_VELOCITY
     travel = aux[L.TRAVEL]
-    dy = np.empty(n)
     y_new = np.empty(n)
     ws = workspace(n)
-    tmp = ws[13]
     h = dt / n_sub
     max_rows = out.shape[0]
     t0 = -n_static * dt
     aux[L.RELEASED] = 0.0
-    evaluate_into(t0, y, p, aux, dy, out[0], tmp)
+    record(t0, y, p, aux, ws, out[0])
     row = 1
     t_impact = np.nan
     v_impact = np.nan
@@ -63,7 +60,7 @@ def _run(p, aux, y, dt, n_sub, n_static, after_impact_s, t_max_s, out, summary):
         if k < n_static:
             # the static bite is an exact equilibrium: nothing moves until the release
             k += 1
-            evaluate_into(t0 + k * dt, y, p, aux, dy, out[row], tmp)
+            record(t0 + k * dt, y, p, aux, ws, out[row])
             row += 1
             continue
         for s in range(n_sub):
@@ -86,7 +83,7 @@ def _run(p, aux, y, dt, n_sub, n_static, after_impact_s, t_max_s, out, summary):
             break
         k += 1
         t_next = t0 + k * dt
-        evaluate_into(t_next, y, p, aux, dy, out[row], tmp)
+        record(t_next, y, p, aux, ws, out[row])
         row += 1
         if t_next >= t_end - 1e-12:
             break
