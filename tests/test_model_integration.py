@@ -49,3 +49,17 @@ def test_batch_accepts_one_parameter_set_per_trial():
     a, b = simulate_batch([Condition()] * 2, p)
     # a heavier lower bar is slower at impact
     assert b.impact_velocity_m_s < a.impact_velocity_m_s
+
+
+def test_steps_the_newton_must_subdivide_agree_with_solve_ivp():
+    # a closer deactivation at F40 / MO 24.5 makes Newton subdivide steps after the release:
+    # the sub-steps must restart from the right state and rhs (they once reused a stale f0)
+    from jaw_sim_pkg.model.parameters import INDEX, defaults
+    p = defaults()
+    p[INDEX['deactivation_depth']] = 0.3
+    p[INDEX['deactivation_time_constant']] = 0.01
+    cond = Condition(40.0, 0.0245, 0.0011)
+    tr = simulate(cond, p)
+    t_imp, v_imp, _, _ = simulate_reference(cond, p, method='Radau', rtol=1e-8)
+    assert tr.converged
+    assert tr.impact_velocity_m_s == pytest.approx(v_imp, rel=1e-3)

@@ -147,6 +147,9 @@ def jacobian(t, y, p, aux, ws):
     n = y.shape[0]
     if ws[15][_W_F0_AT] != t:       # else ``record`` left f(t, y) there
         f(t, y, p, aux, f0, obs, tmp)
+        # only ``record`` vouches for f0: at this time a sub-step of another level may stand
+        # at another state
+        ws[15][_W_F0_AT] = np.nan
     for j in range(n):
         yp[j] = y[j]
     for j in range(n):
