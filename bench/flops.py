@@ -116,9 +116,9 @@ class Counts:
 @contextlib.contextmanager
 def _counting(counts: Counts):
     """Swap the integrator's kernels for their Python bodies around a counting rhs."""
-    f_c, evaluate_c, record_c = integrator.f, integrator.evaluate_into, sim_mod.record
+    f_c, record_c = integrator.f, sim_mod.record
     step_c, jac_c, adv_c = integrator.radau_step, integrator.jacobian, sim_mod.advance
-    n_jac = [0]
+    n_jac = [0, 0]          # Jacobians, and the rhs evaluations they took
 
     def f(t, y, p, aux, dy, obs, tmp):
         if aux[L.RELEASED] > 0.5:
@@ -127,35 +127,35 @@ def _counting(counts: Counts):
             counts.rhs_held += 1
         f_c(t, y, p, aux, dy, obs, tmp)
 
-    def evaluate_into(t, y, p, aux, dy, obs, tmp):
+    def record(t, y, p, aux, ws, obs):
         if aux[L.RELEASED] > 0.5:
             counts.evaluate_released += 1
         else:
             counts.evaluate_held += 1
-        evaluate_c(t, y, p, aux, dy, obs, tmp)
+        record_c(t, y, p, aux, ws, obs)
 
     def jacobian(t, y, p, aux, ws):
         n_jac[0] += 1
+        before = counts.rhs
         jac_c.py_func(t, y, p, aux, ws)
+        n_jac[1] += counts.rhs - before
 
     def radau_step(t, y, h, p, aux, y_new, ws):
         counts.radau_steps += 1
-        before, jac_before = counts.rhs, n_jac[0]
+        before, jac_before = counts.rhs, n_jac[1]
         ok = step_c.py_func(t, y, h, p, aux, y_new, ws)
-        # n rhs per Jacobian (its f0 is the output row's), 2 per Newton iteration
-        counts.newton_iterations += (counts.rhs - before
-                                     - (n_jac[0] - jac_before) * y.shape[0]) // 2
+        # 2 rhs per Newton iteration; the rest were the Jacobians'
+        counts.newton_iterations += (counts.rhs - before - (n_jac[1] - jac_before)) // 2
         return ok
 
     integrator.f, integrator.jacobian = f, jacobian
-    integrator.radau_step, integrator.evaluate_into = radau_step, evaluate_into
-    sim_mod.record, sim_mod.advance = integrator.record.py_func, integrator.advance.py_func
+    integrator.radau_step = radau_step
+    sim_mod.record, sim_mod.advance = record, integrator.advance.py_func
     try:
         yield counts
     finally:
         counts.jacobians += n_jac[0]
         integrator.f, integrator.jacobian, integrator.radau_step = f_c, jac_c, step_c
-        integrator.evaluate_into = evaluate_c
         sim_mod.record, sim_mod.advance = record_c, adv_c
 
 
