@@ -1,24 +1,33 @@
 """
-Blind benchmark of the mismatch finder on concealed-effect sets (issue 6, item 7).
+Blind benchmark of the mismatch finder, family by family (issue 11).
 
-For every library mechanism, sets are synthesized at several magnitudes (fractions of the
-mechanism's physiological range) and seeds, plus null sets; the finder runs blind on each.
-Prints the confusion matrix (truth x verdict/mechanism), the false-alarm rate on null sets,
-the identification rate per magnitude (power curve) with the smallest magnitude identified
-in >= 90 % of the sets, and the refit residual in the located window relative to the noise
-floor.  Not a test: it takes minutes to hours depending on the options.
+Families (each with its own table):
 
-    python bench/finder_power.py [--seeds 5] [--magnitudes 0.25 0.5 0.75 1.0] [--null 20]
-                                 [--protocol standard|small] [--out bench/out/finder.json]
+  a  single library effects (physiology and model-form), magnitude drawn inside bins
+  b  two effects at once
+  c  variant truth models (``diagnosis.variants``) with nothing hidden
+  d  a variant plus an effect
+  e  sets recorded by ``experiment`` (the rig's lockstep, offline) with nothing hidden
+  f  out-of-library plug-ins (``examples/``, ``tests/plugins/``) hidden, their files not given
+
+Per set: what was hidden (the answer key), what the finder said (verdict, accepted
+mechanisms in order), the residual in each accepted mechanism's window over its noise floor,
+and whether each hidden value lies within the reported 1 sd (coverage).  Summary per family:
+identification rate (every hidden effect named, nothing else physiological), confident wrong
+physiological names, false alarms, coverage, time per set.  Not a test: minutes to hours.
+
+    python bench/finder_power.py [--families a,b,c,d,e,f] [--seeds 2] [--items N]
+                                 [--protocol small|standard] [--out bench/out/finder.json]
 """
 
 from __future__ import annotations
 
 import argparse
-import collections
 import json
 import pathlib
+import subprocess
 import sys
+import tempfile
 import time
 
 import numpy as np
@@ -26,56 +35,114 @@ import numpy as np
 from jaw_sim_pkg.diagnosis import explain
 from jaw_sim_pkg.diagnosis.dataset import group
 from jaw_sim_pkg.diagnosis.synth import Protocol, synthesize
-from jaw_sim_pkg.mechanisms import LIBRARY
+from jaw_sim_pkg.diagnosis.variants import VARIANTS
+from jaw_sim_pkg.mechanisms import LIBRARY, load_plugin
 
+ROOT = pathlib.Path(__file__).resolve().parents[1]
 PROTOCOLS = {
     'small': Protocol(fstarts_n=(40.0, 100.0), mouth_openings_m=(0.0245, 0.0335),
                       travels_m=(0.0037,), subjects=2, repeats=2),
     'standard': Protocol(),
 }
+EFFECTS = [m.name for m in LIBRARY.values() if m.kind != 'calibration']
+PHYSIOLOGY = {m.name for m in LIBRARY.values() if m.kind == 'physiology'}
+PAIRS = [('unloading_reflex', 'hyoid_mobility'), ('force_history', 'viscoelastic_suspension'),
+         ('activation_dynamics', 'short_range_stiffness'),
+         ('unloading_reflex', 'viscoelastic_suspension')]
+PLUGINS = ['examples/tongue_pressure.py', 'examples/closer_drive_drift.py',
+           'examples/opener_late_reflex.py', 'examples/bar_friction_step.py',
+           'tests/plugins/contact_pulse.py']
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split('\n')[1])
-    ap.add_argument('--seeds', type=int, default=5)
-    ap.add_argument('--magnitudes', type=float, nargs='+', default=[0.25, 0.5, 0.75, 1.0],
-                    help='upper edges of magnitude bins; each set draws its magnitude '
-                         'uniformly inside its bin (seeded), never on a grid the finder knows')
-    ap.add_argument('--null', type=int, default=20, help='number of null sets')
-    ap.add_argument('--protocol', choices=list(PROTOCOLS), default='standard')
-    ap.add_argument('--mechanisms', nargs='+', default=list(LIBRARY))
-    ap.add_argument('--out', default='bench/out/finder.json')
-    a = ap.parse_args(argv)
-    proto = PROTOCOLS[a.protocol]
-    runs = [('none', 0.0, 1000 + s) for s in range(a.null)]
-    edges = [0.0] + sorted(a.magnitudes)
-    runs += [(m, i, 100 * i + s) for m in a.mechanisms for i in range(len(edges) - 1)
-             for s in range(a.seeds)]
-    results = []
-    t_start = time.time()
-    for k, (mech, bin_, seed) in enumerate(runs):
-        t0 = time.time()
-        if mech == 'none':
-            mag = 0.0
-        else:
-            lo, hi = edges[bin_], edges[bin_ + 1]
-            mag = float(np.random.default_rng([seed, 7]).uniform(lo, hi))
-        trials, answer = synthesize(mech, seed, mag, proto)
-        d = explain.diagnose(group(trials))
-        called = d.chosen.mechanism.name if d.chosen else d.verdict
-        ratio = (d.chosen.window_rms / d.chosen.window_floor) if d.chosen else float('nan')
-        results.append({'truth': mech, 'magnitude': mag, 'bin': bin_, 'seed': seed,
-                        'verdict': d.verdict,
-                        'called': called, 'detected_by': d.detected_by,
-                        'window_ratio': ratio, 'seconds': time.time() - t0})
-        print(f'[{k + 1}/{len(runs)}] {mech:24s} m={mag:.2f} seed={seed:4d} -> {called:24s} '
-              f'({time.time() - t0:.0f} s)', flush=True)
-    out = pathlib.Path(a.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(results, indent=1))
-    print(report(results, a.mechanisms, edges))
-    print(f'total {time.time() - t_start:.0f} s; results in {out}')
-    return 0
+def runs_of(family: str, seeds: int, items: int | None = None) -> list[dict]:
+    """The sets of one family: {family, mechanisms, magnitudes, variants, seed, plugin}."""
+    rng = np.random.default_rng([ord(family), 11])
+    out = []
+    if family == 'a':
+        for m in EFFECTS:
+            for s in range(seeds):
+                out.append({'mechanisms': [m], 'magnitudes': [float(rng.uniform(0.5, 1.0))]})
+    elif family == 'b':
+        for pair in PAIRS:
+            for s in range(seeds):
+                out.append({'mechanisms': list(pair),
+                            'magnitudes': [float(x) for x in rng.uniform(0.5, 1.0, 2)]})
+    elif family == 'c':
+        for v in VARIANTS:
+            for s in range(seeds):
+                out.append({'mechanisms': [], 'variants': {v: VARIANTS[v].default}})
+    elif family == 'd':
+        names = list(VARIANTS)
+        for m in ('unloading_reflex', 'hyoid_mobility', 'activation_dynamics'):
+            for s in range(seeds):
+                v = names[int(rng.integers(len(names)))]
+                out.append({'mechanisms': [m], 'magnitudes': [float(rng.uniform(0.5, 1.0))],
+                            'variants': {v: VARIANTS[v].default}})
+    elif family == 'e':
+        for s in range(seeds):
+            out.append({'mechanisms': [], 'experiment': True})
+    elif family == 'f':
+        for p in PLUGINS:
+            for s in range(seeds):
+                out.append({'mechanisms': [], 'plugin': p,
+                            'magnitudes': [float(rng.uniform(0.5, 1.0))]})
+    if items is not None:
+        out = out[:items * seeds]
+    for k, r in enumerate(out):
+        r.update(family=family, seed=1000 * (ord(family) - 96) + k)
+        r.setdefault('variants', {})
+    return out
+
+
+def _experiment_data(seed: int, proto: Protocol):
+    """An experiment set (the rig's lockstep offline, noise on) read back from its bags."""
+    from jaw_sim_pkg.analysis.bags import read_trials
+    with tempfile.TemporaryDirectory() as tmp:
+        cmd = ['experiment', '--out', tmp, '--subjects', str(proto.subjects), '--repeats',
+               str(proto.repeats), '--seed', str(seed), '--quiet',
+               '--fstart', *[f'{f:g}' for f in proto.fstarts_n],
+               '--mouth-opening', *[f'{m * 1e3:g}' for m in proto.mouth_openings_m],
+               '--travel', *[f'{t * 1e3:g}' for t in proto.travels_m]]
+        r = subprocess.run(cmd, capture_output=True, text=True)
+        if r.returncode != 0:
+            raise RuntimeError(f'experiment failed: {r.stderr.strip()[-300:]}')
+        return group(read_trials(tmp)), {'mechanisms': [], 'variants': {}, 'source':
+                                         'experiment (offline lockstep)'}
+
+
+def run_one(spec: dict, proto: Protocol) -> dict:
+    """Synthesize (or record) one set, diagnose it blind, score it against its answer key."""
+    t0 = time.time()
+    if spec.get('experiment'):
+        data, answer = _experiment_data(spec['seed'], proto)
+        hidden = []
+    else:
+        plugin = load_plugin(ROOT / spec['plugin']) if spec.get('plugin') else None
+        mechs = [plugin.name] if plugin else spec['mechanisms']
+        trials, answer = synthesize(mechs or None, spec['seed'], spec.get('magnitudes'), proto,
+                                    plugin, spec['variants'])
+        data = group(trials)
+        hidden = answer['mechanisms']
+    d = explain.diagnose(data)
+    named = [c.mechanism.name for c in d.accepted]
+    truth = [h['name'] for h in hidden if h['name'] in LIBRARY]
+    covered, n_values = 0, 0
+    for c in d.accepted:
+        h = next((h for h in hidden if h['name'] == c.mechanism.name), None)
+        if h is None:
+            continue
+        for k, v in h['values'].items():
+            sd = c.fit.uncertainty.get(k, np.nan)
+            if np.isfinite(sd) and c.mechanism.parameters[0].name == k:
+                n_values += 1
+                covered += abs(c.fit.values[k] - v) <= sd
+    ratios = [c.window_rms / c.window_floor for c in d.accepted if c.window_floor > 0]
+    return {**spec, 'verdict': d.verdict, 'named': named, 'truth': truth,
+            'identified': bool(truth) and set(truth) <= set(named)
+            and not (set(named) - set(truth)) & PHYSIOLOGY,
+            'wrong_physiology': sorted((set(named) - set(truth)) & PHYSIOLOGY),
+            'covered': covered, 'n_values': n_values, 'window_ratios': ratios,
+            'seconds': time.time() - t0}
 
 
 def _upper95(k, n):
@@ -84,54 +151,87 @@ def _upper95(k, n):
     return 1.0 if k >= n else float(beta.ppf(0.95, k + 1, n - k))
 
 
-def report(results, mechanisms, edges) -> str:
-    cols = ['match', 'unexplained'] + list(LIBRARY)
-    conf = collections.defaultdict(collections.Counter)
-    for r in results:
-        conf[r['truth']][r['called']] += 1
-    lines = ['## Confusion matrix (rows: concealed; columns: what the finder said)', '',
-             '| concealed | ' + ' | '.join(cols) + ' |', '|---' * (len(cols) + 1) + '|']
-    for truth in ['none'] + list(mechanisms):
-        lines.append(f'| {truth} | ' + ' | '.join(str(conf[truth][c]) for c in cols) + ' |')
-    nulls = [r for r in results if r['truth'] == 'none']
-    if nulls:
-        n_fa = sum(r['verdict'] != 'match' for r in nulls)
-        lines += ['', f'False alarms on null sets: {n_fa} of {len(nulls)} '
-                  f'({n_fa / len(nulls):.0%}; target <= 10 %; 95 % upper bound '
-                  f'{_upper95(n_fa, len(nulls)):.0%})']
-    bins = [f'{edges[i]:g}-{edges[i + 1]:g}' for i in range(len(edges) - 1)]
-    lines += ['', '## Identification rate against magnitude (power curve)', '',
-              'Magnitude: fraction of the mechanism\'s physiological range, drawn uniformly '
-              'inside each bin.', '',
-              '| mechanism | ' + ' | '.join(bins)
-              + ' | identified >= 90 % from | upper half (>= 0.5) |',
-              '|---' * (len(bins) + 3) + '|']
-    for mech in mechanisms:
-        rates = []
-        for i in range(len(bins)):
-            rs = [r for r in results if r['truth'] == mech and r['bin'] == i]
-            rates.append(np.mean([r['called'] == mech for r in rs]) if rs else np.nan)
-        # the lowest bin from which on every bin is identified >= 90 % of the time
-        ok = [edges[i] for i in range(len(bins))
-              if np.isfinite(rates[i]) and all(rate >= 0.9 for rate in rates[i:])]
-        upper = [r for r in results if r['truth'] == mech and r['magnitude'] >= 0.5]
-        up = np.mean([r['called'] == mech for r in upper]) if upper else np.nan
-        n_up = sum(r['called'] == mech for r in upper)
-        frm = f'{min(ok):g}' if ok else 'never'
-        lines.append(f'| {mech} | ' + ' | '.join(f'{x:.0%}' for x in rates)
-                     + f' | {frm} | {up:.0%} ({n_up}/{len(upper)}) |')
-    wrong = [r for r in results if r['verdict'] == 'missing_physics'
-             and r['called'] != r['truth']]
-    lines += ['', f'Confident wrong names (missing_physics naming another mechanism, null sets '
-              f'included): {len(wrong)} of {len(results)}']
-    ratios = [r['window_ratio'] for r in results if r['called'] == r['truth']]
-    if ratios:
-        lines += ['', f'Refit residual in the located window / noise floor (correct calls): '
-                  f'median {np.median(ratios):.2f}, max {np.max(ratios):.2f} (target <= 1.5)']
+FAMILY_TITLES = {'a': 'single effects', 'b': 'two effects at once',
+                 'c': 'variant truth models, nothing hidden', 'd': 'a variant plus an effect',
+                 'e': 'experiment sets, nothing hidden', 'f': 'out-of-library plug-ins'}
+
+
+def report(results: list[dict]) -> str:
+    """One table per family, then the overall coverage and time."""
+    lines = []
+    for fam in sorted({r['family'] for r in results}):
+        rs = [r for r in results if r['family'] == fam]
+        lines += [f'## ({fam}) {FAMILY_TITLES[fam]}', '',
+                  '| set | hidden | variants | verdict | named | identified | s |',
+                  '|---|---|---|---|---|---|---|']
+        for r in rs:
+            hid = ', '.join(r['truth'] or ([r['plugin'].split('/')[-1]] if r.get('plugin')
+                                           else ['-']))
+            var = ', '.join(f'{k}={v:g}' for k, v in r['variants'].items()) or '-'
+            lines.append(f'| {r["seed"]} | {hid} | {var} | {r["verdict"]} | '
+                         f'{", ".join(r["named"]) or "-"} | '
+                         f'{"yes" if r["identified"] else "no" if r["truth"] else "-"} | '
+                         f'{r["seconds"]:.0f} |')
+        with_truth = [r for r in rs if r['truth']]
+        wrong = [r for r in rs if r['wrong_physiology']]
+        lines.append('')
+        if with_truth:
+            k = sum(r['identified'] for r in with_truth)
+            lines.append(f'Identified: {k} of {len(with_truth)} ({k / len(with_truth):.0%}; '
+                         'target >= 90 % for a, b, d)')
+        k = len(wrong)
+        lines.append(f'Wrong physiological names: {k} of {len(rs)} (95 % upper bound '
+                     f'{_upper95(k, len(rs)):.0%}; target <= 5 % for c, e, f)')
+        if not with_truth:
+            fa = sum(r['verdict'] == 'missing_physics' for r in rs)
+            lines.append(f'Sets given a mechanism: {fa} of {len(rs)}; `unexplained`: '
+                         f'{sum(r["verdict"] == "unexplained" for r in rs)}')
+        ratios = [x for r in rs for x in r['window_ratios']]
+        if ratios:
+            lines.append(f'Window residual / noise floor of accepted mechanisms: median '
+                         f'{np.median(ratios):.2f}, max {np.max(ratios):.2f} (target <= 1.5)')
+        lines.append('')
+    n = sum(r['n_values'] for r in results)
+    c = sum(r['covered'] for r in results)
+    if n:
+        lines.append(f'1-sd coverage of the hidden size parameters: {c} of {n} ({c / n:.0%}; '
+                     'target 60-75 %)')
     secs = [r['seconds'] for r in results]
-    lines.append(f'Diagnosis time per set: median {np.median(secs):.0f} s, '
-                 f'max {np.max(secs):.0f} s')
+    lines.append(f'Time per set: median {np.median(secs):.0f} s, max {np.max(secs):.0f} s')
     return '\n'.join(lines)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split('\n')[1])
+    ap.add_argument('--families', default='a,b,c,d,e,f')
+    ap.add_argument('--seeds', type=int, default=2, help='sets per item of each family')
+    ap.add_argument('--items', type=int, default=None,
+                    help='at most this many items (effects, pairs, variants...) per family')
+    ap.add_argument('--protocol', choices=list(PROTOCOLS), default='small')
+    ap.add_argument('--out', default='bench/out/finder.json')
+    a = ap.parse_args(argv)
+    proto = PROTOCOLS[a.protocol]
+    fams = [f.strip() for f in a.families.split(',') if f.strip()]
+    bad = [f for f in fams if f not in FAMILY_TITLES]
+    if bad:
+        print(f'finder_power: unknown family {bad[0]!r}; known: {", ".join(FAMILY_TITLES)}',
+              file=sys.stderr)
+        return 2
+    runs = [r for f in fams for r in runs_of(f, a.seeds, a.items)]
+    results = []
+    t_start = time.time()
+    for k, spec in enumerate(runs):
+        r = run_one(spec, proto)
+        results.append(r)
+        print(f'[{k + 1}/{len(runs)}] ({r["family"]}) hidden {r["truth"] or "-"} '
+              f'{r["variants"] or ""} -> {r["verdict"]} {r["named"]} ({r["seconds"]:.0f} s)',
+              flush=True)
+    out = pathlib.Path(a.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(results, indent=1, default=float))
+    print(report(results))
+    print(f'total {time.time() - t_start:.0f} s; results in {out}')
+    return 0
 
 
 if __name__ == '__main__':

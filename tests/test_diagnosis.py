@@ -31,7 +31,10 @@ def _diagnose(mechanism, seed=11, plugin=None, extra=()):
     return explain.diagnose(group(trials), list(LIBRARY.values()) + list(extra)), answer
 
 
-@pytest.mark.parametrize('name', list(LIBRARY))
+PHYSIOLOGY = [n for n, m in LIBRARY.items() if m.kind == 'physiology']
+
+
+@pytest.mark.parametrize('name', PHYSIOLOGY + ['viscoelastic_suspension'])
 def test_each_library_mechanism_is_identified_when_concealed(name):
     d, answer = _diagnose(name)
     assert d.verdict == 'missing_physics', (d.verdict, d.location)
@@ -39,6 +42,16 @@ def test_each_library_mechanism_is_identified_when_concealed(name):
     # the chosen refit removes the located misfit: window residual within 1.5 x noise floor
     assert d.chosen.window_rms <= 1.5 * d.chosen.window_floor
     assert d.chosen.delta_bic >= explain.MIN_DELTA_BIC
+    assert d.chosen.cv_gain > explain.MIN_CV_GAIN      # it predicts held-out conditions
+
+
+def test_hidden_sensor_dynamics_are_calibrated_not_named():
+    """A calibration-kind effect is a nuisance parameter of the baseline, recovered there."""
+    d, answer = _diagnose('sensor_dynamics')
+    assert d.verdict == 'match', (d.verdict, [c.mechanism.name for c in d.accepted])
+    hidden = answer['hidden_parameters']['strain_gauge_time_constant']
+    fitted = d.baseline.value_of('strain_gauge_time_constant')
+    assert fitted == pytest.approx(hidden, rel=0.2)
 
 
 def test_two_candidates_explaining_a_misfit_equally_well_name_neither():
@@ -145,6 +158,14 @@ def test_report_json_has_the_contract_keys(tmp_path):
     assert rep['fit']['window_rms_after'] < rep['fit']['window_rms_before']
     assert set(rep) >= {'verdict', 'mechanism', 'explanation', 'located', 'fit', 'parameters'}
     assert set(rep['fit']) >= {'rms_before', 'rms_after', 'noise_floor'}
+    assert set(rep) >= {'mechanisms', 'discrepancy', 'calibration', 'look_alikes', 'rounds'}
+    assert rep['mechanisms'][0]['name'] == rep['mechanism']
+    assert rep['mechanisms'][0]['kind'] == 'model-form'
+    assert set(rep['mechanisms'][0]) >= {'name', 'kind', 'located', 'values', 'delta_bic',
+                                         'cv_gain'}
+    assert set(rep['discrepancy']) == {'force', 'position'}
+    assert all(v['source'].startswith(('fitted', 'recordings')) for v in
+               rep['calibration'].values())
     if rep['verdict'] != 'match':
         assert set(rep['located']) >= {'signal', 't_start_ms', 't_end_ms', 'conditions'}
     for png in ('overlay.png', 'residual_map.png'):

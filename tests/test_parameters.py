@@ -11,11 +11,13 @@ def test_every_parameter_is_documented_and_in_bounds():
     for name, p in parameters.REGISTRY.items():
         assert p.unit and p.description and p.provenance, name
         assert p.lower <= p.value <= p.upper, name
-        assert p.kind in ('paper', 'tuned', 'reconstructed', 'mechanism'), name
+        assert p.kind in ('paper', 'tuned', 'reconstructed', 'mechanism', 'calibration'), name
         if p.kind == 'paper':
             assert '"' in p.provenance, f'{name}: a paper value needs a quote'
         elif p.kind == 'mechanism':
             assert p.provenance.startswith('mechanism:'), name
+        elif p.kind == 'calibration':
+            assert p.provenance.startswith('calibration:'), name
         else:
             assert p.provenance.startswith(('fitted:', 'reconstructed:')), name
 

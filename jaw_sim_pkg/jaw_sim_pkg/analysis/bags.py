@@ -372,7 +372,7 @@ def missing_topics(path, raw: dict, needed=NEEDED) -> None:
 
 def read_trials(path):
     """Trials of one bag or a folder of bags (list of diagnosis.dataset.TrialRecord)."""
-    from ..diagnosis.dataset import TrialRecord
+    from ..diagnosis.dataset import TrialRecord, calibration_from_metadata
     trials = []
     for f in bag_files(path):
         raw = read_raw(f, topics=NEEDED + (TOPIC_CONDITION,))
@@ -405,7 +405,8 @@ def read_trials(path):
             trials.append(TrialRecord(cond, t_f, fv[mf], np.interp(t_f, xt[mx] - t_rel, xv[mx]),
                                       subject=raw['metadata'].get('jaw_rig', {}).get(
                                           'subject', ''),
-                                      repeat=i + 1, source=str(f)))
+                                      repeat=i + 1, source=str(f),
+                                      calibration=calibration_from_metadata(raw['metadata'])))
     if not trials:
         raise BagError(f'{path}: no complete trial found')
     return trials

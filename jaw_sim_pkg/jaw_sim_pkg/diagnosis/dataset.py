@@ -5,6 +5,16 @@ A trial is what the rig records: the strain-gauge force and the lower-bar positi
 a fixed sample rate, with t = 0 at the release.  Conditions group the repeats (all subjects
 and repeats of one Fstart / mouth opening / travel); their mean and its standard error over
 trials are what the model is fitted to.
+
+The held state before the release is taken from the data, not from the nominal condition: a
+subject who is still building up the bite when the solenoid releases (the rig's auto-trigger
+releases on the first sample at the threshold, during the ramp), or whose bite wavers, is
+released at the force the strain gauge shows just before the release.  ``hold_line`` is the
+least-squares line of the condition's pre-release force over ``HOLD_FIT_S``, ending
+``HOLD_GUARD_S`` before the release (the last samples before a threshold trigger are biased low
+by the trigger itself, the release sample high); its value at t = 0 is the release force.
+The cocontraction force (Fopeners) is never taken from a recording: a lab does not know it, so
+it stays a fitted parameter of the subject.
 """
 
 from __future__ import annotations
@@ -19,6 +29,8 @@ from ..model import Condition
 SMOOTH_WINDOW_S = 1.1e-3   # Savitzky-Golay window of the velocity estimate
 PRE_S = 3e-3               # static hold kept before the release
 POST_IMPACT_S = 3e-3       # kept after the impact
+HOLD_FIT_S = 5e-3          # pre-release force fitted by a line (the held bite) ...
+HOLD_GUARD_S = 1e-3        # ... up to this long before the release
 
 
 @dataclasses.dataclass
@@ -32,6 +44,7 @@ class TrialRecord:
     subject: str = ''
     repeat: int = 0
     source: str = ''
+    calibration: dict = dataclasses.field(default_factory=dict)  # registry slot -> value
 
 
 def velocity(position_m: np.ndarray, dt_s: float) -> np.ndarray:
@@ -58,6 +71,17 @@ class ConditionData:
     position_m: np.ndarray
     velocity_m_s: np.ndarray
     impact_s: float                 # release to the (mean) first contact with the end stop
+    hold_line: tuple = (0.0, 0.0)   # (force at release [N], slope [N/s]) of the held bite
+    calibration: dict = dataclasses.field(default_factory=dict)
+
+    @property
+    def release_force_n(self) -> float:
+        """Strain-gauge force at the release [N] as the held bite shows it (``hold_line``)."""
+        return float(self.hold_line[0])
+
+    def hold_force(self, t_s: np.ndarray) -> np.ndarray:
+        """Return the held bite's force line [N] at times ``t_s`` (s from release, before it)."""
+        return self.hold_line[0] + self.hold_line[1] * np.asarray(t_s)
 
     @property
     def n(self) -> int:
@@ -83,13 +107,49 @@ def condition_key(c: Condition) -> tuple:
             c.free_jaw)
 
 
+def fit_hold_line(trials: list[TrialRecord]) -> tuple[float, float]:
+    """
+    Return (force at release [N], slope [N/s]) of the trials' held bite before the release.
+
+    One least-squares line through the pooled samples of [-HOLD_FIT_S - HOLD_GUARD_S,
+    -HOLD_GUARD_S]; a trial with fewer samples there (a bag that starts at the release)
+    contributes its first sample as a level.
+    """
+    t_all, f_all = [], []
+    for tr in trials:
+        m = (tr.t_s >= -HOLD_FIT_S - HOLD_GUARD_S) & (tr.t_s <= -HOLD_GUARD_S)
+        if m.sum() >= 3:
+            t_all.append(tr.t_s[m])
+            f_all.append(tr.force_n[m])
+    if not t_all:
+        return float(np.mean([tr.force_n[0] for tr in trials])), 0.0
+    t, f = np.concatenate(t_all), np.concatenate(f_all)
+    slope, level = np.polyfit(t, f, 1)
+    return float(level), float(slope)
+
+
+def _merged_calibration(trials: list[TrialRecord]) -> dict:
+    """Return the calibration every trial agrees on (a slot that differs is left out)."""
+    out = dict(trials[0].calibration)
+    for tr in trials[1:]:
+        for k in list(out):
+            if tr.calibration.get(k) != out[k]:
+                del out[k]
+    return out
+
+
 def group(trials: list[TrialRecord], dt_s: float = 1e-4) -> list[ConditionData]:
     """Group trials by condition onto a common grid from -PRE_S to impact + POST_IMPACT_S."""
     if not trials:
         raise ValueError('no trials to diagnose')
     by: dict[tuple, list[TrialRecord]] = {}
     for tr in trials:
+        # the recorded cocontraction is the rig's secret, never the finder's input
+        if tr.condition.opener_force_n is not None:
+            tr = dataclasses.replace(tr, condition=dataclasses.replace(tr.condition,
+                                                                       opener_force_n=None))
         by.setdefault(condition_key(tr.condition), []).append(tr)
+    calibration = _merged_calibration(trials)
     out = []
     for key in sorted(by):
         group_ = by[key]
@@ -107,7 +167,8 @@ def group(trials: list[TrialRecord], dt_s: float = 1e-4) -> list[ConditionData]:
         t = np.arange(-PRE_S, t_end + 0.5 * dt_s, dt_s)
         f = np.array([np.interp(t, tr.t_s, tr.force_n) for tr in group_])
         x = np.array([np.interp(t, tr.t_s, tr.position_m) for tr in group_])
-        out.append(ConditionData(cond, t, f, x, velocity(x, dt_s), impact))
+        out.append(ConditionData(cond, t, f, x, velocity(x, dt_s), impact, fit_hold_line(group_),
+                                 calibration))
     return out
 
 
@@ -120,3 +181,33 @@ def phase_edges(cd: ConditionData, model_force=None) -> dict:
     t_decay_end = min(t_decay_end, cd.impact_s)
     return {'static hold': (cd.t_s[0], 0.0), 'force decay': (0.0, t_decay_end),
             'coast': (t_decay_end, cd.impact_s), 'impact': (cd.impact_s, cd.t_s[-1])}
+
+
+def calibration_from_metadata(metadata: dict) -> dict:
+    """
+    Registry slots a bag's recorder metadata fixes: the sensors the rig declared it used.
+
+    The rig writes its configuration (``jaw_rig.config_json``); with ``noise`` off its sensors
+    are exact, with it on the strain gauge is a first-order low-pass of ``gauge_bandwidth``
+    with ``gauge_gain`` and ``gauge_offset``, as a lab's amplifier settings and calibration
+    sheet would say.  A bag without that record (another rig) fixes nothing.
+    """
+    import json
+    rec = metadata.get('jaw_rig', {}) if isinstance(metadata, dict) else {}
+    try:
+        cfg = json.loads(rec.get('config_json', ''))
+    except (TypeError, ValueError):
+        return {}
+    if not isinstance(cfg, dict) or 'noise' not in cfg:
+        return {}
+    if not cfg['noise']:
+        return {'strain_gauge_time_constant': 0.0, 'strain_gauge_gain': 1.0,
+                'strain_gauge_offset': 0.0, 'position_sensor_delay': 0.0}
+    try:
+        bw = float(cfg['gauge_bandwidth'])
+        return {'strain_gauge_time_constant': 1.0 / (2.0 * np.pi * bw) if bw > 0 else 0.0,
+                'strain_gauge_gain': float(cfg.get('gauge_gain', 1.0)),
+                'strain_gauge_offset': float(cfg.get('gauge_offset', 0.0)),
+                'position_sensor_delay': 0.0}
+    except (KeyError, TypeError, ValueError):
+        return {}

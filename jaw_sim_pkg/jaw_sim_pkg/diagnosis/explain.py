@@ -1,18 +1,31 @@
 """
-Explain a misfit: refit every candidate mechanism and choose the one that removes it.
+Explain a misfit: forward selection of candidate mechanisms, then backward elimination.
 
-Detection has two routes.  ``locate`` finds a misfit that stands out of the noise in a time
-window of many conditions; a misfit spread too thinly for that is found by likelihood: a
-candidate whose refit lowers the BIC of the whole fit by ``MIN_DELTA_BIC`` or more (residuals
-in noise units, counted as N/4 independent samples, so a mechanism's extra parameters must
-pay for themselves).  Every candidate is refitted (same optimizer, same budget, same start as
-the baseline refit).  A candidate is accepted when (1) its BIC gain reaches ``MIN_DELTA_BIC``
-and (2) its refit brings the residual in the located window (``locate``'s, or else where its
-own refit improved the fit, ``locate.footprint``) to within ``WINDOW_FACTOR`` times the noise
-floor there.  The best accepted candidate is named only when it beats every other candidate
-by ``MIN_MARGIN_BIC`` (a BIC difference of 10 is "very strong" evidence, Kass and Raftery
-1995); otherwise, or when nothing is accepted, a detected misfit is ``unexplained`` and the
-residual is described by sparse regression on model states: never a confident wrong name.
+1. *Baseline*: the model refitted with its subject and calibration parameters (``refit``).
+2. *Detection*: ``locate`` finds a misfit that stands out of the noise (pooled over conditions,
+   or local to a few); a misfit spread too thinly for that is found by likelihood, a candidate
+   whose refit lowers the BIC by ``MIN_DELTA_BIC`` or more.
+3. *Forward selection*, round by round on the current model (the baseline, then the baseline
+   plus what was accepted): every remaining candidate is *screened* by a fit of its own
+   parameters with the current model's parameters profiled out through their Jacobian
+   (variable projection, linearized), from several starts, one of them the mechanism's null
+   values (so a screened candidate never ends worse than the model it extends); the best
+   ``TOP_K`` are refitted in full, everything free.  A refitted candidate is *accepted* when
+   (a) its BIC gain reaches ``MIN_DELTA_BIC``, (b) the residual where its refit improved the
+   fit (``locate.footprint``) comes within ``WINDOW_FACTOR`` of the noise floor there, and (c)
+   it predicts held-out conditions better than the current model (leave-one-condition-out,
+   linearized: ``cv_gain`` > ``MIN_CV_GAIN``).  Where (b) fails but the refit removes most of
+   the misfit in its window (another effect may act there too), it is accepted
+   *provisionally*: confirmed only if the final model brings that window to the noise, else
+   nothing is named.  The best accepted candidate joins the model only
+   if it beats every rival by ``MIN_MARGIN_BIC`` (a BIC difference of 10 is "very strong"
+   evidence, Kass and Raftery 1995); otherwise its look-alikes are listed and selection stops.
+4. *Backward elimination*: with two or more accepted, each is dropped in turn and the rest
+   refitted; one whose removal costs less than ``MIN_DELTA_BIC`` goes.
+
+A misfit left when nothing more is accepted is ``unexplained`` (with a data-driven
+description of its residual): never a confident wrong name.  Candidates of kind
+``calibration`` are not candidates here: their parameters are in the baseline already.
 """
 
 from __future__ import annotations
@@ -20,57 +33,239 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+from scipy.optimize import least_squares
 
 from ..mechanisms import LIBRARY, Mechanism
 from . import locate as loc_mod
 from .dataset import ConditionData
-from .refit import DEFAULT_BUDGET, FitResult, fit
+from .refit import DEFAULT_BUDGET, FitResult, Problem, fit, residual_vector
 
 WINDOW_FACTOR = 1.5
 MIN_DELTA_BIC = 10.0
 MIN_MARGIN_BIC = 10.0
+MIN_CV_GAIN = 0.0
+CORRELATION = 4            # residuals per independent sample (as FitResult.bic)
+TOP_K = 3                  # screened candidates refitted in full per round
+MAX_EFFECTS = 3
+SCREEN_BUDGET = 6          # trust-region iterations per screening start
+SCREEN_MAGNITUDES = (0.5,)
+LOCO_DAMPING = 0.01        # Marquardt damping of the leave-one-condition-out steps
+PROVISIONAL_SHARE = 0.5    # window RMS after / before for a provisional acceptance
 
 
 @dataclasses.dataclass
 class Candidate:
+    """One candidate mechanism judged in one round of the selection."""
+
     mechanism: Mechanism
-    fit: FitResult
+    fit: FitResult | None
     window_rms: float
     window_floor: float
-    delta_bic: float          # baseline BIC - candidate BIC (positive: better)
+    delta_bic: float          # current model's BIC - candidate's BIC (positive: better)
     accepted: bool
     location: loc_mod.Location | None = None   # the window it was judged on
+    cv_gain: float = float('nan')               # held-out chi-square gain / CORRELATION
+    screened_delta_bic: float = float('nan')
+    round: int = 1
+    refitted: bool = True
+    provisional: bool = False   # accepted before its window came to the noise (see judge)
 
 
 @dataclasses.dataclass
 class Diagnosis:
+    """What the finder concluded, with everything the report shows."""
+
     verdict: str              # match | missing_physics | unexplained
     baseline: FitResult
     location: loc_mod.Location | None
-    candidates: list
-    chosen: Candidate | None
+    candidates: list          # the first round's candidates, best first
+    chosen: Candidate | None  # the first accepted (the report's ``mechanism``)
     data: list
     description: str = ''     # data-driven residual description when unexplained
     detected_by: str = ''     # 'locator' (z-map) or 'likelihood' (a candidate's BIC gain)
+    accepted: list = dataclasses.field(default_factory=list)   # Candidates, in order
+    final: FitResult | None = None     # the model with everything accepted
+    rounds: list = dataclasses.field(default_factory=list)     # candidates per round
+    remaining: loc_mod.Location | None = None   # misfit left after the final model
+    look_alikes: list = dataclasses.field(default_factory=list)
+    removed: list = dataclasses.field(default_factory=list)    # dropped by elimination
 
 
-def rank(data, baseline, location, mechanisms, budget, progress=None) -> list[Candidate]:
-    """Refit every candidate; judge each on ``location`` (or, if None, on its footprint)."""
-    out = []
-    b_bic = baseline.bic()
-    for mech in mechanisms:
-        f = fit(data, mech, start=baseline.params, budget=budget)
-        d = b_bic - f.bic()
-        where = location if location is not None else \
-            loc_mod.footprint(data, baseline.prediction, f.prediction)
-        if where is None:
-            w, fl = np.nan, np.nan
-        else:
-            w, fl = loc_mod.window_rms(data, f.prediction, where)
-        ok = where is not None and d >= MIN_DELTA_BIC and w <= WINDOW_FACTOR * fl
-        out.append(Candidate(mech, f, w, fl, d, bool(ok), where))
+@dataclasses.dataclass
+class Screen:
+    """A candidate's screening: profiled chi-square and where the full refit starts."""
+
+    mechanism: Mechanism
+    delta_bic: float
+    start_unit: np.ndarray
+    values: dict
+
+
+def candidates_of(mechanisms) -> list[Mechanism]:
+    """Return the candidates: mechanisms not of kind calibration (those are in the baseline)."""
+    return [m for m in mechanisms if getattr(m, 'kind', 'physiology') != 'calibration']
+
+
+def _bic(chi2_total, n_res, n_free):
+    n = n_res / CORRELATION
+    return n * np.log(chi2_total / n_res) + n_free * np.log(n)
+
+
+def _base_free(current: FitResult):
+    return tuple(f for f in current.free if f.role in ('subject', 'calibration'))
+
+
+def screen(data, current: FitResult, mech: Mechanism) -> Screen:
+    """Fit ``mech``'s parameters with the current model's profiled out (linearized)."""
+    prob = Problem(data, current.mechanisms + [mech], current.params, _base_free(current))
+    n_cur = len(current.free)
+    q_mat = r_mat = None
+    if current.jac is not None and current.jac.shape[1] == n_cur:
+        q_mat, r_mat = np.linalg.qr(current.jac)
+
+    def project(r):
+        return r if q_mat is None else r - q_mat @ (q_mat.T @ r)
+
+    def fun(v):
+        return project(prob.residuals(np.concatenate([current.unit_x, v])))
+
+    starts = []
+    null = mech.null_values(current.params)
+    full_vals = dict(current.values)
+    if null is not None:
+        starts.append(prob.start_unit({**full_vals, **null})[n_cur:])
+    for mag in SCREEN_MAGNITUDES:
+        starts.append(prob.start_unit(full_vals, magnitude=mag)[n_cur:])
+    best = None
+    for v0 in starts:
+        res = least_squares(fun, v0, bounds=(0.0, 1.0), method='trf', diff_step=1e-3,
+                            max_nfev=SCREEN_BUDGET)
+        c = float(res.fun @ res.fun)
+        if best is None or c < best[0]:
+            best = (c, res.x)
+    chi2, v = best
+    # the reference is the current model's own residual, projected alike: what the profiled
+    # parameters alone would still gain (a fit stopped by its budget) is nobody's merit
+    r_cur = np.concatenate(current.blocks + [current.prior_r])
+    ref = float(project(r_cur) @ project(r_cur)) if r_cur.size == prob.n_data + len(
+        current.prior_r) else current.chi2 + current.prior_chi2
+    r_full = prob.residuals(np.concatenate([current.unit_x, v]))
+    u_lin = current.unit_x.copy()
+    if q_mat is not None:
+        # the profiled parameters' linear step (least squares of r + J d)
+        d = -np.linalg.lstsq(r_mat, q_mat.T @ r_full, rcond=None)[0]
+        u_lin = np.clip(current.unit_x + d, 1e-6, 1 - 1e-6)
+    n_res = current.n_residuals
+    d_bic = _bic(ref, n_res, n_cur) - _bic(chi2, n_res, len(prob.free))
+    start = np.concatenate([u_lin, v])
+    plain = np.concatenate([current.unit_x, v])
+    c_lin = float(prob.residuals(start) @ prob.residuals(start))
+    c_plain = float(prob.residuals(plain) @ prob.residuals(plain))
+    if c_plain < c_lin:
+        start, c_lin = plain, c_plain
+    # a point actually evaluated bounds the candidate's optimum: where the linearization of a
+    # large effect fails, that bound ranks it better than the profile does
+    d_bic = max(d_bic, current.bic() - _bic(c_lin, n_res, len(prob.free)))
+    _, vals = prob.unpack(start)
+    return Screen(mech, float(d_bic), start, vals)
+
+
+def loco_chi2(f: FitResult) -> float:
+    """
+    Leave-one-condition-out chi-square of a fit, linearized about its optimum.
+
+    For each condition c: the Gauss-Newton step of the fit to all other conditions (their
+    Jacobian rows and residuals), and the residual it predicts for c.  nan without a Jacobian.
+    """
+    if f.jac is None or f.blocks is None:
+        return float('nan')
+    r_data = np.concatenate(f.blocks)
+    n_data = r_data.size
+    if f.jac.shape[0] < n_data:
+        return float('nan')
+    prior = f.prior_r if f.prior_r is not None else np.zeros(0)
+    if f.jac.shape[0] != n_data + prior.size:
+        return float('nan')
+    r = np.concatenate([r_data, prior])
+    jac = f.jac
+    h = jac.T @ jac
+    g = jac.T @ r
+    # a parameter only the left-out condition constrains would move without limit: a
+    # Marquardt damping of the held-out step and the [0, 1] box of the coordinates keep it
+    # within what the data can say
+    ridge = np.diag(LOCO_DAMPING * np.diag(h) + 1e-12 * np.trace(h) / h.shape[0])
+    total, i0 = 0.0, 0
+    for b in f.blocks:
+        rows = slice(i0, i0 + b.size)
+        i0 += b.size
+        jc = jac[rows]
+        h_c = h - jc.T @ jc + ridge
+        g_c = g - jc.T @ r[rows]
+        step = _bounded(f.unit_x, -np.linalg.solve(h_c, g_c))
+        pred = r[rows] + jc @ step
+        total += float(pred @ pred)
+    return total
+
+
+def _bounded(u, step):
+    """Cut a Gauss-Newton step back onto the [0, 1] box of the fit's coordinates."""
+    return np.clip(u + step, 0.0, 1.0) - u
+
+
+def judge(data, current: FitResult, cand_fit: FitResult, mech, round_, cv_current,
+          screened) -> Candidate:
+    """Judge a refitted candidate: BIC gain, footprint window, held-out gain, acceptance."""
+    d = current.bic() - cand_fit.bic()
+    where = loc_mod.footprint(data, current.prediction, cand_fit.prediction)
+    if where is None:
+        w, fl = np.nan, np.nan
+    else:
+        w, fl = loc_mod.window_rms(data, cand_fit.prediction, where)
+    cv = (cv_current - loco_chi2(cand_fit)) / CORRELATION
+    evidence = (where is not None and d >= MIN_DELTA_BIC and np.isfinite(cv)
+                and cv > MIN_CV_GAIN)
+    ok = evidence and w <= WINDOW_FACTOR * fl
+    c = Candidate(mech, cand_fit, w, fl, d, bool(ok), where, float(cv), screened, round_)
+    if evidence and not ok:
+        # another effect may act in the same window: accepted provisionally if it removes
+        # most of the misfit there, and confirmed only if the final model brings the window
+        # to the noise (``diagnose``)
+        w0, _ = loc_mod.window_rms(data, current.prediction, where)
+        c.provisional = bool(w <= PROVISIONAL_SHARE * w0)
+        c.accepted = c.provisional
+    return c
+
+
+def polish(data, current: FitResult, budget) -> FitResult:
+    """
+    Refit the current model from its own optimum with the same budget (kept if better).
+
+    A candidate's full refit also goes on optimizing the current model's parameters; without
+    this, what a budget-stopped fit still had to gain would be credited to the candidate.
+    """
+    f = fit(data, current.mechanisms, start=current.params, budget=budget,
+            free=_base_free(current), values=current.values)
+    return f if f.bic() < current.bic() and f.jac is not None else current
+
+
+def select_round(data, current: FitResult, remaining, budget, round_, progress=None):
+    """Screen every remaining candidate, refit the best TOP_K in full; candidates best first."""
+    screens = []
+    for m in remaining:
+        screens.append(screen(data, current, m))
         if progress:
-            progress(mech.name)
+            progress(m.name)
+    screens.sort(key=lambda s: -s.delta_bic)
+    cv_current = loco_chi2(current)
+    out = []
+    for k, s in enumerate(screens):
+        if k < TOP_K and s.delta_bic >= MIN_DELTA_BIC:
+            f = fit(data, current.mechanisms + [s.mechanism], start=current.params,
+                    budget=budget, free=_base_free(current), start_unit=s.start_unit)
+            out.append(judge(data, current, f, s.mechanism, round_, cv_current, s.delta_bic))
+        else:
+            out.append(Candidate(s.mechanism, None, np.nan, np.nan, s.delta_bic, False, None,
+                                 float('nan'), s.delta_bic, round_, refitted=False))
     out.sort(key=lambda c: (not c.accepted, -c.delta_bic))
     return out
 
@@ -86,28 +281,105 @@ def choose(cands: list[Candidate]) -> Candidate | None:
     return best
 
 
+def look_alikes(cands: list[Candidate]) -> list[str]:
+    """Names of the candidates within MIN_MARGIN_BIC of the best accepted one."""
+    acc = [c for c in cands if c.accepted]
+    if not acc:
+        return []
+    top = acc[0].delta_bic
+    return [c.mechanism.name for c in cands
+            if c.delta_bic >= MIN_DELTA_BIC and top - c.delta_bic < MIN_MARGIN_BIC]
+
+
+def confirmed(data, final: FitResult, c: Candidate) -> bool:
+    """True when the final model brings a provisionally accepted candidate's window to noise."""
+    w, fl = loc_mod.window_rms(data, final.prediction, c.location)
+    c.window_rms, c.window_floor = w, fl
+    return bool(w <= WINDOW_FACTOR * fl)
+
+
+def eliminate(data, current: FitResult, accepted: list, budget) -> tuple:
+    """Backward elimination: drop an accepted mechanism whose removal costs < MIN_DELTA_BIC."""
+    removed = []
+    changed = True
+    while changed and len(accepted) >= 2:
+        changed = False
+        for c in list(accepted):
+            rest = [m for m in current.mechanisms if m is not c.mechanism]
+            keep = {k: v for k, v in current.values.items()
+                    if k not in {q.name for q in c.mechanism.parameters}}
+            f = fit(data, rest, start=current.params, budget=budget, free=_base_free(current),
+                    values=keep)
+            if f.bic() - current.bic() < MIN_DELTA_BIC:
+                accepted.remove(c)
+                removed.append(c.mechanism.name)
+                current = f
+                changed = True
+                break
+    return current, accepted, removed
+
+
 def diagnose(data: list[ConditionData], mechanisms=None, budget=DEFAULT_BUDGET,
-             progress=None) -> Diagnosis:
+             progress=None, max_effects: int = MAX_EFFECTS) -> Diagnosis:
+    """Locate, explain and model the mismatch between the model and ``data``."""
     mechanisms = list(LIBRARY.values()) if mechanisms is None else list(mechanisms)
+    pool = candidates_of(mechanisms)
     baseline = fit(data, None, budget=budget)
     if progress:
         progress('baseline')
     location = loc_mod.locate(data, baseline.prediction)
     how = 'locator' if location is not None else 'likelihood'
-    cands = rank(data, baseline, location, mechanisms, budget, progress)
-    chosen = choose(cands)
-    if chosen is not None:
-        return Diagnosis('missing_physics', baseline, chosen.location, cands, chosen, data,
-                         detected_by=how)
+    current, accepted, rounds, alikes = baseline, [], [], []
+    while len(accepted) < max_effects:
+        remaining = [m for m in pool if m not in current.mechanisms]
+        if not remaining:
+            break
+        current = polish(data, current, budget)
+        if not rounds:
+            baseline = current
+        cands = select_round(data, current, remaining, budget, len(rounds) + 1, progress)
+        rounds.append(cands)
+        best = choose(cands)
+        if best is None:
+            alikes = look_alikes(cands)
+            break
+        accepted.append(best)
+        current = best.fit
+    current, accepted, removed = eliminate(data, current, accepted, budget)
+    unconfirmed = [c for c in accepted if c.provisional and not confirmed(data, current, c)]
+    if unconfirmed:
+        # the final model leaves a provisionally accepted mechanism's window above the noise:
+        # what it explains is partial, so nothing is named with confidence
+        alikes = alikes or [c.mechanism.name for c in accepted]
+        accepted, current = [], baseline
+    first = rounds[0] if rounds else []
+    remaining_loc = loc_mod.locate(data, current.prediction)
+    if accepted:
+        return Diagnosis('missing_physics', baseline, accepted[0].location, first, accepted[0],
+                         data, detected_by=how, accepted=accepted, final=current, rounds=rounds,
+                         remaining=remaining_loc, look_alikes=alikes, removed=removed)
     if location is None:
         # nothing stands out of the noise; a candidate with a strong BIC gain still detects
         # a misfit, which then is unexplained (not accepted, or not unambiguous)
-        strong = [c for c in cands if c.delta_bic >= MIN_DELTA_BIC and c.location is not None]
+        strong = [c for c in first if c.delta_bic >= MIN_DELTA_BIC and c.location is not None]
         if not strong:
-            return Diagnosis('match', baseline, None, cands, None, data)
+            return Diagnosis('match', baseline, None, first, None, data, final=baseline,
+                             rounds=rounds)
         location = max(strong, key=lambda c: c.delta_bic).location
     desc = sparse_description(data, baseline, location)
-    return Diagnosis('unexplained', baseline, location, cands, None, data, desc, how)
+    return Diagnosis('unexplained', baseline, location, first, None, data, desc, how,
+                     final=baseline, rounds=rounds, remaining=location, look_alikes=alikes)
+
+
+def discrepancy(data, f: FitResult) -> dict:
+    """RMS of the final residual per signal, in noise units (what no model term explains)."""
+    from .refit import FIT_SIGNALS, fit_mask, noise_scale
+    out = {}
+    for s in FIT_SIGNALS:
+        z = np.concatenate([((cd.mean(s) - pr[s]) / noise_scale(cd, s))[fit_mask(cd)]
+                            for cd, pr in zip(data, f.prediction)])
+        out[s] = float(np.sqrt(np.mean(z ** 2)))
+    return out
 
 
 STATE_TERMS = ('closer_fibre_velocity_m_s', 'opener_fibre_velocity_m_s', 'closer_fibre_length_m',
@@ -119,6 +391,8 @@ def sparse_description(data, baseline: FitResult, location) -> str:
     """Sequentially thresholded least squares of the residual on model states (SINDy-style)."""
     rows, y = [], []
     for cd, pr in zip(data, baseline.prediction):
+        if location.local and cd.condition.label not in location.conditions:
+            continue
         tr = pr['trial']
         m = (cd.t_s >= location.t_start_s) & (cd.t_s <= location.t_end_s)
         if not m.any():
@@ -152,3 +426,6 @@ def sparse_description(data, baseline: FitResult, location) -> str:
     unit = {'force_n': 'N', 'position_m': 'm', 'velocity_m_s': 'm/s'}[location.signal]
     return (f'residual {loc_mod.SIGNAL_WORDS[location.signal]} [{unit}] ~ '
             + ' '.join(terms) + f' (R^2 = {r2:.2f}, {len(y)} samples in the window)')
+
+
+__all__ = ['Candidate', 'Diagnosis', 'choose', 'diagnose', 'residual_vector']

@@ -3,8 +3,9 @@ Locate a misfit: which signal, which time window, which conditions, and its sign
 
 For each condition and signal the residual (recording mean minus model) is expressed in units
 of the noise floor and smoothed over 1 ms.  A misfit is where the smoothed residual stays
-beyond ``Z_THRESHOLD`` for at least ``MIN_WINDOW_S``; the located window is the longest such
-stretch of the signal with the largest excess, pooled over conditions.
+beyond ``Z_THRESHOLD`` for at least ``MIN_WINDOW_S`` in a quarter of the conditions or more, or
+beyond ``Z_SINGLE`` in fewer; the located window is the stretch with the largest excess, with
+the conditions where it acts.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from .dataset import SIGNAL_WORDS, SIGNALS, ConditionData, phase_edges
 from .refit import noise_scale
 
 Z_THRESHOLD = 3.0
+Z_SINGLE = 5.0          # a misfit in fewer than a quarter of the conditions must stand out more
 MIN_WINDOW_S = 1.0e-3
 SMOOTH_S = 1.0e-3
 GRID_S = 2.5e-4
@@ -28,14 +30,16 @@ class Location:
     signal: str
     t_start_s: float
     t_end_s: float
-    conditions: list            # labels, worst first
+    conditions: list            # labels of the conditions where it acts, worst first
     signature: str
     excess: float               # mean |z| in the window over the threshold conditions
+    local: bool = False         # True: it acts in only some of the conditions (``conditions``)
 
     def as_dict(self) -> dict:
+        """Return the JSON form (ms at the edge)."""
         return {'signal': SIGNAL_WORDS[self.signal], 't_start_ms': round(self.t_start_s * 1e3, 2),
                 't_end_ms': round(self.t_end_s * 1e3, 2), 'conditions': self.conditions,
-                'signature': self.signature}
+                'signature': self.signature, 'local': self.local}
 
 
 def z_maps(data: list[ConditionData], prediction: list) -> dict:
@@ -72,30 +76,61 @@ def locate(data: list[ConditionData], prediction: list) -> Location | None:
         return _locate(data, prediction)
 
 
+def _condition_runs(grid, z, threshold):
+    """Per condition, the (start, end) index runs where |z| stays beyond ``threshold``."""
+    n_min = int(round(MIN_WINDOW_S / GRID_S))
+    out = []
+    az = np.nan_to_num(np.abs(z), nan=0.0)
+    for i in range(z.shape[0]):
+        out.append([(a, b) for a, b in _runs(az[i] > threshold) if b - a >= n_min])
+    return out
+
+
 def _locate(data, prediction):
+    """
+    Find the worst misfit: per signal, the stretches of each condition beyond the threshold.
+
+    Pooled: where at least a quarter of the conditions are beyond ``Z_THRESHOLD`` at once
+    (a misfit of the model's form, shared by conditions).  Local: a stretch of fewer
+    conditions counts when it stays beyond ``Z_SINGLE`` (an effect acting in a few conditions
+    only is located there, with those conditions, never pooled into a window where it does
+    not act).  The score of a window is its mean excess x duration x the share of conditions.
+    """
     maps = z_maps(data, prediction)
     best = None
+    n_cond = len(data)
     for s, (grid, z) in maps.items():
         az = np.abs(z)
-        # fraction of conditions beyond the threshold at each time, and their mean excess
         beyond = np.nan_to_num(az, nan=0.0) > Z_THRESHOLD
         frac = beyond.mean(axis=0)
-        active = frac >= 0.25
-        for a, b in _runs(active):
+        for a, b in _runs(frac >= 0.25):
             if (b - a) * GRID_S < MIN_WINDOW_S:
                 continue
+            rows = np.nonzero(beyond[:, a:b].any(axis=1))[0]
             excess = float(np.nanmean(np.where(beyond[:, a:b], az[:, a:b], np.nan)))
             score = excess * (b - a) * frac[a:b].mean()
             if best is None or score > best[0]:
-                best = (score, s, a, b, excess)
+                best = (score, s, a, b, excess, rows)
+        runs = _condition_runs(grid, z, Z_SINGLE)
+        for i, rr in enumerate(runs):
+            for a, b in rr:
+                # the conditions whose own stretches overlap this one act together
+                rows = [j for j, r2 in enumerate(runs) if any(a2 < b and b2 > a for a2, b2 in r2)]
+                a_u = min(a2 for j in rows for a2, b2 in runs[j] if a2 < b and b2 > a)
+                b_u = max(b2 for j in rows for a2, b2 in runs[j] if a2 < b and b2 > a)
+                excess = float(np.nanmean(az[rows, a_u:b_u]))
+                score = excess * (b_u - a_u) * len(rows) / n_cond
+                if best is None or score > best[0]:
+                    best = (score, s, a_u, b_u, excess, np.array(rows))
     if best is None:
         return None
-    _, s, a, b, excess = best
+    _, s, a, b, excess, rows = best
     grid, z = maps[s]
-    worst = np.argsort(-np.nanmean(np.abs(z[:, a:b]), axis=1))
-    labels = [data[i].condition.label for i in worst[:4]]
+    order = rows[np.argsort(-np.nanmean(np.abs(z[rows, a:b]), axis=1))]
+    labels = [data[i].condition.label for i in order]
     sig = signature(data, prediction, s, grid[a], grid[b - 1], z[:, a:b])
-    return Location(s, float(grid[a]), float(grid[b - 1]), labels, sig, excess)
+    return Location(s, float(grid[a]), float(grid[b - 1]), labels, sig, excess,
+                    len(rows) < n_cond)
 
 
 def footprint(data: list[ConditionData], before: list, after: list) -> Location | None:
@@ -137,11 +172,15 @@ def footprint(data: list[ConditionData], before: list, after: list) -> Location 
             a = max(0, min(a, peak - n_min // 2))
             b = min(gain.size, a + n_min)
         zwin = z0[:, a:b]
-        worst = np.argsort(-np.nanmean(np.abs(zwin), axis=1))
-        labels = [data[i].condition.label for i in worst[:4]]
+        # the conditions that carry the improvement (an effect of a few conditions is local)
+        per = np.nansum(z0[:, a:b] ** 2 - za[s][1][:, a:b] ** 2, axis=1)
+        acting = np.nonzero(per >= 0.1 * max(float(per.max()), 1e-300))[0]
+        acting = acting[np.argsort(-per[acting])]
+        labels = [data[i].condition.label for i in acting]
         sig = signature(data, before, s, grid[a], grid[b - 1], zwin)
-        excess = float(np.nanmean(np.abs(zwin)))
-        return Location(s, float(grid[a]), float(grid[b - 1]), labels, sig, excess)
+        excess = float(np.nanmean(np.abs(zwin[acting])))
+        return Location(s, float(grid[a]), float(grid[b - 1]), labels, sig, excess,
+                        len(acting) < 0.5 * len(data))
 
 
 def signature(data, prediction, signal, t0, t1, zwin) -> str:
@@ -182,6 +221,8 @@ def window_rms(data, prediction, loc: Location) -> tuple[float, float]:
     """RMS of the residual and of the noise floor in the located window, pooled."""
     res, floor = [], []
     for cd, pr in zip(data, prediction):
+        if loc.local and cd.condition.label not in loc.conditions:
+            continue            # a local misfit is judged where it acts
         m = (cd.t_s >= loc.t_start_s) & (cd.t_s <= loc.t_end_s)
         if not m.any():
             continue

@@ -1,63 +1,138 @@
-"""Model predictions of the recorded signals, through the sensors and filters of the data."""
+"""
+Model predictions of the recorded signals, through the sensors and filters of the data.
+
+Each condition is simulated from the state the recordings show at the release: the static
+bite at the release force of the data's held bite (``ConditionData.hold_line``, read through
+the strain gauge's calibration), so a subject released during the ramp is released at the
+force the ramp had reached.  Before the release the predicted force *is* that held bite (the
+subject's force is the experiment's input, not the model's output); from the release on it
+is the model's.  Several mechanisms may act at once: parameter slots are set in turn, table
+forces add and recruitment multipliers multiply.
+"""
 
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Sequence
+
 import numpy as np
 
-from ..mechanisms.base import Mechanism, fill_tables, table_times
+from ..mechanisms.base import Mechanism, check_tables, fill_tables, table_times
 from ..model import sensors, simulate_batch
+from ..model.conditions import FSTART_RANGE_N
 from ..model.parameters import INDEX
 from .dataset import POST_IMPACT_S, PRE_S, SIGNALS, ConditionData, velocity
 
+_GAIN, _OFFSET = INDEX['strain_gauge_gain'], INDEX['strain_gauge_offset']
+_TAU, _DELAY = INDEX['strain_gauge_time_constant'], INDEX['position_sensor_delay']
 
-def mechanism_hooks(mechanism: Mechanism | None, values: dict | None, conditions):
-    """Per-trial aux hooks carrying a mechanism's time tables (None where it has none)."""
-    if mechanism is None:
+
+def as_list(mechanisms) -> list[Mechanism]:
+    """None, one mechanism or a sequence of them, as a list."""
+    if mechanisms is None:
+        return []
+    if isinstance(mechanisms, Mechanism):
+        return [mechanisms]
+    return [m for m in mechanisms if m is not None]
+
+
+def combined_tables(mechanisms: Sequence[Mechanism], values: dict, condition, t_s):
+    """Return several mechanisms' tables as one (forces add, gains multiply), or None."""
+    out = {}
+    for m in mechanisms:
+        # checked on every call, not only when loaded: NaN at other values or conditions is
+        # refused with the mechanism's and the key's name (mechanisms.base.PluginError)
+        tb = check_tables(m, values, condition, t_s)
+        if tb is None:
+            continue
+        for key, v in tb.items():
+            if key == 'force_n':
+                out[key] = out.get(key, 0.0) + v
+            else:
+                out[key] = out.get(key, 1.0) * v
+    return out or None
+
+
+def mechanism_hooks(mechanisms, values: dict | None, conditions):
+    """Per-trial aux hooks carrying the mechanisms' time tables (None where there are none)."""
+    mechs = as_list(mechanisms)
+    if not mechs:
         return None
+    t = table_times()
     hooks = []
     for c in conditions:
-        tables = mechanism.tables(values, c, table_times())
+        tables = combined_tables(mechs, values or {}, c, t)
         hooks.append(None if tables is None else (lambda aux, tb=tables: fill_tables(aux, tb)))
     return hooks if any(h is not None for h in hooks) else None
 
 
+def apply_all(params: np.ndarray, mechanisms, values: dict | None) -> np.ndarray:
+    """Return the parameter vector with every mechanism switched on at ``values``."""
+    p = np.asarray(params, dtype=np.float64)
+    for m in as_list(mechanisms):
+        p = m.apply(p, {k: v for k, v in (values or {}).items()
+                        if k in {q.name for q in m.parameters}})
+    return p
+
+
 def sensor_view(t_s, force_true, position_true, params, dt_s):
     """Return what the strain gauge and the position sensor report of the true signals."""
-    f = sensors.first_order_lag(force_true, dt_s, params[INDEX['strain_gauge_time_constant']])
-    x = sensors.delay(position_true, dt_s, params[INDEX['position_sensor_delay']])
+    f = sensors.first_order_lag(force_true, dt_s, params[_TAU])
+    f = params[_GAIN] * f + params[_OFFSET]
+    x = sensors.delay(position_true, dt_s, params[_DELAY])
     return f, x
 
 
-# One internal Radau step per 0.1 ms output step (the model's default): impact velocities
-# within 2e-4 of the converged ones, far below the recordings' noise.
-N_SUB = 1
+def true_force(measured_n, params) -> float:
+    """Return the bite force [N] a strain-gauge reading stands for (calibration inverted)."""
+    return (measured_n - params[_OFFSET]) / params[_GAIN]
+
+
+# Internal Radau steps per 0.1 ms sample.  Two: with one (the model's default), the step's
+# discretization error in the fast force decay reaches about 2 noise floors of a recording
+# set against a converged solution and biases every estimate; two stay within a third of a
+# floor (measured on noise-free synthetic sets; tests/test_finder_world.py).
+N_SUB = 2
 # integrate this long past each trial's own impact: the recordings' window plus a margin for
 # a model whose impact comes earlier than the data's (beyond it the last value holds)
 AFTER_IMPACT_S = POST_IMPACT_S + 3e-3
 
 
-def predict(data: list[ConditionData], params: np.ndarray, mechanism: Mechanism | None = None,
-            values: dict | None = None, signals=SIGNALS) -> list[dict]:
+def release_conditions(data: list[ConditionData], params) -> list:
+    """Each condition at the true bite force its recordings were released at."""
+    lo, hi = FSTART_RANGE_N
+    out = []
+    for cd in data:
+        f = float(np.clip(true_force(cd.release_force_n, params), lo, hi))
+        out.append(dataclasses.replace(cd.condition, fstart_n=f))
+    return out
+
+
+def predict(data: list[ConditionData], params: np.ndarray, mechanism=None,
+            values: dict | None = None, signals=SIGNALS, n_sub: int = N_SUB) -> list[dict]:
     """
     Model the recorded signals on each condition's grid (dicts keyed like SIGNALS).
 
-    ``signals`` limits the work to what the caller reads (the fit's inner loop needs no
-    velocity, whose smoothing costs a fifth of a prediction).  Each trial is integrated to
-    ``AFTER_IMPACT_S`` past its own impact: the recordings end ``POST_IMPACT_S`` after theirs.
+    ``mechanism`` is None, one mechanism or a sequence (acting together); ``values`` holds
+    all their parameters.  ``signals`` limits the work to what the caller reads (the fit's
+    inner loop needs no velocity, whose smoothing costs a fifth of a prediction).  Each trial
+    is integrated to ``AFTER_IMPACT_S`` past its own impact.
     """
-    p = np.asarray(params, dtype=np.float64)
-    if mechanism is not None:
-        p = mechanism.apply(p, values)
-    conds = [cd.condition for cd in data]
+    mechs = as_list(mechanism)
+    p = apply_all(params, mechs, values)
+    conds = release_conditions(data, p)
     t_max = max(cd.t_s[-1] for cd in data) + 1e-3
     dt = float(data[0].t_s[1] - data[0].t_s[0])
     trials = simulate_batch(conds, p, static_s=PRE_S + 2e-3, t_max_s=t_max,
-                            after_impact_s=AFTER_IMPACT_S, n_sub=N_SUB,
-                            aux_hooks=mechanism_hooks(mechanism, values, conds))
+                            after_impact_s=AFTER_IMPACT_S, n_sub=n_sub,
+                            aux_hooks=mechanism_hooks(mechs, values, conds))
     out = []
     for cd, tr in zip(data, trials):
-        # sensors act on the sampled truth (from the start of the hold, so lags start at rest)
-        f_s, x_s = sensor_view(tr.t, tr['f_output_n'], tr['lower_bar_position_m'], p, dt)
+        f_true = tr['f_output_n'].copy()
+        held = tr.t < 0.0
+        # before the release the bite is the subject's (the data's held line), in true force
+        f_true[held] = true_force(cd.hold_force(tr.t[held]), p)
+        f_s, x_s = sensor_view(tr.t, f_true, tr['lower_bar_position_m'], p, dt)
         x_grid = np.interp(cd.t_s, tr.t, x_s)
         row = {'force_n': np.interp(cd.t_s, tr.t, f_s), 'position_m': x_grid, 'trial': tr}
         if 'velocity_m_s' in signals:

@@ -1,119 +1,418 @@
 """
-Refits of the model to a recording set: the baseline, and the baseline plus one mechanism.
+Refits of the model to a recording set: the baseline, and the baseline plus mechanisms.
 
 Residuals are the condition means of the recordings minus the model, each in units of the
 condition's noise floor (standard error of the mean over trials, estimated from the
-trial-to-trial spread), for the force and position signals, every 0.5 ms from the hold to
-just after the impact.  Baseline and candidates get the same optimizer (trust-region least
-squares) with the same evaluation budget, starting from the same baseline values.
+trial-to-trial spread), for the force and position signals, every 0.5 ms from the release to
+just after the impact (before the release the force is the subject's, an input: see
+``predict``).
+
+The baseline is broader than the paper's seven tuned parameters (``BASELINE``):
+
+* ``subject``: the seven tuned parameters within the paper's bounds, plus the parameters the
+  paper took from measurements it did not give (tendon rest lengths, tooth-suspension
+  stiffness), each with a Gaussian prior around the registry's value;
+* ``calibration``: the device and sensor constants a lab characterises before the subject
+  bites (Foffset, the magnet's decay, the vibration, the end stop, the lower bar's and the
+  mandible's effective masses, the strain gauge's bandwidth, gain and offset, the position
+  sensor's delay).  A recording set that declares them (``ConditionData.calibration``, from
+  the rig's metadata or from calibration trials) fixes them; otherwise they are nuisance
+  parameters with priors.
+
+Priors enter the least-squares problem as extra residuals ``(x - centre) / sd`` (in log10
+units for scale parameters), so every fit is a maximum a posteriori fit and every candidate
+nests the baseline.  Fits work in [0, 1] coordinates mapped linearly or logarithmically onto
+the bounds.  Model evaluations that fail (a condition the model cannot hold, an integration
+that does not converge) are counted in ``FitResult.n_failed`` and get residuals of 1e3.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 from scipy.optimize import least_squares
 
-from ..mechanisms.base import Mechanism
 from ..model.conditions import ConditionError
 from ..model.parameters import INDEX, REGISTRY, defaults
 from .dataset import ConditionData
-from .predict import predict
+from .predict import N_SUB, as_list, predict
 
-BASELINE_FREE = ('passive_stiffness', 'passive_scale', 'tendon_strain_at_fmax', 'tendon_shape',
-                 'closer_type2_fraction', 'opener_type2_fraction', 'opener_force')
 FIT_SIGNALS = ('force_n', 'position_m')
 DECIMATE = 5                # every 5th sample (0.5 ms at 10 kHz)
 SE_FLOOR = {'force_n': 0.05, 'position_m': 0.5e-6, 'velocity_m_s': 0.002}
-DEFAULT_BUDGET = 60         # model evaluations per fit (each: all conditions in one batch)
+FIT_FROM_S = 0.0            # residuals from the release on
+DEFAULT_BUDGET = 12         # trust-region iterations per fit (each: a Jacobian + a step)
+# Internal Radau steps per sample: the prediction's (``predict.N_SUB``); the coarse start
+# (``staged_start``), which only has to land in the right basin, takes one.
+FIT_N_SUB = N_SUB
+COARSE_N_SUB = 1
+FAILED_RESIDUAL = 1e3
+
+
+@dataclasses.dataclass(frozen=True)
+class FreeParameter:
+    """One parameter a refit frees: bounds, mapping, prior (SI units, as the registry)."""
+
+    name: str
+    role: str                       # 'subject' | 'calibration' | a mechanism's name
+    lower: float
+    upper: float
+    log: bool = False               # fitted in log10 (scale parameters spanning decades)
+    prior_sd: float | None = None   # in the fitted units (log10 if ``log``); None: flat
+    start: float | None = None      # where a fit starts (None: the registry's value)
+
+    def to_unit(self, x: float) -> float:
+        """Return the [0, 1] coordinate of the value ``x``."""
+        if self.log:
+            return (math.log10(x) - math.log10(self.lower)) / (
+                math.log10(self.upper) - math.log10(self.lower))
+        return (x - self.lower) / (self.upper - self.lower)
+
+    def from_unit(self, u: float) -> float:
+        """Return the value at the [0, 1] coordinate ``u``."""
+        if self.log:
+            lo, hi = math.log10(self.lower), math.log10(self.upper)
+            return 10.0 ** (lo + u * (hi - lo))
+        return self.lower + u * (self.upper - self.lower)
+
+    def prior_residual(self, x: float, centre: float) -> float | None:
+        """(x - centre) / sd in the fitted units, or None without a prior."""
+        if self.prior_sd is None:
+            return None
+        if self.log:
+            return (math.log10(x) - math.log10(max(centre, self.lower))) / self.prior_sd
+        return (x - centre) / self.prior_sd
+
+
+def _reg(name, role, *, log=False, prior_sd=None, rel_bounds=None, prior_rel=None,
+         start=None):
+    p = REGISTRY[name]
+    lo, hi = p.lower, p.upper
+    if rel_bounds is not None:      # a paper-fixed value freed around itself
+        lo, hi = p.value * (1.0 - rel_bounds), p.value * (1.0 + rel_bounds)
+    if prior_rel is not None:       # a relative SD: log10(1 + rel) in log units
+        prior_sd = math.log10(1.0 + prior_rel) if log else prior_rel * p.value
+    return FreeParameter(name, role, lo, hi, log, prior_sd, start)
+
+
+# the paper's seven tuned parameters (Table A4A), flat within the paper's bounds
+PAPER_TUNED = ('passive_stiffness', 'passive_scale', 'tendon_strain_at_fmax', 'tendon_shape',
+               'closer_type2_fraction', 'opener_type2_fraction', 'opener_force')
+BASELINE_FREE = PAPER_TUNED       # kept for callers of the first finder
+
+BASELINE = tuple(
+    [_reg(n, 'subject') for n in PAPER_TUNED] + [
+        # measured in the paper's sources (cadaver data), not tuned: a subject differs
+        _reg('closer_tendon_rest_length', 'subject', log=True, prior_rel=0.25),
+        _reg('opener_tendon_rest_length', 'subject', log=True, prior_rel=0.25),
+        _reg('tooth_suspension_stiffness', 'subject', log=True, prior_rel=0.5),
+        # the device and its sensors
+        _reg('device_offset_force', 'calibration', prior_sd=2.0),
+        _reg('device_magnet_time_constant', 'calibration', log=True, prior_sd=0.5),
+        _reg('device_vibration_amplitude', 'calibration', prior_sd=0.05),
+        _reg('device_vibration_frequency', 'calibration', log=True, prior_sd=0.2),
+        _reg('device_vibration_time_constant', 'calibration', log=True, prior_sd=0.3),
+        _reg('device_end_stiffness', 'calibration', log=True, prior_sd=0.5),
+        _reg('device_end_damping', 'calibration', prior_sd=3.0),
+        _reg('lower_bar_mass', 'calibration', rel_bounds=0.25, prior_rel=0.05),
+        _reg('mandible_mass', 'calibration', rel_bounds=0.25, prior_rel=0.05),
+        # started off zero: the exact discretization exp(-dt/tau) is flat at tau = 0
+        _reg('strain_gauge_time_constant', 'calibration', prior_sd=2e-4, start=1e-4),
+        _reg('position_sensor_delay', 'calibration', prior_sd=2e-4),
+        _reg('strain_gauge_gain', 'calibration', prior_sd=0.02),
+        _reg('strain_gauge_offset', 'calibration', prior_sd=0.5),
+    ])
+
+
+# The device's vibration and the magnet's decay shape the force trace as a sum of damped
+# sines: a local fit started at the registry's frequency locks onto the nearest of many
+# minima.  A fit that starts from the registry first evaluates this grid (one model run a
+# point, no fitting) and starts from its best point.
+GRID_START = {'device_vibration_frequency': (100.0, 140.0, 180.0, 250.0, 330.0, 450.0, 650.0),
+              'device_magnet_time_constant': (1.1e-4, 3e-4, 1e-3),
+              'device_vibration_time_constant': (1.5e-3, 4e-3, 1e-2)}
+
+
+def baseline_free(data: list[ConditionData]) -> tuple[FreeParameter, ...]:
+    """Return the baseline's free parameters for ``data`` (its calibration fixes some)."""
+    fixed = data[0].calibration if data else {}
+    return tuple(f for f in BASELINE if f.name not in fixed)
+
+
+def start_vector(data: list[ConditionData], start=None) -> np.ndarray:
+    """Registry values (or ``start``) with the recordings' declared calibration applied."""
+    p = defaults() if start is None else np.asarray(start, dtype=np.float64).copy()
+    for name, v in (data[0].calibration if data else {}).items():
+        p[INDEX[name]] = v
+    return p
+
+
+def mechanism_free(mechanisms) -> list[FreeParameter]:
+    """Free parameters of mechanisms: their bounds, flat priors."""
+    return [FreeParameter(q.name, m.name, q.lower, q.upper)
+            for m in as_list(mechanisms) for q in m.parameters]
+
+
+# The trial-to-trial variance is pooled over this window before it scales the residuals: from
+# a few repeats the per-sample estimate has few degrees of freedom (4 trials: 3), and its
+# t-distributed outliers would stand out as misfits of one condition
+SE_POOL_S = 1e-3
 
 
 def noise_scale(cd: ConditionData, signal: str) -> np.ndarray:
     """Return the standard error of the condition mean per sample, floored (the noise floor)."""
-    return np.maximum(cd.stderr(signal), SE_FLOOR[signal])
+    key = ('noise_scale', signal)
+    cache = cd.__dict__.setdefault('_cache', {})
+    if key not in cache:
+        var = cd.stderr(signal) ** 2
+        dt = float(cd.t_s[1] - cd.t_s[0]) if cd.t_s.size > 1 else SE_POOL_S
+        k = max(1, int(round(SE_POOL_S / dt)))
+        if k > 1 and var.size > k:
+            # a centred running mean, the ends padded with their edge values
+            pad = np.pad(var, (k // 2, k - 1 - k // 2), mode='edge')
+            var = np.convolve(pad, np.ones(k) / k, mode='valid')
+        cache[key] = np.maximum(np.sqrt(var), SE_FLOOR[signal])
+    return cache[key]
+
+
+def fit_mask(cd: ConditionData) -> np.ndarray:
+    """Return the samples of a condition that enter the fit (from the release, decimated)."""
+    m = np.zeros(cd.t_s.size, dtype=bool)
+    m[::DECIMATE] = True
+    return m & (cd.t_s >= FIT_FROM_S - 1e-12)
+
+
+def residual_blocks(data, prediction) -> list[np.ndarray]:
+    """Noise-scaled residuals of each condition (both fit signals), as fitted."""
+    out = []
+    for cd, pr in zip(data, prediction):
+        m = fit_mask(cd)
+        out.append(np.concatenate([((cd.mean(s) - pr[s]) / noise_scale(cd, s))[m]
+                                   for s in FIT_SIGNALS]))
+    return out
+
+
+def residual_vector(data, prediction) -> np.ndarray:
+    """All conditions' noise-scaled residuals in one vector."""
+    return np.concatenate(residual_blocks(data, prediction))
+
+
+def _n_res(data):
+    return sum(int(fit_mask(cd).sum()) for cd in data) * len(FIT_SIGNALS)
 
 
 @dataclasses.dataclass
 class FitResult:
-    params: np.ndarray
-    mechanism: Mechanism | None
-    values: dict
-    chi2: float
+    """A refit: parameters, the mechanisms on, goodness of fit and its Jacobian."""
+
+    params: np.ndarray              # registry vector (mechanism slots off; see ``values``)
+    mechanisms: list
+    values: dict                    # mechanism parameters
+    chi2: float                     # data residuals only
+    prior_chi2: float
     n_residuals: int
     n_free: int
     prediction: list
     nfev: int
-    uncertainty: dict
+    uncertainty: dict               # name -> 1-sigma (SI units)
+    free: tuple = ()
+    unit_x: np.ndarray | None = None   # the optimum in [0, 1] coordinates
+    jac: np.ndarray | None = None      # d residual / d unit_x, data rows then prior rows
+    blocks: list | None = None         # residuals per condition
+    n_failed: int = 0
+    prior_r: np.ndarray | None = None  # prior residuals at the optimum (the Jacobian's last rows)
+
+    @property
+    def mechanism(self):
+        """Return the first of the fit's mechanisms (None for the baseline)."""
+        return self.mechanisms[0] if self.mechanisms else None
 
     def bic(self, correlation: int = 4) -> float:
         """BIC with the residuals counted as N / correlation independent samples."""
         n = self.n_residuals / correlation
-        return n * np.log(self.chi2 / self.n_residuals) + self.n_free * np.log(n)
+        total = self.chi2 + self.prior_chi2
+        return n * np.log(total / self.n_residuals) + self.n_free * np.log(n)
+
+    def value_of(self, name: str) -> float:
+        """Return a fitted value by name (mechanism values first, then the registry)."""
+        if name in self.values:
+            return float(self.values[name])
+        return float(self.params[INDEX[name]])
 
 
-def residual_vector(data, prediction) -> np.ndarray:
-    parts = []
-    for cd, pr in zip(data, prediction):
-        for s in FIT_SIGNALS:
-            r = (cd.mean(s) - pr[s]) / noise_scale(cd, s)
-            parts.append(r[::DECIMATE])
-    return np.concatenate(parts)
+class Problem:
+    """The least-squares problem of one refit: data, free parameters, priors, mechanisms."""
 
+    def __init__(self, data, mechanisms=(), start=None, free=None, n_sub=FIT_N_SUB):
+        self.data = data
+        self.n_sub = n_sub
+        self.mechanisms = as_list(mechanisms)
+        self.base = start_vector(data, start)
+        self.free = tuple(baseline_free(data) if free is None else free) + tuple(
+            mechanism_free(self.mechanisms))
+        self.centre = np.array([self.base[INDEX[f.name]] if f.name in INDEX and
+                                f.role in ('subject', 'calibration') else np.nan
+                                for f in self.free])
+        self.n_failed = 0
+        # a refit from another fit's optimum starts there, not at FreeParameter.start
+        self.started = start is not None
+        self._cache = {}
+        self.n_data = _n_res(data)
 
-def fit(data: list[ConditionData], mechanism: Mechanism | None = None, start=None,
-        budget: int = DEFAULT_BUDGET, free=BASELINE_FREE) -> FitResult:
-    """Least-squares refit of the baseline parameters (and the mechanism's) to ``data``."""
-    base = defaults() if start is None else np.asarray(start, dtype=np.float64).copy()
-    mech_pars = list(mechanism.parameters) if mechanism is not None else []
-    lo = np.array([REGISTRY[n].lower for n in free] + [m.lower for m in mech_pars])
-    hi = np.array([REGISTRY[n].upper for n in free] + [m.upper for m in mech_pars])
-    x0 = np.array([base[INDEX[n]] for n in free]
-                  + [m.at_magnitude(0.5) for m in mech_pars])
-    u0 = np.clip((x0 - lo) / (hi - lo), 0.02, 0.98)
-    n_base = len(free)
-
-    def unpack(u):
-        x = lo + u * (hi - lo)
-        p = base.copy()
-        p[[INDEX[n] for n in free]] = x[:n_base]
-        vals = {m.name: float(v) for m, v in zip(mech_pars, x[n_base:])}
+    def unpack(self, u):
+        """(registry vector, mechanism values) at the [0, 1] coordinates ``u``."""
+        p = self.base.copy()
+        vals = {}
+        for f, ui in zip(self.free, u):
+            x = f.from_unit(float(ui))
+            if f.role in ('subject', 'calibration'):
+                p[INDEX[f.name]] = x
+            else:
+                vals[f.name] = x
         return p, vals
 
-    cache = {}
+    def priors(self, u) -> np.ndarray:
+        """Prior residuals of the free parameters that have one."""
+        out = []
+        for f, ui, c in zip(self.free, u, self.centre):
+            r = f.prior_residual(f.from_unit(float(ui)), c) if np.isfinite(c) else None
+            if r is not None:
+                out.append(r)
+        return np.array(out)
 
-    def fun(u):
-        key = u.tobytes()
-        if key not in cache:
-            p, vals = unpack(u)
+    def residuals(self, u) -> np.ndarray:
+        """Return the data residuals, then the prior residuals, at ``u`` (cached)."""
+        key = np.asarray(u).tobytes()
+        if key not in self._cache:
+            p, vals = self.unpack(u)
             try:
-                cache[key] = residual_vector(data, predict(data, p, mechanism, vals,
-                                                           signals=FIT_SIGNALS))
-            except (ConditionError, RuntimeError):
-                cache[key] = np.full(_n_res(data), 1e3)
-        return cache[key]
+                r = residual_vector(self.data, predict(self.data, p, self.mechanisms, vals,
+                                                       signals=FIT_SIGNALS, n_sub=self.n_sub))
+                if not np.all(np.isfinite(r)):
+                    raise RuntimeError('non-finite prediction')
+            except (ConditionError, RuntimeError, FloatingPointError):
+                self.n_failed += 1
+                r = np.full(self.n_data, FAILED_RESIDUAL)
+            self._cache[key] = np.concatenate([r, self.priors(u)])
+        return self._cache[key]
 
-    res = least_squares(fun, u0, bounds=(0.0, 1.0), method='trf', diff_step=1e-3,
-                        max_nfev=max(2, budget // (len(u0) + 1)), x_scale=1.0)
-    p, vals = unpack(res.x)
-    prediction = predict(data, p, mechanism, vals)
-    r = residual_vector(data, prediction)
-    chi2 = float(r @ r)
-    unc = _uncertainty(res, lo, hi, free, mech_pars, chi2, r.size)
-    return FitResult(p, mechanism, vals, chi2, r.size, len(u0), prediction, res.nfev, unc)
+    def start_unit(self, values: dict | None = None, magnitude: float = 0.5) -> np.ndarray:
+        """[0, 1] start: the base vector, mechanisms at ``values`` or mid-range."""
+        u = []
+        for f in self.free:
+            if f.role in ('subject', 'calibration'):
+                x = self.base[INDEX[f.name]] if f.start is None or self.started else f.start
+            elif values and f.name in values:
+                x = values[f.name]
+            else:
+                q = next(q for m in self.mechanisms for q in m.parameters if q.name == f.name)
+                x = q.at_magnitude(magnitude)
+            u.append(f.to_unit(float(np.clip(x, f.lower, f.upper))))
+        return np.clip(np.array(u), 1e-6, 1 - 1e-6)
+
+    def result(self, u, nfev, jac=None) -> FitResult:
+        """Return the FitResult at ``u``: a full prediction, chi-square, uncertainty."""
+        p, vals = self.unpack(u)
+        prediction = predict(self.data, p, self.mechanisms, vals, n_sub=self.n_sub)
+        blocks = residual_blocks(self.data, prediction)
+        r = np.concatenate(blocks)
+        chi2 = float(r @ r)
+        pr = self.priors(u)
+        unc = uncertainty(self.free, u, jac, chi2, r.size)
+        return FitResult(p, self.mechanisms, vals, chi2, float(pr @ pr), r.size, len(self.free),
+                         prediction, nfev, unc, self.free, np.asarray(u), jac, blocks,
+                         self.n_failed, pr)
 
 
-def _n_res(data):
-    return sum(len(cd.t_s[::DECIMATE]) for cd in data) * len(FIT_SIGNALS)
+def fit(data: list[ConditionData], mechanism=None, start=None, budget: int = DEFAULT_BUDGET,
+        free=None, start_unit=None, values=None) -> FitResult:
+    """
+    MAP refit of the baseline parameters (and the mechanisms') to ``data``.
+
+    ``mechanism``: None, one mechanism or several, acting together.  ``start``: a registry
+    vector to start from (default: the registry); ``start_unit`` overrides the start in [0, 1]
+    coordinates (e.g. a screening's optimum); ``budget``: trust-region iterations.
+    """
+    prob = Problem(data, mechanism, start, free)
+    u0 = prob.start_unit(values) if start_unit is None else np.clip(start_unit, 1e-6, 1 - 1e-6)
+    if start is None and start_unit is None:
+        u0 = staged_start(Problem(data, mechanism, start, free, COARSE_N_SUB), u0, budget)
+    res = least_squares(prob.residuals, u0, bounds=(0.0, 1.0), method='trf', diff_step=1e-3,
+                        max_nfev=max(2, budget), x_scale=1.0)
+    u = res.x
+    # a fit must never end worse than its start (the start nests what it extends)
+    if float(res.fun @ res.fun) > float(prob.residuals(u0) @ prob.residuals(u0)):
+        u = u0
+    return prob.result(u, res.nfev, res.jac if u is res.x else None)
 
 
-def _uncertainty(res, lo, hi, free, mech_pars, chi2, n):
-    """1-sigma from the Jacobian at the optimum, scaled by the reduced chi-square."""
-    names = list(free) + [m.name for m in mech_pars]
+COARSE_SCALE = 3.0     # noise units where the coarse stage's robust loss turns linear
+
+
+def staged_start(prob: Problem, u0: np.ndarray, budget: int) -> np.ndarray:
+    """
+    Coarse to fine from the registry: fit with the oscillatory constants held, then grid them.
+
+    A first local fit with the ``GRID_START`` parameters held at the registry's values brings
+    the smooth ones (Foffset, the subject's forces) near their optimum, so the grid of the
+    oscillatory ones is judged at the right offset, not against an error a hundred times
+    their size.
+    """
+    held = [i for i, f in enumerate(prob.free) if f.name in GRID_START]
+    if not held:
+        return u0
+    move = np.array([i for i in range(len(prob.free)) if i not in held])
+
+    def fun(v):
+        u = u0.copy()
+        u[move] = v
+        return prob.residuals(u)
+
+    # a robust loss: far from the optimum the impact's force spike, misaligned in time,
+    # carries most of the chi-square and would steer every parameter towards hiding it
+    res = least_squares(fun, u0[move], bounds=(0.0, 1.0), method='trf', diff_step=1e-3,
+                        max_nfev=max(2, budget // 2), loss='soft_l1', f_scale=COARSE_SCALE)
+    u1 = u0.copy()
+    u1[move] = res.x
+    return grid_start(prob, u1)
+
+
+def grid_start(prob: Problem, u0: np.ndarray) -> np.ndarray:
+    """Return the best point of ``GRID_START`` over the free parameters it names."""
+    import itertools
+    axes = [(i, f, GRID_START[f.name]) for i, f in enumerate(prob.free) if f.name in GRID_START]
+    if not axes:
+        return u0
+    best_u, best_c = u0, float(prob.residuals(u0) @ prob.residuals(u0))
+    for point in itertools.product(*[vals for _, _, vals in axes]):
+        u = u0.copy()
+        for (i, f, _), x in zip(axes, point):
+            u[i] = np.clip(f.to_unit(float(np.clip(x, f.lower, f.upper))), 1e-6, 1 - 1e-6)
+        r = prob.residuals(u)
+        c = float(r @ r)
+        if c < best_c:
+            best_u, best_c = u, c
+    return best_u
+
+
+def uncertainty(free, u, jac, chi2, n) -> dict:
+    """1-sigma from the Jacobian at the optimum, scaled by the reduced chi-square (SI units)."""
+    names = [f.name for f in free]
+    if jac is None:
+        return {nm: float('nan') for nm in names}
     try:
-        jtj = res.jac.T @ res.jac
+        jtj = jac.T @ jac
         cov = np.linalg.pinv(jtj) * max(chi2 / max(n - len(names), 1), 1.0)
-        sd = np.sqrt(np.clip(np.diag(cov), 0, None)) * (hi - lo)
+        sd_u = np.sqrt(np.clip(np.diag(cov), 0, None))
     except (np.linalg.LinAlgError, ValueError):
-        sd = np.full(len(names), np.nan)
-    return {nm: float(s) for nm, s in zip(names, sd)}
+        return {nm: float('nan') for nm in names}
+    out = {}
+    for f, ui, s in zip(free, u, sd_u):
+        # the derivative of the mapping turns an SD in [0, 1] units into SI
+        h = 1e-6
+        dx = (f.from_unit(min(ui + h, 1.0)) - f.from_unit(max(ui - h, 0.0))) / (
+            min(ui + h, 1.0) - max(ui - h, 0.0))
+        out[f.name] = float(abs(dx) * s)
+    return out

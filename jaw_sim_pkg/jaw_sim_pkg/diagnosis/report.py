@@ -2,8 +2,12 @@
 The diagnosis report: JSON for scripts, markdown for people, PNG figures.
 
 JSON keys: verdict, mechanism, explanation, located {signal, t_start_ms, t_end_ms,
-conditions, signature}, fit {rms_before, rms_after, noise_floor, window_rms_before,
-window_rms_after, window_noise_floor, signal}, parameters {name: {value, sd}}, candidates.
+conditions, signature, local}, fit {rms_before, rms_after, noise_floor, window_rms_before,
+window_rms_after, window_noise_floor, signal}, parameters {name: {value, sd}}, candidates;
+mechanisms (in order of acceptance: {name, kind, located, values {name: {value, sd}},
+delta_bic, cv_gain}; ``mechanism`` is its first entry), look_alikes, remaining (the misfit
+the final model leaves), discrepancy {signal: RMS in noise units}, calibration {name: {value,
+sd, source}}, rounds, failed_evaluations, uncertainty_method.  Values in SI units.
 """
 
 from __future__ import annotations
@@ -21,7 +25,7 @@ from .explain import Diagnosis
 def as_dict(d: Diagnosis) -> dict:
     loc = d.location
     signal = loc.signal if loc else 'force_n'
-    after_fit = d.chosen.fit if d.chosen else d.baseline
+    after_fit = d.final if (d.chosen and d.final is not None) else d.baseline
     rb, floor = loc_mod.overall_rms(d.data, d.baseline.prediction, signal)
     ra, _ = loc_mod.overall_rms(d.data, after_fit.prediction, signal)
     fit = {'signal': SIGNAL_WORDS[signal], 'rms_before': rb, 'rms_after': ra, 'noise_floor': floor}
@@ -31,7 +35,8 @@ def as_dict(d: Diagnosis) -> dict:
         fit.update(window_rms_before=wb, window_rms_after=wa, window_noise_floor=wf)
     if d.verdict == 'missing_physics':
         m = d.chosen.mechanism
-        explanation = (f'{m.summary} Refitting with {m.name} removes the misfit ('
+        names = ' + '.join(c.mechanism.name for c in d.accepted) or m.name
+        explanation = (f'{m.summary} Refitting with {names} removes the misfit ('
                        f'{loc.signature}): the residual in the window falls from '
                        f'{fit["window_rms_before"]:.3g} to {fit["window_rms_after"]:.3g} '
                        f'against a noise floor of {fit["window_noise_floor"]:.3g}.')
@@ -53,8 +58,9 @@ def as_dict(d: Diagnosis) -> dict:
         explanation = ('The baseline model, refitted, matches the recordings within the noise '
                        'estimated from the trial-to-trial spread; no misfit is located.')
         pars = {}
-    base_pars = {k: {'value': float(d.baseline.params[i]), 'sd': d.baseline.uncertainty.get(k)}
-                 for k, i in _free_index(d.baseline)}
+    base_pars = {f.name: {'value': d.baseline.value_of(f.name),
+                          'sd': _finite(d.baseline.uncertainty.get(f.name, np.nan))}
+                 for f in d.baseline.free}
     return {
         'verdict': d.verdict,
         'mechanism': d.chosen.mechanism.name if d.chosen else None,
@@ -70,18 +76,64 @@ def as_dict(d: Diagnosis) -> dict:
                        for c in d.candidates],
         'conditions': [cd.condition.label for cd in d.data],
         'trials': int(sum(cd.n for cd in d.data)),
+        'mechanisms': [_effect(c) for c in d.accepted],
+        'look_alikes': list(d.look_alikes),
+        'removed_by_elimination': list(d.removed),
+        'remaining': d.remaining.as_dict() if d.remaining is not None else None,
+        'discrepancy': _discrepancy(d),
+        'calibration': _calibration(d),
+        'rounds': [[{'mechanism': c.mechanism.name, 'kind': c.mechanism.kind,
+                     'delta_bic': _finite(c.delta_bic), 'screened_delta_bic':
+                     _finite(c.screened_delta_bic), 'cv_gain': _finite(c.cv_gain),
+                     'refitted': c.refitted, 'accepted': bool(c.accepted)} for c in r]
+                   for r in d.rounds],
+        'failed_evaluations': int(d.baseline.n_failed + sum(
+            c.fit.n_failed for r in d.rounds for c in r if c.fit is not None)),
+        'uncertainty_method': UNCERTAINTY_METHOD,
     }
+
+
+UNCERTAINTY_METHOD = ('1-sigma from the Gauss-Newton curvature (Jacobian) at the MAP optimum, '
+                      'scaled by the reduced chi-square when above 1; residuals in noise units of '
+                      'the condition means (standard errors over trials)')
+
+
+def _effect(c) -> dict:
+    """One accepted mechanism of the report's ``mechanisms`` list (SI units)."""
+    names = {q.name for q in c.mechanism.parameters}
+    return {'name': c.mechanism.name, 'kind': c.mechanism.kind,
+            'located': c.location.as_dict() if c.location is not None else None,
+            'values': {k: {'value': float(v), 'sd': _finite(c.fit.uncertainty.get(k, np.nan))}
+                       for k, v in c.fit.values.items() if k in names},
+            'delta_bic': float(c.delta_bic), 'cv_gain': _finite(c.cv_gain),
+            'window_rms_after': _finite(c.window_rms), 'window_noise_floor':
+            _finite(c.window_floor)}
+
+
+def _discrepancy(d) -> dict:
+    """RMS of the final model's residual per signal, in noise units (1 = at the noise)."""
+    from .explain import discrepancy
+    final = d.final if d.final is not None else d.baseline
+    return {SIGNAL_WORDS[k]: v for k, v in discrepancy(d.data, final).items()}
+
+
+def _calibration(d) -> dict:
+    """Device and sensor constants: declared by the recordings, or fitted as nuisance."""
+    final = d.final if d.final is not None else d.baseline
+    declared = d.data[0].calibration if d.data else {}
+    out = {k: {'value': float(v), 'sd': 0.0, 'source': 'recordings (declared)'}
+           for k, v in declared.items()}
+    for f in final.free:
+        if f.role == 'calibration':
+            out[f.name] = {'value': final.value_of(f.name),
+                           'sd': _finite(final.uncertainty.get(f.name, np.nan)),
+                           'source': 'fitted (nuisance parameter with a prior)'}
+    return out
 
 
 def _finite(x):
     """JSON has no NaN: None where a number is not defined."""
     return float(x) if np.isfinite(x) else None
-
-
-def _free_index(f):
-    from ..model.parameters import INDEX
-    from .refit import BASELINE_FREE
-    return [(n, INDEX[n]) for n in BASELINE_FREE]
 
 
 def markdown(rep: dict) -> str:
@@ -131,7 +183,7 @@ def figures(d: Diagnosis, out_dir: pathlib.Path) -> list[pathlib.Path]:
     out_dir.mkdir(parents=True, exist_ok=True)
     loc = d.location
     signal = loc.signal if loc else 'force_n'
-    after = d.chosen.fit if d.chosen else None
+    after = (d.final if d.final is not None else d.chosen.fit) if d.chosen else None
     unit = {'force_n': ('N', 1.0), 'position_m': ('mm', 1e3), 'velocity_m_s': ('m/s', 1.0)}
     u, k = unit[signal]
     show = d.data[:4] if not loc else [cd for cd in d.data

@@ -6,18 +6,22 @@ The library of candidate mechanisms (one file each, interface in ``base``).
 """
 
 from .activation_dynamics import ActivationDynamics
-from .base import Mechanism, MechanismParameter, PluginError, load_plugin  # noqa: F401
+from .base import KINDS, Mechanism, MechanismParameter, PluginError, load_plugin  # noqa: F401
+from .eccentric_shape import EccentricShape
 from .force_history import ForceHistory
 from .hyoid_mobility import HyoidMobility
 from .sarcomere_spread import SarcomereSpread
 from .sensor_dynamics import SensorDynamics
 from .short_range_stiffness import ShortRangeStiffness
+from .tendon_toe_law import TendonToeLaw
 from .unloading_reflex import UnloadingReflex
 from .viscoelastic_suspension import ViscoelasticSuspension
+from .vmax_recruitment import VmaxRecruitment
 
 LIBRARY = {m.name: m for m in (HyoidMobility(), ForceHistory(), ShortRangeStiffness(),
                                UnloadingReflex(), ActivationDynamics(), SarcomereSpread(),
-                               ViscoelasticSuspension(), SensorDynamics())}
+                               ViscoelasticSuspension(), SensorDynamics(), TendonToeLaw(),
+                               EccentricShape(), VmaxRecruitment())}
 
 
 def get(name: str) -> Mechanism:

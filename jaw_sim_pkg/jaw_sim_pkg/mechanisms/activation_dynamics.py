@@ -5,6 +5,7 @@ from .base import Mechanism, MechanismParameter
 
 class ActivationDynamics(Mechanism):
     name = 'activation_dynamics'
+    sets_registry = True
     summary = ('Recruitment was kept constant; the closers\' active state decays from the '
                'release on (shortening deactivation, the subject letting go) with a time '
                'constant of milliseconds.')

@@ -20,12 +20,15 @@ from __future__ import annotations
 import abc
 import dataclasses
 import importlib.util
+import math
 import pathlib
+from collections.abc import Mapping
+from types import MappingProxyType
 
 import numpy as np
 
 from ..model import layout as L
-from ..model.parameters import INDEX
+from ..model.parameters import INDEX, REGISTRY
 
 
 @dataclasses.dataclass(frozen=True)
@@ -49,11 +52,38 @@ class Mechanism(abc.ABC):
     """A candidate mechanism.  Subclasses set the class attributes and may override hooks."""
 
     name: str = ''
+    kind: str = 'physiology'   # 'physiology' | 'model-form' | 'calibration' (see KINDS)
     summary: str = ''          # what the model left out, in one sentence
     description: str = ''      # plain-language physiology
     literature: str = ''
     parameters: tuple = ()     # MechanismParameter, the first is the effect's size
-    fixed: dict = {}           # registry slots set alongside (e.g. a time constant)
+    # registry slots set alongside (e.g. a time constant); read-only, never shared mutably
+    fixed: Mapping[str, float] = MappingProxyType({})
+    # True: the parameters are registry slots the mechanism sets (the library's mechanisms);
+    # a plug-in parameter named like a registry slot is refused unless this says so
+    sets_registry: bool = False
+
+    def __init_subclass__(cls, **kwargs):
+        """Check every concrete subclass when it is defined, the library's included."""
+        super().__init_subclass__(**kwargs)
+        cls.fixed = MappingProxyType(dict(cls.fixed))     # read-only, one per class
+        if cls.__dict__.get('name') or cls.__dict__.get('parameters'):
+            check_class(cls)
+
+    def null_values(self, params: np.ndarray) -> dict | None:
+        """
+        Values at which this mechanism changes nothing in ``params``, or None if unknown.
+
+        A mechanism of registry slots is null at the slots' values in ``params`` (for the
+        library's physiological mechanisms: zero, their "off"); a fit started there nests the
+        model it extends exactly.
+        """
+        out = {}
+        for q in self.parameters:
+            if q.name not in INDEX:
+                return None
+            out[q.name] = float(np.clip(params[INDEX[q.name]], q.lower, q.upper))
+        return out
 
     def defaults(self) -> dict:
         """Parameter values to start a fit from: the middle of the physiological range."""
@@ -88,6 +118,10 @@ class Mechanism(abc.ABC):
         return f'{self.name}: {self.summary} Parameters: {pars}. Literature: {self.literature}'
 
 
+# what a candidate stands for in a report: a physiological effect the paper left out, another
+# constitutive law than the paper's (model-form), or a device or sensor constant (calibration)
+KINDS = ('physiology', 'model-form', 'calibration')
+
 TABLE_DT_S = 5e-4   # s between plug-in table entries (TABLE_LEN of them: 80 ms)
 
 
@@ -101,19 +135,129 @@ def fill_tables(aux: np.ndarray, tables: dict) -> None:
     n = L.TABLE_LEN
     aux[L.HAS_TABLES] = 1.0
     aux[L.TABLE_DT_S] = TABLE_DT_S
-    for key, start, default in (('force_n', L.TABLE_FORCE, 0.0),
-                                ('closer_gain', L.TABLE_CLOSER_GAIN, 1.0),
-                                ('opener_gain', L.TABLE_OPENER_GAIN, 1.0)):
+    for key, start, default in TABLE_KEYS:
         vals = tables.get(key)
         aux[start:start + n] = default if vals is None else np.broadcast_to(vals, (n,))
 
 
+# table key, first aux slot, value where a table is not given
+TABLE_KEYS = (('force_n', L.TABLE_FORCE, 0.0), ('closer_gain', L.TABLE_CLOSER_GAIN, 1.0),
+              ('opener_gain', L.TABLE_OPENER_GAIN, 1.0))
+
+
 class PluginError(ValueError):
-    """A plug-in mechanism file that cannot be used."""
+    """A mechanism that cannot be used; the message names it, the field and the problem."""
 
 
-def load_plugin(path) -> Mechanism:
-    """Import a user-written mechanism from a Python file."""
+def check_class(cls) -> None:
+    """Raise PluginError for a mechanism class that breaks the contract (static checks)."""
+    who = f'mechanism {getattr(cls, "name", "") or cls.__name__}'
+    if not isinstance(cls.name, str) or not cls.name.isidentifier():
+        raise PluginError(f'{who}: name must be an identifier (got {cls.name!r})')
+    if cls.kind not in KINDS:
+        raise PluginError(f'{who}: kind {cls.kind!r} is not one of {", ".join(KINDS)}')
+    pars = cls.parameters
+    if not isinstance(pars, tuple) or not pars or not all(
+            isinstance(q, MechanismParameter) for q in pars):
+        raise PluginError(f'{who}: parameters must be a non-empty tuple of MechanismParameter')
+    names = [q.name for q in pars]
+    if len(set(names)) != len(names):
+        raise PluginError(f'{who}: parameter names repeat ({", ".join(names)})')
+    for q in pars:
+        at = f'{who}, parameter {q.name}'
+        if not (math.isfinite(q.lower) and math.isfinite(q.upper) and q.lower < q.upper):
+            raise PluginError(f'{at}: bounds [{q.lower:g}, {q.upper:g}] are inverted, empty or '
+                              'not finite; lower < upper is required')
+        lo, hi = q.physiological
+        if not (q.lower <= lo <= hi <= q.upper):
+            raise PluginError(f'{at}: physiological range ({lo:g}, {hi:g}) must lie inside the '
+                              f'bounds [{q.lower:g}, {q.upper:g}] with low <= high')
+        if q.name in INDEX:
+            if not cls.sets_registry:
+                raise PluginError(f'{at}: the name is a model parameter (registry slot) and '
+                                  'would overwrite it; rename it, or declare sets_registry = '
+                                  'True if the mechanism means to set that slot')
+            reg = REGISTRY[q.name]
+            if cls.__module__.startswith(__name__.rsplit('.', 1)[0]) and (
+                    q.lower, q.upper) != (reg.lower, reg.upper):
+                raise PluginError(f'{at}: bounds [{q.lower:g}, {q.upper:g}] differ from the '
+                                  f'registry slot\'s [{reg.lower:g}, {reg.upper:g}]; use '
+                                  'registry_parameter')
+    for k in cls.fixed:
+        if k not in INDEX:
+            raise PluginError(f'{who}: fixed names {k!r}, which is no registry slot')
+
+
+def registry_parameter(name: str, physiological: tuple, description: str = ''):
+    """A mechanism parameter that is a registry slot: unit and bounds from the registry."""
+    reg = REGISTRY[name]
+    return MechanismParameter(name, reg.unit, reg.lower, reg.upper, physiological,
+                              description or reg.description)
+
+
+PROBE_CONDITION = None      # set on first use (model.Condition: an import cycle otherwise)
+
+
+def probe(mech: Mechanism, where: str = '') -> None:
+    """
+    Call a mechanism's hooks once at mid-range values and check what they return.
+
+    Raises PluginError naming the mechanism, the hook and the problem: an exception inside a
+    hook, an unknown table key, a table of the wrong shape, NaN or infinite values.
+    """
+    from ..model import Condition
+    from ..model.parameters import defaults
+    who = f'{where}mechanism {mech.name}'
+    values = mech.defaults()
+    try:
+        p = mech.apply(defaults(), values)
+    except Exception as e:  # a user's code: report it, never its traceback
+        raise PluginError(f'{who}: apply raised {type(e).__name__}: {e}') from None
+    if np.shape(p) != defaults().shape or not np.all(np.isfinite(p)):
+        raise PluginError(f'{who}: apply must return a finite parameter vector of '
+                          f'{defaults().size} values')
+    check_tables(mech, values, Condition(100.0, 0.0335, 0.0037), table_times(), who)
+
+
+def check_tables(mech: Mechanism, values: dict, condition, t_s, who: str = '') -> dict | None:
+    """Return ``mech.tables(...)`` checked (PluginError naming the key and the problem)."""
+    who = who or f'mechanism {mech.name}'
+    try:
+        tables = mech.tables(values, condition, t_s)
+    except Exception as e:  # a user's code: report it, never its traceback
+        raise PluginError(f'{who}: tables raised {type(e).__name__}: {e} (condition '
+                          f'{condition.label})') from None
+    if tables is None:
+        return None
+    if not isinstance(tables, dict):
+        raise PluginError(f'{who}: tables must return a dict or None, not '
+                          f'{type(tables).__name__}')
+    known = [k for k, _, _ in TABLE_KEYS]
+    out = {}
+    for key, v in tables.items():
+        if key not in known:
+            raise PluginError(f'{who}: tables returned the unknown key {key!r}; known: '
+                              f'{", ".join(known)}')
+        arr = np.asarray(v, dtype=np.float64)
+        try:
+            arr = np.broadcast_to(arr, t_s.shape)
+        except ValueError:
+            raise PluginError(f'{who}: table {key!r} has shape {arr.shape}; it must be a '
+                              f'scalar or one value per time ({t_s.size})') from None
+        if not np.all(np.isfinite(arr)):
+            raise PluginError(f'{who}: table {key!r} has NaN or infinite values (condition '
+                              f'{condition.label})')
+        out[key] = arr
+    return out
+
+
+def load_plugin(path, taken=()) -> Mechanism:
+    """
+    Import a user-written mechanism from a Python file, checked before any fit starts.
+
+    ``taken``: names already in use (the library's are always taken).  Every problem is one
+    PluginError that names the file, the mechanism and what is wrong.
+    """
     path = pathlib.Path(path)
     if not path.is_file():
         raise PluginError(f'mechanism file {path} does not exist')
@@ -121,8 +265,11 @@ def load_plugin(path) -> Mechanism:
     module = importlib.util.module_from_spec(spec)
     try:
         spec.loader.exec_module(module)
+    except PluginError as e:   # the class broke the contract when it was defined
+        raise PluginError(f'mechanism file {path}: {e}') from None
     except Exception as e:  # a user's file: report, never crash with its traceback
-        raise PluginError(f'mechanism file {path} failed to import: {type(e).__name__}: {e}')
+        raise PluginError(f'mechanism file {path} failed to import: {type(e).__name__}: '
+                          f'{e}') from None
     mech = getattr(module, 'MECHANISM', None)
     if mech is None:
         classes = [v for v in vars(module).values() if isinstance(v, type)
@@ -135,4 +282,10 @@ def load_plugin(path) -> Mechanism:
     if not isinstance(mech, Mechanism) or not mech.name or not mech.parameters:
         raise PluginError(f'mechanism file {path}: the mechanism needs a name and at least one '
                           'parameter')
+    from . import LIBRARY
+    if mech.name in LIBRARY or mech.name in set(taken):
+        raise PluginError(f'mechanism file {path}: the name {mech.name!r} is taken (by the '
+                          f'{"library" if mech.name in LIBRARY else "plug-in given before"}); '
+                          'choose another')
+    probe(mech, f'mechanism file {path}: ')
     return mech

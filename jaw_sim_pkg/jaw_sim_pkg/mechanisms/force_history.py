@@ -5,6 +5,7 @@ from .base import Mechanism, MechanismParameter
 
 class ForceHistory(Mechanism):
     name = 'force_history'
+    sets_registry = True
     summary = ('Active force was taken as history-free (Hill); after shortening it is '
                'depressed and after stretch enhanced beyond the force-length-velocity value.')
     description = ('Muscle fibres that shorten while active produce less force than the '

@@ -5,6 +5,7 @@ from .base import Mechanism, MechanismParameter
 
 class HyoidMobility(Mechanism):
     name = 'hyoid_mobility'
+    sets_registry = True
     summary = ('The hyoid bone was held fixed; it moves up and forward as the mouth closes, so '
                'the openers stretch less and resist less.')
     description = ('The jaw-opening muscles (digastric, mylohyoid, geniohyoid) arise from the '

@@ -5,6 +5,7 @@ from .base import Mechanism, MechanismParameter
 
 class SarcomereSpread(Mechanism):
     name = 'sarcomere_spread'
+    sets_registry = True
     summary = ('All sarcomeres were given one length; a normal spread among parallel fibres '
                'flattens and widens the active force-length curve.')
     description = ('Sarcomere lengths differ among and along fibres, so the muscle\'s '

@@ -5,6 +5,8 @@ from .base import Mechanism, MechanismParameter
 
 class SensorDynamics(Mechanism):
     name = 'sensor_dynamics'
+    sets_registry = True
+    kind = 'calibration'
     summary = ('The recordings were compared with the model as if the sensors were ideal; the '
                'strain-gauge amplifier low-passes the force and the position signal lags.')
     description = ('A strain-gauge bridge amplifier has a finite bandwidth (a first-order lag) '

@@ -5,6 +5,7 @@ from .base import Mechanism, MechanismParameter
 
 class ShortRangeStiffness(Mechanism):
     name = 'short_range_stiffness'
+    sets_registry = True
     summary = ('Attached cross-bridges make active fibres stiff for the first fraction of a '
                'percent of a length change; the Hill model has no such elastic response.')
     description = ('At the start of a length change, attached cross-bridges are strained '
@@ -16,6 +17,6 @@ class ShortRangeStiffness(Mechanism):
     parameters = (
         MechanismParameter('short_range_stiffness', 'R Fmax per optimal fibre length', 0.0, 200.0,
                            (20.0, 120.0), 'stiffness per unit recruitment and Fmax'),
-        MechanismParameter('short_range_extent', 'optimal fibre lengths', 0.003, 0.03,
+        MechanismParameter('short_range_extent', 'optimal fibre lengths', 0.002, 0.05,
                            (0.005, 0.02), 'elastic limit'),
     )

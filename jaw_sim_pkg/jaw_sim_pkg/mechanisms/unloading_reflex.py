@@ -5,6 +5,7 @@ from .base import Mechanism, MechanismParameter
 
 class UnloadingReflex(Mechanism):
     name = 'unloading_reflex'
+    sets_registry = True
     summary = ('Recruitment was kept constant; the closers\' silent period after unloading '
                'lowers it after a reflex latency.')
     description = ('Sudden unloading of the jaw evokes an inhibition of the closing muscles '

@@ -5,6 +5,8 @@ from .base import Mechanism, MechanismParameter
 
 class ViscoelasticSuspension(Mechanism):
     name = 'viscoelastic_suspension'
+    sets_registry = True
+    kind = 'model-form'
     summary = ('The tooth suspension was a pure spring; the periodontal ligament is '
                'viscoelastic and damps the mandible-bar oscillation.')
     description = ('The periodontal ligament that suspends the teeth is a fluid-filled fibrous '

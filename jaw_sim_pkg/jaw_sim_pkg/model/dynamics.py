@@ -27,6 +27,7 @@ _FV_A, _FV_R = _P['fv_eccentric_asymptote'], _P['fv_eccentric_slope_ratio']
 _PE_L, _PE_K, _PE_S = _P['passive_slack_length'], _P['passive_stiffness'], _P['passive_scale']
 _T_EPS, _T_SHAPE, _T_DAMP = (_P['tendon_strain_at_fmax'], _P['tendon_shape'],
                              _P['tendon_damping'])
+_T_LIN = _P['tendon_linear_fraction']
 _C_FMAX, _C_LOPT, _C_LTS, _C_M = (_P['closer_fmax'], _P['closer_optimal_fibre_length'],
                                   _P['closer_tendon_rest_length'], _P['closer_internal_mass'])
 _O_FMAX, _O_LOPT, _O_LTS, _O_M = (_P['opener_fmax'], _P['opener_optimal_fibre_length'],
@@ -175,7 +176,7 @@ def evaluate_into(t, y, p, aux, dy, obs, tmp):
         ft_c = ff_c
     else:
         ft_c = tendinous_sheet.force(lt_c, ltd_c, p[_C_LTS], p[_T_EPS], p[_T_SHAPE], p[_C_FMAX],
-                                     p[_T_DAMP])
+                                     p[_T_DAMP], p[_T_LIN])
 
     # openers: lengthen 1:1 with closing, less what the hyoid (their origin) follows
     follow = 1.0 - p[_HYOID]
@@ -188,7 +189,7 @@ def evaluate_into(t, y, p, aux, dy, obs, tmp):
                        aux[L.OPENER_K], p[_O_FMAX], p[_O_LOPT], p, flags, tmp)
     act_o, pas_o, iso_o = tmp[0], tmp[1], tmp[2]
     ft_o = tendinous_sheet.force(lt_o, ltd_o, p[_O_LTS], p[_T_EPS], p[_T_SHAPE], p[_O_FMAX],
-                                 p[_T_DAMP])
+                                 p[_T_DAMP], p[_T_LIN])
 
     # bite force in the tooth suspension; the free jaw loses its bite at the release
     if free_jaw and released:

@@ -26,6 +26,7 @@ _MUSCLE_SLOTS = np.array([[P[f'{m}_tendon_rest_length'], P[f'{m}_fmax'],
                            P[f'{m}_optimal_fibre_length'], P[f'{m}_type2_fraction']]
                           for m in ('closer', 'opener')], dtype=np.int64)
 _T_EPS, _T_SHAPE = P['tendon_strain_at_fmax'], P['tendon_shape']
+_T_LIN = P['tendon_linear_fraction']
 _FL_A, _FL_B, _FL_S, _SPREAD = P['fl_a'], P['fl_b'], P['fl_s'], P['sarcomere_length_spread']
 _PE_L, _PE_K, _PE_S = P['passive_slack_length'], P['passive_stiffness'], P['passive_scale']
 _K_SLOW, _K_FAST, _V_SLOW, _V_FAST = P['k_slow'], P['k_fast'], P['vmax_slow'], P['vmax_fast']
@@ -45,10 +46,10 @@ def _contact_core(p, mouth_opening_m):
     d0 = f_ref / p[_K_TS]   # the suspension's pre-compression at the reference bite
     lc_ref = (p[_C_NORM_REF] * p[_MUSCLE_SLOTS[0, 2]] + d0
               + tendinous_sheet.length_at_force(f_ref + f_op, p[_MUSCLE_SLOTS[0, 0]], p[_T_EPS],
-                                                p[_T_SHAPE], p[_MUSCLE_SLOTS[0, 1]]))
+                                                p[_T_SHAPE], p[_MUSCLE_SLOTS[0, 1]], p[_T_LIN]))
     lo_ref = (p[_O_NORM_REF] * p[_MUSCLE_SLOTS[1, 2]] - d0
               + tendinous_sheet.length_at_force(f_op, p[_MUSCLE_SLOTS[1, 0]], p[_T_EPS],
-                                                p[_T_SHAPE], p[_MUSCLE_SLOTS[1, 1]]))
+                                                p[_T_SHAPE], p[_MUSCLE_SLOTS[1, 1]], p[_T_LIN]))
     dmo = mouth_opening_m - p[_MO_REF]
     return lc_ref + dmo, lo_ref - dmo
 
@@ -74,7 +75,7 @@ def _static_core(p, fstart_n, f_op, d0, lc_mtu, lo_mtu, flags, state, aux, info)
         force = fstart_n + f_op if k == 0 else f_op
         mtu = lc_mtu if k == 0 else lo_mtu
         l_sheet = tendinous_sheet.length_at_force(force, p[i_rest], p[_T_EPS], p[_T_SHAPE],
-                                                  p[i_fmax])
+                                                  p[i_fmax], p[_T_LIN])
         l_fibre = mtu - l_sheet
         info[0] = k
         if l_fibre <= 0.0:

@@ -216,6 +216,20 @@ _DEFINITIONS = [
        'first-order lag of the strain-gauge force signal'),
     _P('position_sensor_delay', 0.0, 's', 0.0, 1.0e-3, 'mechanism', _MECH,
        'pure delay of the lower-bar position signal'),
+    # --- alternative constitutive laws (model-form candidates of the mismatch finder); zero is
+    # the paper's law
+    _P('tendon_linear_fraction', 0.0, '1', 0.0, 1.0, 'mechanism', _MECH,
+       'share of a linear term in the tendinous sheet\'s force-strain law (0: the paper\'s '
+       'exponential toe; 1: linear), the curve still reaching Fmax at its strain'),
+    # --- calibration of the strain gauge (the rig's gauge_gain and gauge_offset); 1 and 0 are
+    # an exact gauge, as the paper's model assumes
+    _P('strain_gauge_gain', 1.0, '1', 0.8, 1.2, 'calibration',
+       'calibration: an exact strain gauge (the paper compares the model with calibrated '
+       'recordings); fitted per recording set by the mismatch finder',
+       'gain error of the strain-gauge force reading'),
+    _P('strain_gauge_offset', 0.0, 'N', -10.0, 10.0, 'calibration',
+       'calibration: an exact strain gauge; fitted per recording set by the mismatch finder',
+       'offset of the strain-gauge force reading'),
 ]
 
 NAMES = tuple(p.name for p in _DEFINITIONS)
