@@ -292,7 +292,7 @@ def look_alikes(cands: list[Candidate]) -> list[str]:
 
 
 def confirmed(data, final: FitResult, c: Candidate) -> bool:
-    """True when the final model brings a provisionally accepted candidate's window to noise."""
+    """Tell whether the final model brings a provisional candidate's window to the noise."""
     w, fl = loc_mod.window_rms(data, final.prediction, c.location)
     c.window_rms, c.window_floor = w, fl
     return bool(w <= WINDOW_FACTOR * fl)

@@ -70,9 +70,12 @@ def as_dict(d: Diagnosis) -> dict:
         'fit': fit,
         'parameters': pars,
         'baseline_parameters': base_pars,
-        'candidates': [{'mechanism': c.mechanism.name, 'accepted': bool(c.accepted),
-                        'delta_bic': c.delta_bic, 'window_rms_after': _finite(c.window_rms),
-                        'window_noise_floor': _finite(c.window_floor), 'values': c.fit.values}
+        'candidates': [{'mechanism': c.mechanism.name, 'kind': c.mechanism.kind,
+                        'accepted': bool(c.accepted), 'delta_bic': c.delta_bic,
+                        'window_rms_after': _finite(c.window_rms),
+                        'window_noise_floor': _finite(c.window_floor),
+                        'cv_gain': _finite(c.cv_gain), 'refitted': c.refitted,
+                        'values': c.fit.values if c.fit is not None else {}}
                        for c in d.candidates],
         'conditions': [cd.condition.label for cd in d.data],
         'trials': int(sum(cd.n for cd in d.data)),
@@ -171,6 +174,42 @@ def markdown(rep: dict) -> str:
     return '\n'.join(lines) + '\n'
 
 
+def effects_markdown(rep: dict) -> str:
+    """Render the sections on the effects found, the calibration and the discrepancy."""
+    lines = ['', '## Effects found (in order of acceptance)', '']
+    if rep.get('mechanisms'):
+        lines += ['| # | mechanism | kind | window [ms] | signal | conditions | values (SI, '
+                  '+- 1 sd) | delta BIC | cv gain |', '|---|---|---|---|---|---|---|---|---|']
+        for k, m in enumerate(rep['mechanisms'], 1):
+            loc = m['located'] or {}
+            vals = ', '.join(f'{n} = {v["value"]:.4g} +- {_num(v["sd"])}'
+                             for n, v in m['values'].items())
+            lines.append(f'| {k} | {m["name"]} | {m["kind"]} | {loc.get("t_start_ms", "-")} to '
+                         f'{loc.get("t_end_ms", "-")} | {loc.get("signal", "-")} | '
+                         f'{", ".join(loc.get("conditions", [])[:4])} | {vals} | '
+                         f'{m["delta_bic"]:.1f} | {_num(m["cv_gain"])} |')
+    else:
+        lines.append('None accepted.')
+    if rep.get('look_alikes'):
+        lines += ['', 'Look-alikes (within 10 BIC of each other, so none of them is named): '
+                  + ', '.join(rep['look_alikes'])]
+    if rep.get('remaining'):
+        r = rep['remaining']
+        lines += ['', f'Misfit the final model leaves: {r["signal"]} {r["t_start_ms"]} to '
+                  f'{r["t_end_ms"]} ms ({r["signature"]}).']
+    disc = rep.get('discrepancy') or {}
+    lines += ['', '## Discrepancy', '', 'RMS of the final model\'s residual, in noise units (1 = '
+              'at the noise of the condition means): '
+              + ', '.join(f'{k} {v:.2f}' for k, v in disc.items()) + '.']
+    cal = rep.get('calibration') or {}
+    if cal:
+        lines += ['', '## Calibration (device and sensors)', '', '| constant | value (SI) | sd | '
+                  'source |', '|---|---|---|---|']
+        lines += [f'| {k} | {v["value"]:.5g} | {_num(v["sd"])} | {v["source"]} |'
+                  for k, v in cal.items()]
+    return '\n'.join(lines) + '\n'
+
+
 def _num(x) -> str:
     return '-' if x is None else f'{x:.4g}'
 
@@ -235,7 +274,7 @@ def write(d: Diagnosis, json_path=None, out_dir=None, with_figures=True) -> dict
     if out_dir:
         out_dir = pathlib.Path(out_dir)
         out_dir.mkdir(parents=True, exist_ok=True)
-        (out_dir / 'report.md').write_text(markdown(rep))
+        (out_dir / 'report.md').write_text(markdown(rep) + effects_markdown(rep))
         if with_figures:
             figures(d, out_dir)
     return rep

@@ -189,7 +189,7 @@ def check_class(cls) -> None:
 
 
 def registry_parameter(name: str, physiological: tuple, description: str = ''):
-    """A mechanism parameter that is a registry slot: unit and bounds from the registry."""
+    """Return a mechanism parameter that is a registry slot (unit, bounds from the registry)."""
     reg = REGISTRY[name]
     return MechanismParameter(name, reg.unit, reg.lower, reg.upper, physiological,
                               description or reg.description)
