@@ -62,10 +62,13 @@ def main(args=None):
               file=sys.stderr)
         return 2
     nodes = []
-    recorder = None
+    recorder = live = None
     try:
         try:
             config = _config(args)
+            if config.live_view:    # Foxglove live view (nodes/live_view.py); port taken: exit 2
+                from .live_view import LiveViewNode
+                live = LiveViewNode(config, config.live_view_port)
         except ConfigError as error:
             print(f'rig: {error}', file=sys.stderr)
             return 2
@@ -76,6 +79,8 @@ def main(args=None):
         device = DeviceNode(config)
         simulator = SimulatorNode(config, ready=recorder.subscribed if recorder else None)
         nodes += [device, simulator]
+        if live is not None:
+            nodes.append(live)
         for node in nodes:
             executor.add_node(node)
         if recorder is not None:
@@ -94,6 +99,8 @@ def main(args=None):
     finally:
         if recorder is not None:
             recorder.close()
+        if live is not None:
+            live.close()
         for node in nodes:
             node.destroy_node()
         rclpy.try_shutdown()

@@ -121,6 +121,10 @@ SPECS = (
          'position-sensor white noise (standard deviation) when noise is on'),
     Spec('position_resolution', 0.001, 'float', 'mm', 0.0, 1.0, 1e-3,
          'position-sensor quantization step when noise is on (0 = none)'),
+    Spec('live_view', False, 'bool', '',
+         description='serve the live topics to Foxglove on a WebSocket (127.0.0.1 only)'),
+    Spec('live_view_port', 8765, 'int', '', 0, 65535,
+         description='port of the live view\'s WebSocket server (0 = any free port)'),
 )
 SPEC = {s.name: s for s in SPECS}
 
@@ -164,6 +168,8 @@ class RigConfig:
     after_impact_s: float = 0.010
     max_release_s: float = 0.200
     sensors: SensorConfig = SensorConfig()
+    live_view: bool = False
+    live_view_port: int = 8765
 
     @property
     def decimation(self) -> int:
@@ -210,6 +216,7 @@ class RigConfig:
             'gauge_gain': s.gauge_gain, 'gauge_offset': s.gauge_offset_n,
             'position_noise': s.position_noise_m * 1e3,
             'position_resolution': s.position_resolution_m * 1e3,
+            'live_view': self.live_view, 'live_view_port': self.live_view_port,
         }
 
     @staticmethod
@@ -247,7 +254,8 @@ class RigConfig:
                 enabled=v['noise'], gauge_noise_n=v['gauge_noise'],
                 gauge_bandwidth_hz=v['gauge_bandwidth'], gauge_gain=v['gauge_gain'],
                 gauge_offset_n=v['gauge_offset'], position_noise_m=v['position_noise'] * 1e-3,
-                position_resolution_m=v['position_resolution'] * 1e-3))
+                position_resolution_m=v['position_resolution'] * 1e-3),
+            live_view=v['live_view'], live_view_port=v['live_view_port'])
         check_condition(cfg.condition(), params)
         return cfg
 

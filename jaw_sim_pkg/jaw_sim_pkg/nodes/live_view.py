@@ -1,0 +1,146 @@
+"""
+Live view: the rig's topics on a Foxglove WebSocket server, for watching a trial in Foxglove.
+
+    rig --ros-args -p live_view:=true -p live_view_port:=8765
+
+then in Foxglove: Open connection, Foxglove WebSocket, ``ws://localhost:8765``, and import the
+layout ``share/jaw_sim_pkg/config/foxglove_layout.json`` (force and position against time,
+the trial events).
+
+The view is one more node in the rig's process.  It subscribes to the sensor, resistance,
+event, jaw-state and trial-condition topics, takes each message as the CDR bytes it arrived
+in (as the recorder does), and forwards every ``k``-th one unchanged, ``k`` chosen so that
+each stream reaches Foxglove at ``DISPLAY_RATE_HZ`` or less; events and conditions all go
+out.  Each channel carries the bag's ``ros2msg`` schema (``mcap_bag.message_definition``) and
+``cdr`` encoding, so Foxglove decodes the live stream exactly as it decodes the bags.  Its
+subscriptions are best effort and keep the last few messages only: a slow viewer drops
+display samples, never the rig's own (the lockstep and the recorder have reliable
+subscriptions of their own, and no number of the rig depends on this node).
+
+The server listens on 127.0.0.1 only (``LIVE_VIEW_HOST``); to watch from another machine,
+forward the port (``ssh -L 8765:localhost:8765 rig-host``).
+"""
+
+from __future__ import annotations
+
+import struct
+
+import foxglove
+from foxglove.websocket import Capability
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from ..rig import config as rc
+from . import messages as mm
+from .mcap_bag import message_definition, type_name
+
+# 1 kHz gives ~30 points over the ~30 ms from release to impact, and stays far below what a
+# Foxglove plot draws smoothly; the 10 kHz sensors are thinned 10:1.
+DISPLAY_RATE_HZ = 1000.0
+LIVE_VIEW_HOST = '127.0.0.1'
+SUBPROTOCOL = 'foxglove.sdk.v1'     # what foxglove-sdk 0.30 speaks (foxglove.websocket.v1's heir)
+
+# Streamed topics and the rate each one is published at (None: every message, low rate).
+_RATE = {
+    rc.TOPIC_STRAIN_GAUGE: 'sample_rate_hz',
+    rc.TOPIC_POSITION: 'sample_rate_hz',
+    rc.TOPIC_RESISTANCE: 'sample_rate_hz',
+    rc.TOPIC_JAW_STATE: 'state_rate_hz',
+    rc.TOPIC_EVENTS: None,
+    rc.TOPIC_TRIAL_CONDITION: None,
+}
+LIVE_TOPICS = tuple(_RATE)
+
+_STAMP = struct.Struct('<iI')      # builtin_interfaces/Time in little-endian CDR
+_STAMP_BE = struct.Struct('>iI')
+
+_VIEW_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20,
+                       reliability=ReliabilityPolicy.BEST_EFFORT,
+                       durability=DurabilityPolicy.VOLATILE)
+_CONDITION_QOS = mm.LATCHED       # the current condition also for a late start of the view
+
+
+def decimation(config: rc.RigConfig, topic: str) -> int:
+    """Forward every k-th message of ``topic``: k so the stream is <= DISPLAY_RATE_HZ."""
+    attr = _RATE[topic]
+    if attr is None:
+        return 1
+    return max(1, int(round(getattr(config, attr) / DISPLAY_RATE_HZ)))
+
+
+def schema_of(topic: str) -> foxglove.Schema:
+    """The bag's schema of ``topic``: type name, ros2msg text with all dependencies."""
+    full = type_name(mm.TOPIC_TYPES[topic])
+    return foxglove.Schema(name=full, encoding='ros2msg',
+                           data=message_definition(full).encode())
+
+
+class _Listener:
+    """Re-send the latched trial condition to each client that subscribes to it."""
+
+    def __init__(self, view: 'LiveViewNode'):
+        self._view = view
+
+    def on_subscribe(self, client, channel) -> None:
+        if channel.topic == rc.TOPIC_TRIAL_CONDITION and self._view.last_condition:
+            data, t = self._view.last_condition
+            self._view.channels[rc.TOPIC_TRIAL_CONDITION].log(data, log_time=t)
+
+
+class LiveViewNode(Node):
+    """Forward the rig's topics, thinned to the display rate, to a Foxglove WebSocket server."""
+
+    def __init__(self, config: rc.RigConfig, port: int, name: str = 'live_view', **kwargs):
+        super().__init__(name, **kwargs)
+        self.context_fg = foxglove.Context()
+        self.channels = {t: foxglove.Channel(t, schema=schema_of(t), message_encoding='cdr',
+                                             context=self.context_fg) for t in LIVE_TOPICS}
+        self.forwarded = {t: 0 for t in LIVE_TOPICS}
+        self.last_condition = None
+        self._sim_time_ns = 0
+        try:
+            self.server = foxglove.start_server(
+                name='jaw_rig', host=LIVE_VIEW_HOST, port=port, context=self.context_fg,
+                capabilities=[Capability.Time], server_listener=_Listener(self))
+        except Exception as error:   # the SDK raises its own error type for a taken port
+            self.destroy_node()
+            raise rc.ConfigError(f'live_view_port = {port}: the live view cannot listen on '
+                                 f'{LIVE_VIEW_HOST}:{port} ({error}); choose another port, '
+                                 'or 0 for any free one.') from None
+        self.port = self.server.port
+        for topic in LIVE_TOPICS:
+            self._subscribe(topic, decimation(config, topic))
+        self.get_logger().info(
+            f'live view: Foxglove WebSocket on ws://{LIVE_VIEW_HOST}:{self.port} '
+            f'({", ".join(LIVE_TOPICS)}; at most {DISPLAY_RATE_HZ:g} Hz each)')
+
+    def _subscribe(self, topic: str, every: int) -> None:
+        channel = self.channels[topic]
+        stamped = topic != rc.TOPIC_TRIAL_CONDITION
+        seen = [0]
+
+        def forward(data: bytes) -> None:
+            n, seen[0] = seen[0], seen[0] + 1
+            if stamped:
+                # after the 4-byte encapsulation header, whose 2nd byte says the byte order
+                sec, nsec = (_STAMP if data[1] & 1 else _STAMP_BE).unpack_from(data, 4)
+                self._sim_time_ns = max(self._sim_time_ns, sec * 1_000_000_000 + nsec)
+                t = sec * 1_000_000_000 + nsec
+            else:
+                t = self._sim_time_ns
+                self.last_condition = (data, t)
+            if n % every:
+                return
+            channel.log(data, log_time=t)
+            self.forwarded[topic] += 1
+            if topic == rc.TOPIC_JAW_STATE:
+                self.server.broadcast_time(t)
+
+        qos = _CONDITION_QOS if topic == rc.TOPIC_TRIAL_CONDITION else _VIEW_QOS
+        self.create_subscription(mm.TOPIC_TYPES[topic], topic, forward, qos, raw=True)
+
+    def close(self) -> None:
+        """Stop the WebSocket server (safe to call twice)."""
+        if self.server is not None:
+            self.server.stop()
+            self.server = None
