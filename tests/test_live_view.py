@@ -10,6 +10,7 @@ still complete and equals ``lockstep.run_offline`` (determinism unchanged).
 """
 
 import json
+import pathlib
 import re
 import signal
 import socket
@@ -221,3 +222,31 @@ def test_a_taken_port_is_one_sentence_and_exit_2():
     assert r.returncode == 2, r.stderr
     assert 'Traceback' not in r.stderr
     assert re.search(rf'live_view_port = {port}: .*choose another port', r.stderr)
+
+
+def _paths(node):
+    """Every FoxQL message path in a layout (the 'value' and 'topicPath' entries)."""
+    if isinstance(node, dict):
+        for k, v in node.items():
+            if k in ('value', 'topicPath') and isinstance(v, str):
+                yield v
+            else:
+                yield from _paths(v)
+    elif isinstance(node, list):
+        for v in node:
+            yield from _paths(v)
+
+
+def test_shipped_layout_is_the_generated_one_and_names_real_fields():
+    shipped = pathlib.Path(__file__).resolve().parents[1] / 'jaw_sim_pkg' / 'config' / \
+        lv.LAYOUT_FILE
+    assert shipped.read_text() == lv.layout_json(), (
+        'regenerate: python -m jaw_sim_pkg.nodes.live_view --layout ' + str(shipped))
+    paths = list(_paths(json.loads(shipped.read_text())))
+    assert len(paths) >= 7
+    for path in paths:
+        topic, _, field = path.partition('.')
+        assert topic in lv.LIVE_TOPICS, path
+        if field:
+            msg_type = lv.mm.TOPIC_TYPES[topic]
+            assert field in msg_type.get_fields_and_field_types(), path

@@ -23,6 +23,7 @@ forward the port (``ssh -L 8765:localhost:8765 rig-host``).
 
 from __future__ import annotations
 
+import json
 import struct
 
 import foxglove
@@ -69,7 +70,7 @@ def decimation(config: rc.RigConfig, topic: str) -> int:
 
 
 def schema_of(topic: str) -> foxglove.Schema:
-    """The bag's schema of ``topic``: type name, ros2msg text with all dependencies."""
+    """Return the bag's schema of ``topic``: type name, ros2msg text with dependencies."""
     full = type_name(mm.TOPIC_TYPES[topic])
     return foxglove.Schema(name=full, encoding='ros2msg',
                            data=message_definition(full).encode())
@@ -144,3 +145,72 @@ class LiveViewNode(Node):
         if self.server is not None:
             self.server.stop()
             self.server = None
+
+
+# --- the Foxglove layout shipped with the package ------------------------------------------
+LAYOUT_FILE = 'foxglove_layout.json'      # jaw_sim_pkg/config/, installed to share/.../config
+
+
+def _series(path: str, label: str):
+    import foxglove.layouts as fl
+    return fl.PlotSeries(value=path, label=label, timestamp_method='headerStamp')
+
+
+def layout():
+    """
+    Return the live view's Foxglove layout: force and position against time, the events.
+
+    Time on every plot is the messages' header stamp (simulated time), so a bag opened in
+    Foxglove shows the same plots as the live stream.
+    """
+    import foxglove.layouts as fl
+    force = fl.PlotPanel(title='force [N]', config=fl.PlotConfig(
+        paths=[_series(f'{rc.TOPIC_STRAIN_GAUGE}.force_n', 'strain gauge (bite force)'),
+               _series(f'{rc.TOPIC_RESISTANCE}.f_resistance_n', 'Fresistance (device)'),
+               _series(f'{rc.TOPIC_JAW_STATE}.f_output_n', 'Foutput (model, incisors)')],
+        y_axis_label='N', show_legend=True, legend_display='top'))
+    position = fl.PlotPanel(title='position [m]', config=fl.PlotConfig(
+        paths=[_series(f'{rc.TOPIC_POSITION}.position_m', 'lower bar (position sensor)'),
+               _series(f'{rc.TOPIC_JAW_STATE}.mandible_position_m', 'mandible (model)')],
+        y_axis_label='m', show_legend=True, legend_display='top'))
+    events = fl.StateTransitionsPanel(title='trial events', config=fl.StateTransitionsConfig(
+        paths=[fl.StateTransitionsSeries(value=f'{rc.TOPIC_EVENTS}.event', label='event',
+                                         timestamp_method='headerStamp')],
+        show_points=True))
+    last_event = fl.RawMessagesPanel(title='last event', config=fl.RawMessagesConfig(
+        topic_path=rc.TOPIC_EVENTS, expansion='all'))
+    condition = fl.RawMessagesPanel(title='trial condition', config=fl.RawMessagesConfig(
+        topic_path=rc.TOPIC_TRIAL_CONDITION, expansion='all'))
+    side = fl.SplitContainer(direction='column', items=[
+        fl.SplitItem(proportion=1, content=last_event),
+        fl.SplitItem(proportion=1, content=condition)])
+    plots = fl.SplitContainer(direction='column', items=[
+        fl.SplitItem(proportion=3, content=force),
+        fl.SplitItem(proportion=3, content=position),
+        fl.SplitItem(proportion=1, content=events)])
+    return fl.Layout(content=fl.SplitContainer(direction='row', items=[
+        fl.SplitItem(proportion=3, content=plots), fl.SplitItem(proportion=1, content=side)]))
+
+
+def layout_json() -> str:
+    """Return the layout as the text of ``config/foxglove_layout.json`` (indented, sorted)."""
+    return json.dumps(json.loads(layout().to_json()), indent=2, sort_keys=True) + '\n'
+
+
+def main(argv=None) -> int:
+    """Write the Foxglove layout: ``python -m jaw_sim_pkg.nodes.live_view --layout FILE``."""
+    import argparse
+    ap = argparse.ArgumentParser(
+        prog='python -m jaw_sim_pkg.nodes.live_view',
+        description='Write the Foxglove layout of the rig\'s live view (import it in Foxglove: '
+                    'Layouts, Import from file).')
+    ap.add_argument('--layout', required=True, metavar='FILE',
+                    help=f'where to write the layout JSON (the package ships {LAYOUT_FILE})')
+    args = ap.parse_args(argv)
+    with open(args.layout, 'w') as f:
+        f.write(layout_json())
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
