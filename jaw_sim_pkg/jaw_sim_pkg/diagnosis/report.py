@@ -84,96 +84,279 @@ def _free_index(f):
     return [(n, INDEX[n]) for n in BASELINE_FREE]
 
 
-def markdown(rep: dict) -> str:
-    lines = [f'# Diagnosis: {rep["verdict"]}', '', rep['explanation'], '']
-    if rep['located']:
-        loc = rep['located']
-        found = {'locator': 'stands out of the noise in the residual map',
-                 'likelihood': 'spread too thinly to stand out in the residual map; found by '
-                               'the BIC gain of a refit with a mechanism (window: where that '
-                               'refit improved the fit)'}.get(rep.get('detected_by'), '')
-        lines += ['## Located misfit', '', f'- signal: {loc["signal"]}',
-                  f'- detected: {found}',
-                  f'- window: {loc["t_start_ms"]} to {loc["t_end_ms"]} ms from release',
-                  f'- worst conditions: {", ".join(loc["conditions"])}',
-                  f'- signature: {loc["signature"]}', '']
-    f = rep['fit']
-    lines += ['## Fit', '', '| | before | after | noise floor |', '|---|---|---|---|',
-              f'| overall RMS ({f["signal"]}) | {f["rms_before"]:.4g} | {f["rms_after"]:.4g} '
-              f'| {f["noise_floor"]:.4g} |']
-    if 'window_rms_before' in f:
-        lines.append(f'| located window RMS | {f["window_rms_before"]:.4g} | '
-                     f'{f["window_rms_after"]:.4g} | {f["window_noise_floor"]:.4g} |')
-    if rep['parameters']:
-        lines += ['', '## Fitted mechanism parameters', '', '| parameter | value | SD |',
-                  '|---|---|---|']
-        lines += [f'| {k} | {v["value"]:.4g} | {v["sd"]:.2g} |'
-                  for k, v in rep['parameters'].items()]
-    if rep['candidates']:
-        lines += ['', '## Candidates (same optimizer, budget and start)', '',
-                  '| mechanism | accepted | delta BIC | window RMS after | floor |',
-                  '|---|---|---|---|---|']
-        lines += [f'| {c["mechanism"]} | {"yes" if c["accepted"] else "no"} | '
-                  f'{c["delta_bic"]:.1f} | {_num(c["window_rms_after"])} | '
-                  f'{_num(c["window_noise_floor"])} |' for c in rep['candidates']]
+# signal word of the JSON -> (unit shown, factor from SI); the JSON stays SI
+_UNITS = {'force': ('N', 1.0), 'position': ('mm', 1e3), 'velocity': ('m/s', 1.0)}
+_KNOWN_KEYS = {'verdict', 'mechanism', 'explanation', 'located', 'detected_by', 'fit',
+               'parameters', 'baseline_parameters', 'candidates', 'conditions', 'trials'}
+
+
+def markdown(rep: dict, figures: list | None = None, notes: dict | None = None) -> str:
+    """
+    Render a report dict (``as_dict``) as markdown, for a reader who has not seen the code.
+
+    Every number carries its unit or says that it is in noise floors; ``figures`` (file
+    names next to report.md) are linked with what they show.  Keys this renderer does not
+    know (added by a later finder) are rendered generically at the end, never dropped.
+    """
+    lines = [f'# Diagnosis: {rep["verdict"]}', '', rep['explanation'], '',
+             '## What this verdict means', '', _meaning(rep), '']
+    if rep.get('located'):
+        lines += _located(rep)
+    lines += _fit_table(rep)
+    lines += _mechanisms(rep)
+    if rep.get('parameters'):
+        lines += ['', '## Fitted mechanism parameters', '',
+                  '| parameter | value | SD | unit |', '|---|---|---|---|']
+        lines += [f'| {k} | {_num(v.get("value"))} | {_num(v.get("sd"), ".2g")} | '
+                  f'{_unit_of(k)} |' for k, v in rep['parameters'].items()]
+    if rep.get('baseline_parameters'):
+        lines += ['', '## Refitted parameters of the paper\'s model (baseline refit)', '',
+                  '| parameter | value | SD | unit |', '|---|---|---|---|']
+        lines += [f'| {k} | {_num(v.get("value"))} | {_num(v.get("sd"), ".2g")} | '
+                  f'{_unit_of(k)} |' for k, v in rep['baseline_parameters'].items()]
+    if rep.get('candidates'):
+        lines += _candidates(rep)
+    lines += _extra(rep)
+    if figures:
+        lines += _figure_links(rep, figures, notes or {})
     return '\n'.join(lines) + '\n'
 
 
-def _num(x) -> str:
-    return '-' if x is None else f'{x:.4g}'
+def _meaning(rep: dict) -> str:
+    """One paragraph: what the verdict says about the model, and how sure it is."""
+    from .explain import MIN_DELTA_BIC, MIN_MARGIN_BIC, WINDOW_FACTOR
+    from .locate import MIN_WINDOW_S, Z_THRESHOLD
+    n = rep.get('trials')
+    k = len(rep.get('conditions') or ())
+    data = f'{n} trials in {k} conditions' if n else 'the recordings'
+    names = _mechanism_names(rep)
+    if rep['verdict'] == 'missing_physics':
+        c = next((c for c in rep.get('candidates', ()) if c['mechanism'] == names[0]), None)
+        rivals = [x['delta_bic'] for x in rep.get('candidates', ())
+                  if x['mechanism'] not in names]
+        margin = (f' and beats the next candidate by {c["delta_bic"] - max(rivals):.0f} '
+                  f'(at least {MIN_MARGIN_BIC:g} is required)' if c and rivals else '')
+        gain = f' lowers the BIC by {c["delta_bic"]:.0f}{margin}' if c else ''
+        named = ' and '.join(f'**{m}**' for m in names)
+        return (f'The paper\'s model, refitted to {data}, misses a systematic difference '
+                f'larger than their noise, and adding {named} to the model removes it: the '
+                f'refit with it{gain}, and brings the residual in the located window to '
+                f'within {WINDOW_FACTOR:g} times the noise floor.  Only the library\'s '
+                f'candidates were tried, under the same optimizer, budget and start; a '
+                f'mechanism outside the library with the same signature would be named the '
+                f'same way, so read the name as "the known physics that fits", not as proof '
+                f'of the cause.  A BIC difference of {MIN_DELTA_BIC:g} or more is "very '
+                f'strong" evidence (Kass and Raftery 1995); how often the finder names the '
+                f'right mechanism at a given magnitude is measured by bench/finder_power.py '
+                f'(README, "Blind benchmark").')
+    if rep['verdict'] == 'unexplained':
+        return (f'The paper\'s model, refitted to {data}, misses a systematic difference '
+                f'larger than their noise (located below), but no candidate mechanism of the '
+                f'library removes it unambiguously: either none brings the residual in the '
+                f'window to within {WINDOW_FACTOR:g} times the noise floor with a BIC gain of '
+                f'at least {MIN_DELTA_BIC:g}, or two do within {MIN_MARGIN_BIC:g} of each '
+                f'other.  The finder then names nothing rather than guess; the sparse '
+                f'regression above says which model states the residual follows, a starting '
+                f'point for a new mechanism.')
+    return (f'The paper\'s model, refitted to {data}, matches them within their noise: no '
+            f'residual stays beyond {Z_THRESHOLD:g} noise floors for {MIN_WINDOW_S * 1e3:g} ms '
+            f'or longer in a quarter of the conditions, and no candidate mechanism improves '
+            f'the BIC by {MIN_DELTA_BIC:g} or more.  This bounds what can hide: a missing '
+            f'effect smaller than that (bench/finder_power.py measures the smallest magnitude '
+            f'found per mechanism) is not excluded.')
+
+
+def _mechanism_names(rep: dict) -> list:
+    """The named mechanism(s): a ``mechanisms`` list if the report has one, else ``mechanism``."""
+    many = rep.get('mechanisms')
+    if isinstance(many, list) and many:
+        return [m if isinstance(m, str) else m.get('mechanism', m.get('name', '?'))
+                for m in many]
+    return [rep['mechanism']] if rep.get('mechanism') else []
+
+
+def _located(rep: dict) -> list:
+    loc = rep['located']
+    found = {'locator': 'stands out of the noise in the residual map',
+             'likelihood': 'spread too thinly to stand out in the residual map; found by '
+                           'the BIC gain of a refit with a mechanism (window: where that '
+                           'refit improved the fit)'}.get(rep.get('detected_by'), '')
+    return ['## Located misfit', '', f'- signal: {loc["signal"]}',
+            f'- detected: {found}',
+            f'- window: {loc["t_start_ms"]} to {loc["t_end_ms"]} ms after the release',
+            f'- worst conditions (F: initial force [N], MO: mouth opening [mm], TD: travel '
+            f'[mm]): {", ".join(loc["conditions"])}',
+            f'- signature: {loc["signature"]}', '']
+
+
+def _fit_table(rep: dict) -> list:
+    f = rep['fit']
+    unit, k = _UNITS.get(f['signal'], ('SI', 1.0))
+    named = _mechanism_names(rep)
+    after = ('+ ' + ' + '.join(named)) if named else 'no mechanism named: the baseline'
+    lines = ['## Fit', '',
+             f'Residual = recording mean minus model, RMS over conditions and time, of the '
+             f'{f["signal"]} in {unit}.  The noise floor is the standard error of the '
+             f'condition means (from the trial-to-trial spread): a model that explains '
+             f'everything but noise has a residual near 1 noise floor.', '',
+             f'| {f["signal"]} residual, RMS | before: baseline refit [{unit}] | after: '
+             f'{after} [{unit}] | noise floor [{unit}] | before / floor | after / floor |',
+             '|---|---|---|---|---|---|']
+    rows = [('overall', 'rms_before', 'rms_after', 'noise_floor')]
+    if 'window_rms_before' in f:
+        loc = rep.get('located') or {}
+        rows.append((f'located window ({loc.get("t_start_ms")}-{loc.get("t_end_ms")} ms)',
+                     'window_rms_before', 'window_rms_after', 'window_noise_floor'))
+    for label, b, a, fl in rows:
+        lines.append(f'| {label} | {_num(f[b] * k)} | {_num(f[a] * k)} | {_num(f[fl] * k)} '
+                     f'| {_ratio(f[b], f[fl])} | {_ratio(f[a], f[fl])} |')
+    return lines
+
+
+def _mechanisms(rep: dict) -> list:
+    """Several named mechanisms (a ``mechanisms`` list of dicts): one row each."""
+    many = rep.get('mechanisms')
+    if not (isinstance(many, list) and many and isinstance(many[0], dict)):
+        return []
+    keys = [key for key in many[0] if key != 'mechanism' and _scalar(many[0][key])]
+    lines = ['', '## Named mechanisms', '', '| mechanism | ' + ' | '.join(keys) + ' |',
+             '|---|' + '---|' * len(keys)]
+    for m in many:
+        lines.append(f'| {m.get("mechanism", m.get("name", "?"))} | '
+                     + ' | '.join(_cell(m.get(key)) for key in keys) + ' |')
+    return lines
+
+
+def _candidates(rep: dict) -> list:
+    from .explain import MIN_DELTA_BIC, WINDOW_FACTOR
+    shared = rep.get('detected_by') == 'locator' and rep.get('located')
+    unit, k = _UNITS.get(rep['located']['signal'], ('SI', 1.0)) if shared else ('', 1.0)
+    head = (f'window residual after [{unit}] | noise floor [{unit}] | ' if shared else '')
+    lines = ['', '## Candidates (same optimizer, budget and start)', '',
+             'delta BIC = BIC of the baseline refit minus BIC of the candidate\'s refit: '
+             'positive favours the candidate.  '
+             + ('All candidates are judged on the located window.' if shared else
+                'Each candidate is judged on the window where its own refit improved the '
+                'fit, which may be on another signal, so only the ratio to the noise floor '
+                'is comparable between rows.'),
+             '',
+             f'| mechanism | accepted | delta BIC | {head}window residual / floor |',
+             '|---|---|---|' + ('---|---|' if shared else '') + '---|']
+    for c in rep['candidates']:
+        r = _ratio(c['window_rms_after'], c['window_noise_floor'])
+        why = ''
+        if not c['accepted']:
+            reasons = []
+            if c['delta_bic'] < MIN_DELTA_BIC:
+                reasons.append(f'delta BIC < {MIN_DELTA_BIC:g}')
+            ratio = _safe_ratio(c['window_rms_after'], c['window_noise_floor'])
+            if ratio is None or ratio > WINDOW_FACTOR:
+                reasons.append(f'window > {WINDOW_FACTOR:g} x floor')
+            why = f' ({", ".join(reasons)})' if reasons else ''
+        vals = (f'{_num(_scaled(c["window_rms_after"], k))} | '
+                f'{_num(_scaled(c["window_noise_floor"], k))} | ' if shared else '')
+        lines.append(f'| {c["mechanism"]} | {"yes" if c["accepted"] else "no" + why} | '
+                     f'{c["delta_bic"]:.1f} | {vals}{r} |')
+    if any(c['delta_bic'] < 0 for c in rep['candidates']):
+        lines += ['', 'A negative delta BIC: the candidate\'s refit ended with a worse fit '
+                  'than the baseline refit.  Each candidate contains the baseline (its '
+                  'mechanism at zero is the paper\'s model), so at its true optimum it could '
+                  'lose no more than the BIC penalty of its extra parameters (k ln n, with '
+                  'ln n between 5 and 10 for sets of this size); a larger loss means the refit did not reach that optimum within '
+                  'the fixed evaluation budget, starting with the mechanism switched on.  '
+                  'Read it as "not supported at the magnitudes the refit explored", not as '
+                  'evidence that the mechanism is absent.']
+    return lines
+
+
+def _extra(rep: dict) -> list:
+    """Keys a later finder added (e.g. discrepancy, calibration): rendered, never dropped."""
+    lines = []
+    for key in rep:
+        if key in _KNOWN_KEYS or key == 'mechanisms':
+            continue
+        value = rep[key]
+        lines += ['', f'## {key.replace("_", " ").capitalize()}', '']
+        if isinstance(value, dict):
+            lines += ['| | |', '|---|---|']
+            lines += [f'| {k} | {_cell(v)} |' for k, v in value.items()]
+        elif isinstance(value, list) and value and isinstance(value[0], dict):
+            cols = list(value[0])
+            lines += ['| ' + ' | '.join(cols) + ' |', '|' + '---|' * len(cols)]
+            lines += ['| ' + ' | '.join(_cell(v.get(c)) for c in cols) + ' |' for v in value]
+        else:
+            lines.append(_cell(value))
+    return lines
+
+
+def _figure_links(rep: dict, figures: list, notes: dict) -> list:
+    after = ('the refit with the named mechanism' if _mechanism_names(rep) else
+             'the refit of the best candidate (not named)')
+    rows = ('the whole trial, a zoom on the located window (shaded), and the residual in '
+            'noise floors' if rep.get('located') else
+            'the whole trial (twice: no window was located), and the residual in noise floors')
+    text = {
+        'overlay.png': f'the recordings (mean and standard error over trials) against the '
+                       f'baseline refit and {after}, for the worst conditions: {rows} '
+                       f'(grey band: +-1, dashed: +-3)',
+        'residual_map.png': 'the smoothed residual in noise floors over time x condition, '
+                            'before and after; the located window is outlined, black ticks '
+                            'mark each condition\'s impact, grey is no data',
+    }
+    lines = ['', '## Figures', '']
+    for name in figures:
+        lines += [f'- [{name}]({name}): {text.get(name, "")}', '', f'![{name}]({name})', '']
+        if notes.get(name):
+            lines += [notes[name], '']
+    return lines
+
+
+def _unit_of(name: str) -> str:
+    """Return the unit of a model or mechanism parameter ('1': none; '': not known)."""
+    from ..mechanisms import LIBRARY
+    from ..model.parameters import REGISTRY
+    if name in REGISTRY:
+        return REGISTRY[name].unit or '1'
+    units = {p.name: p.unit for m in LIBRARY.values() for p in m.parameters}
+    return units.get(name, '') or ('1' if name in units else '')
+
+
+def _scalar(x) -> bool:
+    return x is None or isinstance(x, (bool, int, float, str))
+
+
+def _cell(x) -> str:
+    if isinstance(x, float):
+        return _num(x)
+    if isinstance(x, (dict, list)):
+        return json.dumps(x, default=str)[:200]
+    return '-' if x is None else str(x)
+
+
+def _scaled(x, k):
+    return None if x is None else x * k
+
+
+def _safe_ratio(a, b):
+    if a is None or b is None or not b:
+        return None
+    return a / b
+
+
+def _ratio(a, b) -> str:
+    r = _safe_ratio(a, b)
+    return '-' if r is None else f'{r:.2f}'
+
+
+def _num(x, fmt='.4g') -> str:
+    return '-' if x is None or (isinstance(x, float) and not np.isfinite(x)) else \
+        format(x, fmt)
 
 
 def figures(d: Diagnosis, out_dir: pathlib.Path) -> list[pathlib.Path]:
-    """Overlay before/after and a residual map (time x condition) as PNG."""
-    import matplotlib
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
-    out_dir.mkdir(parents=True, exist_ok=True)
-    loc = d.location
-    signal = loc.signal if loc else 'force_n'
-    after = d.chosen.fit if d.chosen else None
-    unit = {'force_n': ('N', 1.0), 'position_m': ('mm', 1e3), 'velocity_m_s': ('m/s', 1.0)}
-    u, k = unit[signal]
-    show = d.data[:4] if not loc else [cd for cd in d.data
-                                       if cd.condition.label in loc.conditions[:4]]
-    fig, axs = plt.subplots(1, len(show), figsize=(4.2 * len(show), 3.6), squeeze=False)
-    for ax, cd in zip(axs[0], show):
-        i = d.data.index(cd)
-        t = cd.t_s * 1e3
-        m, sd = cd.mean(signal) * k, cd.spread(signal) * k
-        ax.fill_between(t, m - sd, m + sd, color='0.85', label='recordings, mean +- SD')
-        ax.plot(t, m, 'k', lw=1)
-        ax.plot(t, d.baseline.prediction[i][signal] * k, 'C3', label='baseline refit')
-        if after is not None:
-            ax.plot(t, after.prediction[i][signal] * k, 'C0--',
-                    label=f'+ {d.chosen.mechanism.name}')
-        if loc:
-            ax.axvspan(loc.t_start_s * 1e3, loc.t_end_s * 1e3, color='C1', alpha=0.15)
-        ax.set(title=cd.condition.label, xlabel='time from release [ms]',
-               ylabel=f'{SIGNAL_WORDS[signal]} [{u}]')
-    axs[0][0].legend(fontsize=7)
-    fig.tight_layout()
-    p1 = out_dir / 'overlay.png'
-    fig.savefig(p1, dpi=100)
-    plt.close(fig)
-    grid, z = loc_mod.z_maps(d.data, d.baseline.prediction)[signal]
-    fig, axs = plt.subplots(1, 2 if after else 1, figsize=(11 if after else 6, 4), squeeze=False)
-    panels = [('baseline refit', d.baseline.prediction)]
-    if after:
-        panels.append((f'+ {d.chosen.mechanism.name}', after.prediction))
-    for ax, (title, pred) in zip(axs[0], panels):
-        g, zz = loc_mod.z_maps(d.data, pred)[signal]
-        im = ax.imshow(zz, aspect='auto', cmap='RdBu_r', vmin=-6, vmax=6,
-                       extent=[g[0] * 1e3, g[-1] * 1e3, len(d.data) - 0.5, -0.5])
-        ax.set_yticks(range(len(d.data)), [cd.condition.label for cd in d.data], fontsize=6)
-        ax.set(title=f'{SIGNAL_WORDS[signal]} residual / noise floor: {title}',
-               xlabel='time from release [ms]')
-        fig.colorbar(im, ax=ax)
-    fig.tight_layout()
-    p2 = out_dir / 'residual_map.png'
-    fig.savefig(p2, dpi=100)
-    plt.close(fig)
-    return [p1, p2]
+    """Write overlay.png and residual_map.png (diagnosis/figures.py) and return their paths."""
+    from . import figures as fig_mod
+    return fig_mod.write_all(d, pathlib.Path(out_dir))[0]
 
 
 def write(d: Diagnosis, json_path=None, out_dir=None, with_figures=True) -> dict:
@@ -183,9 +366,11 @@ def write(d: Diagnosis, json_path=None, out_dir=None, with_figures=True) -> dict
     if out_dir:
         out_dir = pathlib.Path(out_dir)
         out_dir.mkdir(parents=True, exist_ok=True)
-        (out_dir / 'report.md').write_text(markdown(rep))
+        pngs, notes = [], {}
         if with_figures:
-            figures(d, out_dir)
+            from . import figures as fig_mod
+            pngs, notes = fig_mod.write_all(d, out_dir)
+        (out_dir / 'report.md').write_text(markdown(rep, [p.name for p in pngs], notes))
     return rep
 
 
