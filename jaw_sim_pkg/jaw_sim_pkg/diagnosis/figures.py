@@ -35,7 +35,7 @@ def _plt():
 
 
 def after_fit(d):
-    """(label, FitResult) of the refit shown as 'after': the named one, else the best tried."""
+    """Return (label, FitResult) of the 'after' refit: the named one, else the best tried."""
     if d.chosen is not None:
         return f'+ {d.chosen.mechanism.name}', d.chosen.fit
     if d.candidates:
@@ -50,7 +50,7 @@ def signal_of(d) -> str:
 
 
 def smoothed_z(cd, pred, signal: str) -> np.ndarray:
-    """Residual over the noise floor, 1 ms running mean (as ``locate.z_maps``), per sample."""
+    """Return the residual over the noise floor, 1 ms running mean (as ``locate.z_maps``)."""
     r = (cd.mean(signal) - pred[signal]) / noise_scale(cd, signal)
     k = max(1, int(round(loc_mod.SMOOTH_S / (cd.t_s[1] - cd.t_s[0]))))
     return np.convolve(r, np.ones(k) / k, mode='same')
@@ -58,7 +58,7 @@ def smoothed_z(cd, pred, signal: str) -> np.ndarray:
 
 def panel_conditions(d) -> list:
     """
-    Up to MAX_PANELS condition indices to draw, worst first.
+    Return up to MAX_PANELS condition indices to draw, worst first.
 
     With a located window: its worst conditions whose recording covers the whole window,
     then those that cover part of it; a condition whose data end before the window starts is
@@ -87,7 +87,7 @@ def panel_conditions(d) -> list:
 
 def overlay(d, path: pathlib.Path) -> pathlib.Path:
     """
-    Recordings against the refits, three rows per condition.
+    Draw the recordings against the refits, three rows per condition.
 
     Row 1 the whole trial, row 2 a zoom on the located window (where a misfit of 1 N is
     visible), row 3 the residual of both refits in noise floors over the zoom.
@@ -166,7 +166,7 @@ def overlay(d, path: pathlib.Path) -> pathlib.Path:
 
 
 def _zoom_range(cd, loc) -> tuple:
-    """Time range [s] of the zoom: the window and as much again on each side (>= 2 ms)."""
+    """Return the zoom's time range [s]: the window and as much again each side (>= 2 ms)."""
     if loc is None:
         return cd.t_s[0], cd.t_s[-1]
     pad = max(loc.t_end_s - loc.t_start_s, 2e-3)
@@ -191,7 +191,7 @@ def _fit_y(ax, t, curves, lo, hi, at_least=None, margin=0.05) -> None:
 
 def residual_map(d, path: pathlib.Path) -> tuple:
     """
-    Smoothed residual / noise floor over time x condition, before and after; return stats.
+    Draw the smoothed residual / noise floor over time x condition; return (path, stats).
 
     Grey is "no data" (a condition's recording ends at its impact + 3 ms), not zero.  The
     colour scale is linear within +-3 noise floors (the locator's threshold) and logarithmic
@@ -220,8 +220,7 @@ def residual_map(d, path: pathlib.Path) -> tuple:
     fig, axs = plt.subplots(1, len(panels), figsize=(6.5 * len(panels), max(4.0, 0.34 * n + 2)),
                             squeeze=False)
     import matplotlib
-    cmap = matplotlib.colormaps['RdBu_r'].copy()
-    cmap.set_bad('0.72')
+    cmap = matplotlib.colormaps['RdBu_r'].with_extremes(bad='0.72')    # grey: no data
     for ax, (title, _), (grid, z) in zip(axs[0], panels, maps):
         im = ax.imshow(np.ma.masked_invalid(z), aspect='auto', cmap=cmap, norm=norm,
                        interpolation='nearest',
@@ -258,7 +257,7 @@ def residual_map(d, path: pathlib.Path) -> tuple:
 
 
 def _post_impact(d, panels, maps) -> dict:
-    """Largest |residual| / floor before and after each condition's impact, per panel."""
+    """Return the largest |residual| / floor before and after the impacts, per panel."""
     out = {}
     for (title, _), (grid, z) in zip(panels, maps):
         before, after, beyond = 0.0, 0.0, 0
@@ -277,7 +276,7 @@ def _post_impact(d, panels, maps) -> dict:
 
 
 def post_impact_note(d, stats: dict) -> str:
-    """One paragraph on the residuals after the impact, from ``residual_map``'s stats."""
+    """Return one paragraph on the residuals after the impact (``residual_map``'s stats)."""
     if not stats:
         return ''
     parts = [f'{v["max_after_impact"]:.0f} in the {title} ({v["conditions_beyond_after_impact"]}'

@@ -167,7 +167,7 @@ def _meaning(rep: dict) -> str:
 
 
 def _mechanism_names(rep: dict) -> list:
-    """The named mechanism(s): a ``mechanisms`` list if the report has one, else ``mechanism``."""
+    """Return the named mechanism(s): a ``mechanisms`` list if there is one, else ``mechanism``."""
     many = rep.get('mechanisms')
     if isinstance(many, list) and many:
         return [m if isinstance(m, str) else m.get('mechanism', m.get('name', '?'))
@@ -262,8 +262,9 @@ def _candidates(rep: dict) -> list:
                   'than the baseline refit.  Each candidate contains the baseline (its '
                   'mechanism at zero is the paper\'s model), so at its true optimum it could '
                   'lose no more than the BIC penalty of its extra parameters (k ln n, with '
-                  'ln n between 5 and 10 for sets of this size); a larger loss means the refit did not reach that optimum within '
-                  'the fixed evaluation budget, starting with the mechanism switched on.  '
+                  'ln n between 5 and 10 for sets of this size); a larger loss means the '
+                  'refit did not reach that optimum within the fixed evaluation budget, '
+                  'starting with the mechanism switched on.  '
                   'Read it as "not supported at the magnitudes the refit explored", not as '
                   'evidence that the mechanism is absent.']
     return lines
