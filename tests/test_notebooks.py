@@ -6,6 +6,8 @@ conditions (``JAW_FIG6_CONDITIONS``).  Both write what they draw as CSV next to 
 the test checks numbers, not only that a picture appeared.
 """
 
+import importlib.util
+import json
 import pathlib
 
 import nbformat
@@ -32,13 +34,38 @@ def bagset(tmp_path_factory):
     return out
 
 
-def _run(name, monkeypatch, env):
+def _installer():
+    spec = importlib.util.spec_from_file_location('install_kernel',
+                                                  NOTEBOOKS / 'install_kernel.py')
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.fixture(scope='module')
+def jaw_kernel(tmp_path_factory):
+    """The notebooks' own kernel (jaw-rig), installed into a Jupyter path of the test's own."""
+    prefix = tmp_path_factory.mktemp('jupyter')
+    assert _installer().main(['--prefix', str(prefix)]) == 0
+    return prefix / 'share' / 'jupyter'
+
+
+def _run(name, monkeypatch, env, jupyter_path):
     for k, v in env.items():
         monkeypatch.setenv(k, str(v))
+    monkeypatch.setenv('JUPYTER_PATH', str(jupyter_path))
     nb = nbformat.read(NOTEBOOKS / name, as_version=4)
-    NotebookClient(nb, timeout=100, kernel_name='python3',
-                   resources={'metadata': {'path': str(NOTEBOOKS)}}).execute()
+    # the kernel the notebook names (its metadata), not the client's default "python3"
+    NotebookClient(nb, timeout=100, resources={'metadata': {'path': str(NOTEBOOKS)}}).execute()
     return nb
+
+
+def test_kernel_spec_points_to_this_venv_and_the_notebooks_name_it(jaw_kernel):
+    spec = json.loads((jaw_kernel / 'kernels' / 'jaw-rig' / 'kernel.json').read_text())
+    assert spec['argv'][1] == str(NOTEBOOKS / 'kernel.sh') and '{connection_file}' in spec['argv']
+    assert 'ros2_ws/env.sh' in (NOTEBOOKS / 'kernel.sh').read_text()
+    for p in sorted(NOTEBOOKS.glob('*.ipynb')):
+        assert nbformat.read(p, as_version=4).metadata.kernelspec.name == 'jaw-rig', p.name
 
 
 def test_committed_notebooks_have_no_outputs():
@@ -52,8 +79,9 @@ def test_committed_notebooks_have_no_outputs():
                     f'{p.name} holds outputs; run python notebooks/strip_outputs.py')
 
 
-def test_fig5_notebook(bagset, tmp_path, monkeypatch):
-    nb = _run('fig5_traces.ipynb', monkeypatch, {'JAW_BAGS': bagset, 'JAW_FIG_DIR': tmp_path})
+def test_fig5_notebook(bagset, tmp_path, monkeypatch, jaw_kernel):
+    nb = _run('fig5_traces.ipynb', monkeypatch, {'JAW_BAGS': bagset, 'JAW_FIG_DIR': tmp_path},
+              jaw_kernel)
     assert (tmp_path / 'fig5.png').stat().st_size > 20_000
     bands = pd.read_csv(tmp_path / 'fig5_bands.csv')
     assert bands['label'].nunique() == 8
@@ -68,11 +96,18 @@ def test_fig5_notebook(bagset, tmp_path, monkeypatch):
     assert np.allclose(b['sd'], a.std(axis=0, ddof=1), equal_nan=True)
     text = ''.join(o.get('text', '') for c in nb.cells for o in c.get('outputs', []))
     assert '16 trials in 16 bags, 8 conditions' in text
+    # the paper's numbers for the Fig. 5 conditions, beside the model's at the same time
+    points = pd.read_csv(tmp_path / 'fig5_paper_points.csv')
+    assert list(points['paper']) == [98.0, 9.0] and set(points['label']) == {label}
+    run = model.simulate_batch([model.Condition(100.0, 0.0335, 0.0037)], t_max_s=0.04,
+                               after_impact_s=0.0)[0]
+    assert np.allclose(points['model'], np.interp(points['t_s'], run.t, run['f_output_n']))
 
 
-def test_fig6_notebook(bagset, tmp_path, monkeypatch):
+def test_fig6_notebook(bagset, tmp_path, monkeypatch, jaw_kernel):
     _run('fig6_impact_velocity.ipynb', monkeypatch,
-         {'JAW_BAGS': bagset, 'JAW_FIG_DIR': tmp_path, 'JAW_FIG6_CONDITIONS': ','.join(FIG6)})
+         {'JAW_BAGS': bagset, 'JAW_FIG_DIR': tmp_path, 'JAW_FIG6_CONDITIONS': ','.join(FIG6)},
+         jaw_kernel)
     assert (tmp_path / 'fig6.png').stat().st_size > 10_000
     per = pd.read_csv(tmp_path / 'fig6.csv')
     assert sorted(per['label']) == sorted(FIG6)
