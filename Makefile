@@ -1,5 +1,5 @@
 # Set up and go:  make demo   |   make test
-.PHONY: help bootstrap test demo lock clean
+.PHONY: help bootstrap test demo lock clean kernel notebooks
 
 PYTEST_ARGS ?=
 
@@ -9,6 +9,10 @@ help:
 	@echo "make bootstrap  create/refresh .venv and build ros2_ws (idempotent)"
 	@echo "make lock       re-resolve requirements.in into requirements.lock"
 	@echo "make clean      remove .venv and ros2_ws/{build,install,log,env.sh}"
+	@echo "make bench      benchmarks: ratios against solve_ivp, OpenSim, the flop limit (~10 min;"
+	@echo "                BENCH_ARGS=--quick); table in bench/out/results.md"
+	@echo "make kernel     install the jaw-rig Jupyter kernel (this venv) for this user"
+	@echo "make notebooks  run notebooks/*.ipynb on bags/experiment into reports/notebooks/*.html"
 
 bootstrap:
 	bash tools/bootstrap.sh
@@ -34,3 +38,11 @@ clean:
 BENCH_ARGS ?=
 bench:
 	bash bench/run.sh $(BENCH_ARGS)
+
+# Notebooks (notebooks/README.md): the jaw-rig kernel, and the notebooks run to HTML reports
+kernel: bootstrap
+	@bash -c '. ros2_ws/env.sh && python notebooks/install_kernel.py'
+
+notebooks: bootstrap
+	@bash -c '. ros2_ws/env.sh && python notebooks/install_kernel.py --prefix .venv \
+	  && jupyter nbconvert --execute --to html --output-dir reports/notebooks notebooks/*.ipynb'

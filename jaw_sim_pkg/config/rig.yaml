@@ -1,5 +1,9 @@
 # Defaults of the `rig` executable (jaw_sim_pkg.rig.config.SPECS), in its CLI units.
-# Use:  rig --ros-args --params-file share/jaw_sim_pkg/config/rig.yaml -p initial_force:=80
+# Use, from the repository root (after source ros2_ws/env.sh):
+#   rig --ros-args --params-file jaw_sim_pkg/config/rig.yaml -p initial_force:=80
+# or, on a full ROS 2 installation (the Docker image), the installed copy:
+#   ros2 run jaw_sim_pkg rig --ros-args \
+#       --params-file $(ros2 pkg prefix jaw_sim_pkg)/share/jaw_sim_pkg/config/rig.yaml
 # (generated from rig/config.py; a value here overrides the built-in default)
 /**:
   ros__parameters:
@@ -57,3 +61,7 @@
     position_noise: 0.002
     # position-sensor quantization step when noise is on (0 = none) [mm]
     position_resolution: 0.001
+    # serve the live topics to Foxglove on a WebSocket (127.0.0.1 only)
+    live_view: false
+    # port of the live view's WebSocket server (0 = any free port)
+    live_view_port: 8765

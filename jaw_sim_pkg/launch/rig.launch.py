@@ -27,6 +27,8 @@ ARGUMENTS = (
     ('trials', '1', int, 'trials to run before the rig exits'),
     ('realtime', 'true', bool, 'pace simulated time to the wall clock'),
     ('bag_path', '', str, 'MCAP file ("" = bags/<timestamp>_<condition>.mcap, "none")'),
+    ('live_view', 'false', bool, 'Foxglove WebSocket live view on 127.0.0.1'),
+    ('live_view_port', '8765', int, 'port of the live view'),
 )
 
 
