@@ -38,14 +38,17 @@ RUN python3 -m venv --system-site-packages "$VIRTUAL_ENV" \
     && python3 runtime_requirements.py requirements.in > runtime.txt \
     && pip install --no-cache-dir --ignore-installed --only-binary=:all: \
         -c requirements.lock -r runtime.txt \
-    && python3 -c "import numba, numpy, scipy, pandas, matplotlib, mcap_ros2, foxglove, rclpy" \
+    && source /opt/ros/kilted/setup.bash \
+    && python3 -c "import numba, numpy, scipy, pandas, matplotlib, mcap_ros2, foxglove, rclpy; \
+from rcl_interfaces.msg import ParameterValue; print('numpy', numpy.__version__)" \
     && rm -rf /tmp/jaw_requirements
 
 COPY . /jaw_rig
 WORKDIR /jaw_rig/ros2_ws
 RUN rm -rf build install log \
     && source /opt/ros/kilted/setup.bash \
-    && python3 -m colcon build --cmake-args -DPython3_EXECUTABLE="$VIRTUAL_ENV/bin/python3" \
+    && python3 "$(command -v colcon)" build \
+        --cmake-args -DPython3_EXECUTABLE="$VIRTUAL_ENV/bin/python3" \
     && head -1 install/jaw_sim_pkg/lib/jaw_sim_pkg/rig | grep -q "$VIRTUAL_ENV/bin/python" \
     && for exe in install/jaw_sim_pkg/lib/jaw_sim_pkg/*; do \
         printf '#!/bin/sh\nexec /jaw_rig/docker/entrypoint.sh %s "$@"\n' \

@@ -101,7 +101,7 @@ def test_dockerfile_installs_the_runtime_section_from_the_lock_only():
     libs = [w for w in ' '.join(apt).split() if w.startswith('python3-')]
     assert sorted(libs) == ['python3-dev', 'python3-venv'], libs
     # colcon runs under the venv's Python: the #! of the executables and the numpy headers
-    assert re.search(r'python3 -m colcon build', body)
+    assert re.search(r'python3 "\$\(command -v colcon\)" build', body)
     assert 'Python3_EXECUTABLE="$VIRTUAL_ENV/bin/python3"' in body
 
 

@@ -93,8 +93,6 @@ def overlay(d, path: pathlib.Path) -> pathlib.Path:
     visible), row 3 the residual of both refits in noise floors over the zoom.
     """
     plt = _plt()
-    from matplotlib.lines import Line2D
-    from matplotlib.patches import Patch
     signal = signal_of(d)
     unit, k = UNITS[signal]
     word = SIGNAL_WORDS[signal]
@@ -117,8 +115,8 @@ def overlay(d, path: pathlib.Path) -> pathlib.Path:
             for y, style in fits:
                 ax.plot(t, y, **style)
         res.axhspan(-1, 1, color='0.9', lw=0)
-        for level, ls in ((3, '--'), (-3, '--')):
-            res.axhline(level, color='0.5', lw=0.8, ls=ls)
+        for level in (loc_mod.Z_THRESHOLD, -loc_mod.Z_THRESHOLD):
+            res.axhline(level, color='0.5', lw=0.8, ls='--')
         res.axhline(0, color='0.3', lw=0.6)
         res.plot(t, smoothed_z(cd, d.baseline.prediction[i], signal), **BASELINE_STYLE)
         if after is not None:
@@ -144,10 +142,23 @@ def overlay(d, path: pathlib.Path) -> pathlib.Path:
         zoom.set_ylabel(f'{word} [{unit}], zoom')
         res.set_ylabel('residual / noise floor')
         res.set_xlabel('time after release [ms]')
+    handles = _legend(d, show, label_after, after is not None)
+    fig.legend(handles=handles, loc='upper center', ncol=4, fontsize=9, frameon=False)
+    fig.tight_layout(rect=(0, 0, 1, 0.92))
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def _legend(d, show, label_after, with_after: bool) -> list:
+    """Return the overlay's legend handles: data, refits, window, impact, thresholds."""
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+    loc = d.location
     handles = [Patch(color='0.8', label='recordings: mean +- noise floor (SE)'),
                Line2D([], [], **DATA_STYLE, label='recordings: mean'),
                Line2D([], [], **BASELINE_STYLE, label='baseline refit (paper\'s model)')]
-    if after is not None:
+    if with_after:
         handles.append(Line2D([], [], **AFTER_STYLE, label=f'refit {label_after}'))
     if loc is not None:
         handles.append(Patch(**WINDOW_STYLE, label=f'located window '
@@ -157,12 +168,8 @@ def overlay(d, path: pathlib.Path) -> pathlib.Path:
         handles.append(Line2D([], [], color='C2', lw=1.2, label='recording ends (impact + '
                               f'{POST_IMPACT_S * 1e3:g} ms)'))
     handles.append(Line2D([], [], color='0.5', lw=0.8, ls='--',
-                          label='+-3 noise floors (locator threshold)'))
-    fig.legend(handles=handles, loc='upper center', ncol=4, fontsize=9, frameon=False)
-    fig.tight_layout(rect=(0, 0, 1, 0.92))
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+                          label=f'+-{loc_mod.Z_THRESHOLD:g} noise floors (locator threshold)'))
+    return handles
 
 
 def _zoom_range(cd, loc) -> tuple:

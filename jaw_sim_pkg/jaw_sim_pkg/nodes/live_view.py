@@ -24,7 +24,6 @@ forward the port (``ssh -L 8765:localhost:8765 rig-host``).
 from __future__ import annotations
 
 import json
-import struct
 
 import foxglove
 from foxglove.websocket import Capability
@@ -34,6 +33,8 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from ..rig import config as rc
 from . import messages as mm
 from .mcap_bag import message_definition, type_name
+# the recorder's reading of the header stamp in a CDR payload (one rule for both)
+from .recorder_node import _STAMP, _STAMP_BE
 
 # 1 kHz gives ~30 points over the ~30 ms from release to impact, and stays far below what a
 # Foxglove plot draws smoothly; the 10 kHz sensors are thinned 10:1.
@@ -51,9 +52,6 @@ _RATE = {
     rc.TOPIC_TRIAL_CONDITION: None,
 }
 LIVE_TOPICS = tuple(_RATE)
-
-_STAMP = struct.Struct('<iI')      # builtin_interfaces/Time in little-endian CDR
-_STAMP_BE = struct.Struct('>iI')
 
 _VIEW_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20,
                        reliability=ReliabilityPolicy.BEST_EFFORT,
@@ -122,16 +120,16 @@ class LiveViewNode(Node):
 
         def forward(data: bytes) -> None:
             n, seen[0] = seen[0], seen[0] + 1
+            if n % every or self.server is None:
+                return
             if stamped:
                 # after the 4-byte encapsulation header, whose 2nd byte says the byte order
                 sec, nsec = (_STAMP if data[1] & 1 else _STAMP_BE).unpack_from(data, 4)
-                self._sim_time_ns = max(self._sim_time_ns, sec * 1_000_000_000 + nsec)
                 t = sec * 1_000_000_000 + nsec
-            else:
+                self._sim_time_ns = max(self._sim_time_ns, t)
+            else:           # the condition has no stamp: the latest simulated time seen
                 t = self._sim_time_ns
                 self.last_condition = (data, t)
-            if n % every:
-                return
             channel.log(data, log_time=t)
             self.forwarded[topic] += 1
             if topic == rc.TOPIC_JAW_STATE:
