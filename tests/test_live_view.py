@@ -186,9 +186,12 @@ def test_streams_are_thinned_to_the_display_rate(watched_trial):
         ch = by_topic[topic]
         decode = generate_dynamic(ch['schemaName'], ch['schema'])[ch['schemaName']]
         idx = np.array([decode(p).sample_index for _, p in client.messages[topic]])
-        # 10 kHz sensors and the 1 kHz jaw state both arrive at 1 kHz: every 10th / every one
+        stamps = np.array([t for t, _ in client.messages[topic]])
+        # at most one message per 1 ms display period of simulated time
+        assert np.all(np.diff(stamps // lv.DISPLAY_PERIOD_NS) >= 1), topic
+        # 10 kHz sensors arrive as every 10th sample, the 1 kHz jaw state as every one
         step = 10 if topic != rc.TOPIC_JAW_STATE else 1
-        assert np.all(np.diff(idx) % step == 0) and np.median(np.diff(idx)) == step, topic
+        assert np.median(np.diff(idx)) == step, topic
 
 
 def test_recording_and_lockstep_unchanged_with_the_view_on(watched_trial):

@@ -9,12 +9,14 @@ the trial events).
 
 The view is one more node in the rig's process.  It subscribes to the sensor, resistance,
 event, jaw-state and trial-condition topics, takes each message as the CDR bytes it arrived
-in (as the recorder does), and forwards every ``k``-th one unchanged, ``k`` chosen so that
-each stream reaches Foxglove at ``DISPLAY_RATE_HZ`` or less; events and conditions all go
-out.  Each channel carries the bag's ``ros2msg`` schema (``mcap_bag.message_definition``) and
-``cdr`` encoding, so Foxglove decodes the live stream exactly as it decodes the bags.  Its
-subscriptions are best effort and keep the last few messages only: a slow viewer drops
-display samples, never the rig's own (the lockstep and the recorder have reliable
+in (as the recorder does), and forwards, unchanged, the first message of each stream in
+each display period (1 / ``DISPLAY_RATE_HZ`` of simulated time, from the header stamp), so a
+10 kHz sensor reaches Foxglove as every 10th sample and a dropped sample only moves the
+period's pick to the next; events and conditions all go out.  Each channel carries the
+bag's ``ros2msg`` schema (``mcap_bag.message_definition``) and ``cdr`` encoding, so
+Foxglove decodes the live stream exactly as it decodes the bags.  Its subscriptions are
+best effort and keep the last few messages only: a slow viewer drops display samples,
+never the rig's own (the lockstep and the recorder have reliable
 subscriptions of their own, and no number of the rig depends on this node).
 
 The server listens on 127.0.0.1 only (``LIVE_VIEW_HOST``); to watch from another machine,
@@ -24,6 +26,7 @@ forward the port (``ssh -L 8765:localhost:8765 rig-host``).
 from __future__ import annotations
 
 import json
+import time
 
 import foxglove
 from foxglove.websocket import Capability
@@ -40,31 +43,26 @@ from .recorder_node import _STAMP, _STAMP_BE
 # Foxglove plot draws smoothly; the 10 kHz sensors are thinned 10:1.
 DISPLAY_RATE_HZ = 1000.0
 LIVE_VIEW_HOST = '127.0.0.1'
+CLOSE_GRACE_S = 0.2
 SUBPROTOCOL = 'foxglove.sdk.v1'     # what foxglove-sdk 0.30 speaks (foxglove.websocket.v1's heir)
 
-# Streamed topics and the rate each one is published at (None: every message, low rate).
-_RATE = {
-    rc.TOPIC_STRAIN_GAUGE: 'sample_rate_hz',
-    rc.TOPIC_POSITION: 'sample_rate_hz',
-    rc.TOPIC_RESISTANCE: 'sample_rate_hz',
-    rc.TOPIC_JAW_STATE: 'state_rate_hz',
-    rc.TOPIC_EVENTS: None,
-    rc.TOPIC_TRIAL_CONDITION: None,
+DISPLAY_PERIOD_NS = int(round(1e9 / DISPLAY_RATE_HZ))
+
+# Streamed topics: True = thinned to the display rate, False = every message (low rate)
+_THINNED = {
+    rc.TOPIC_STRAIN_GAUGE: True,
+    rc.TOPIC_POSITION: True,
+    rc.TOPIC_RESISTANCE: True,
+    rc.TOPIC_JAW_STATE: True,
+    rc.TOPIC_EVENTS: False,
+    rc.TOPIC_TRIAL_CONDITION: False,
 }
-LIVE_TOPICS = tuple(_RATE)
+LIVE_TOPICS = tuple(_THINNED)
 
 _VIEW_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20,
                        reliability=ReliabilityPolicy.BEST_EFFORT,
                        durability=DurabilityPolicy.VOLATILE)
 _CONDITION_QOS = mm.LATCHED       # the current condition also for a late start of the view
-
-
-def decimation(config: rc.RigConfig, topic: str) -> int:
-    """Forward every k-th message of ``topic``: k so the stream is <= DISPLAY_RATE_HZ."""
-    attr = _RATE[topic]
-    if attr is None:
-        return 1
-    return max(1, int(round(getattr(config, attr) / DISPLAY_RATE_HZ)))
 
 
 def schema_of(topic: str) -> foxglove.Schema:
@@ -89,7 +87,7 @@ class _Listener:
 class LiveViewNode(Node):
     """Forward the rig's topics, thinned to the display rate, to a Foxglove WebSocket server."""
 
-    def __init__(self, config: rc.RigConfig, port: int, name: str = 'live_view', **kwargs):
+    def __init__(self, port: int, name: str = 'live_view', **kwargs):
         super().__init__(name, **kwargs)
         self.context_fg = foxglove.Context()
         self.channels = {t: foxglove.Channel(t, schema=schema_of(t), message_encoding='cdr',
@@ -108,24 +106,28 @@ class LiveViewNode(Node):
                                  'or 0 for any free one.') from None
         self.port = self.server.port
         for topic in LIVE_TOPICS:
-            self._subscribe(topic, decimation(config, topic))
+            self._subscribe(topic, _THINNED[topic])
         self.get_logger().info(
             f'live view: Foxglove WebSocket on ws://{LIVE_VIEW_HOST}:{self.port} '
             f'({", ".join(LIVE_TOPICS)}; at most {DISPLAY_RATE_HZ:g} Hz each)')
 
-    def _subscribe(self, topic: str, every: int) -> None:
+    def _subscribe(self, topic: str, thinned: bool) -> None:
         channel = self.channels[topic]
         stamped = topic != rc.TOPIC_TRIAL_CONDITION
-        seen = [0]
+        last_period = [-1]
 
         def forward(data: bytes) -> None:
-            n, seen[0] = seen[0], seen[0] + 1
-            if n % every or self.server is None:
+            if self.server is None:
                 return
             if stamped:
                 # after the 4-byte encapsulation header, whose 2nd byte says the byte order
                 sec, nsec = (_STAMP if data[1] & 1 else _STAMP_BE).unpack_from(data, 4)
                 t = sec * 1_000_000_000 + nsec
+                if thinned:
+                    period = t // DISPLAY_PERIOD_NS
+                    if period == last_period[0]:
+                        return
+                    last_period[0] = period
                 self._sim_time_ns = max(self._sim_time_ns, t)
             else:           # the condition has no stamp: the latest simulated time seen
                 t = self._sim_time_ns
@@ -141,6 +143,10 @@ class LiveViewNode(Node):
     def close(self) -> None:
         """Stop the WebSocket server (safe to call twice)."""
         if self.server is not None:
+            # the server sends from its own thread: give a watching client the trial's last
+            # messages (TRIAL_DONE) before the connection closes
+            if any(ch.has_sinks() for ch in self.channels.values()):
+                time.sleep(CLOSE_GRACE_S)
             self.server.stop()
             self.server = None
 

@@ -68,7 +68,7 @@ def main(args=None):
             config = _config(args)
             if config.live_view:    # Foxglove live view (nodes/live_view.py); port taken: exit 2
                 from .live_view import LiveViewNode
-                live = LiveViewNode(config, config.live_view_port)
+                live = LiveViewNode(config.live_view_port)
         except ConfigError as error:
             print(f'rig: {error}', file=sys.stderr)
             return 2
