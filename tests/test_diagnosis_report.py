@@ -171,3 +171,15 @@ def test_post_impact_stats_are_the_map_s_values(diagnosed):
     s = stats['baseline refit']
     assert s['max_after_impact'] == pytest.approx(max(post))
     assert s['conditions_beyond_after_impact'] == sum(p > loc_mod.Z_THRESHOLD for p in post)
+
+
+def test_parameter_tables_give_unit_default_and_meaning_from_the_registry():
+    from jaw_sim_pkg.model.parameters import REGISTRY
+    md = report.markdown(REP)
+    rows = {r[0]: r for r in _table(md, '| parameter | refitted value')[2:]}
+    assert rows['reflex_latency'][4] == 's'
+    opener = REGISTRY['opener_force']
+    row = [r for r in _table(md.split('baseline refit)', 1)[1], '| parameter')[2:]][0]
+    assert row[0] == 'opener_force' and row[4] == opener.unit == 'N'
+    assert float(row[3]) == pytest.approx(opener.value, rel=1e-3)
+    assert row[5] == opener.description

@@ -105,15 +105,10 @@ def markdown(rep: dict, figures: list | None = None, notes: dict | None = None) 
     lines += _fit_table(rep)
     lines += _mechanisms(rep)
     if rep.get('parameters'):
-        lines += ['', '## Fitted mechanism parameters', '',
-                  '| parameter | value | SD | unit |', '|---|---|---|---|']
-        lines += [f'| {k} | {_num(v.get("value"))} | {_num(v.get("sd"), ".2g")} | '
-                  f'{_unit_of(k)} |' for k, v in rep['parameters'].items()]
+        lines += ['', '## Fitted mechanism parameters', ''] + _parameter_table(rep['parameters'])
     if rep.get('baseline_parameters'):
-        lines += ['', '## Refitted parameters of the paper\'s model (baseline refit)', '',
-                  '| parameter | value | SD | unit |', '|---|---|---|---|']
-        lines += [f'| {k} | {_num(v.get("value"))} | {_num(v.get("sd"), ".2g")} | '
-                  f'{_unit_of(k)} |' for k, v in rep['baseline_parameters'].items()]
+        lines += ['', '## Refitted parameters of the paper\'s model (baseline refit)', '']
+        lines += _parameter_table(rep['baseline_parameters'])
     if rep.get('candidates'):
         lines += _candidates(rep)
     lines += _extra(rep)
@@ -312,14 +307,29 @@ def _figure_links(rep: dict, figures: list, notes: dict) -> list:
     return lines
 
 
-def _unit_of(name: str) -> str:
-    """Return the unit of a model or mechanism parameter ('1': none; '': not known)."""
+def _parameter_table(pars: dict) -> list:
+    """Rows name | value | SD | unit | what it is, from the registry (or the mechanism)."""
+    lines = ['| parameter | refitted value | SD | model default | unit | what it is |',
+             '|---|---|---|---|---|---|']
+    for name, v in pars.items():
+        unit, default, text = _describe(name)
+        lines.append(f'| {name} | {_num(v.get("value"))} | {_num(v.get("sd"), ".2g")} | '
+                     f'{_num(default)} | {unit} | {text} |')
+    return lines
+
+
+def _describe(name: str) -> tuple:
+    """Return (unit, registry value, description) of a parameter ('1': no unit)."""
     from ..mechanisms import LIBRARY
     from ..model.parameters import REGISTRY
     if name in REGISTRY:
-        return REGISTRY[name].unit or '1'
-    units = {p.name: p.unit for m in LIBRARY.values() for p in m.parameters}
-    return units.get(name, '') or ('1' if name in units else '')
+        p = REGISTRY[name]
+        return p.unit or '1', p.value, p.description
+    for m in LIBRARY.values():
+        for p in m.parameters:
+            if p.name == name:
+                return p.unit or '1', None, p.description
+    return '', None, ''
 
 
 def _scalar(x) -> bool:
@@ -349,7 +359,7 @@ def _ratio(a, b) -> str:
     return '-' if r is None else f'{r:.2f}'
 
 
-def _num(x, fmt='.4g') -> str:
+def _num(x, fmt: str = '.4g') -> str:
     return '-' if x is None or (isinstance(x, float) and not np.isfinite(x)) else \
         format(x, fmt)
 
