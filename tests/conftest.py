@@ -5,8 +5,9 @@ Set here, before any test creates an rclpy context, for the whole pytest process
 process a test starts:
 
 - ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST always (no DDS packet leaves loopback).
-- ROS_DOMAIN_ID = $JAW_TEST_ROS_DOMAIN_ID when given (``make test`` sets it per run),
-  else 1 + (pid % 101), so two test runs on one machine do not see each other.
+- ROS_DOMAIN_ID = a domain this run holds for its whole length (``ros_domain.take``: a lock
+  file per domain plus a probe of its DDS port), so two test runs on one machine never share
+  one; $JAW_TEST_ROS_DOMAIN_ID names it instead (still locked: a held one is refused).
 
 Nothing is skipped: if the ROS 2 workspace is not on the path the run stops with a message
 that says how to set it up.
@@ -16,26 +17,19 @@ import os
 
 import pytest
 
-DOMAIN_ID_RANGE = range(1, 102)   # Fast DDS port mapping allows 0..101 on Linux; 0 is default
+from ros_domain import DOMAIN_ID_RANGE, DomainError, take
 
-
-def _per_run_domain_id():
-    given = os.environ.get('JAW_TEST_ROS_DOMAIN_ID')
-    if given is None:
-        return 1 + os.getpid() % 101
-    try:
-        domain_id = int(given)
-    except ValueError:
-        raise pytest.UsageError(
-            f'JAW_TEST_ROS_DOMAIN_ID={given!r} is not an integer in 1..101') from None
-    if domain_id not in DOMAIN_ID_RANGE:
-        raise pytest.UsageError(f'JAW_TEST_ROS_DOMAIN_ID={domain_id} is outside 1..101')
-    return domain_id
+_DOMAIN_LOCK = []   # the open lock file of this run's domain, held until the run ends
 
 
 def pytest_configure(config):
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    os.environ['ROS_DOMAIN_ID'] = str(_per_run_domain_id())
+    try:
+        domain_id, held = take(os.environ.get('JAW_TEST_ROS_DOMAIN_ID'))
+    except DomainError as error:
+        raise pytest.UsageError(str(error)) from None
+    _DOMAIN_LOCK.append(held)
+    os.environ['ROS_DOMAIN_ID'] = str(domain_id)
     try:
         import jaw_interfaces.msg  # noqa: F401
         import rclpy  # noqa: F401
@@ -43,6 +37,11 @@ def pytest_configure(config):
         raise pytest.UsageError(
             f'the ROS 2 workspace is not on the path ({error}); run `make test`, or '
             '`make bootstrap && source ros2_ws/env.sh` before calling pytest') from None
+
+
+def pytest_unconfigure(config):
+    while _DOMAIN_LOCK:
+        _DOMAIN_LOCK.pop().close()
 
 
 def pytest_report_header(config):

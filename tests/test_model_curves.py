@@ -11,14 +11,16 @@ from jaw_sim_pkg.model.parameters import REGISTRY
 A, B, S = 2.46, 0.545, 0.216
 
 
-def test_force_length_is_one_at_optimum_and_matches_formula():
-    assert fibre.active_force_length(1.0, A, B, S) == pytest.approx(1.0, abs=1e-15)
-    for ln in (0.71, 0.91, 1.10, 1.22):
-        expected = math.exp(-abs((ln ** B - 1.0) / S) ** A)
-        assert fibre.active_force_length(ln, A, B, S) == pytest.approx(expected, rel=1e-12)
-    # hand-computed values of Otten's curve at the paper's lengths
-    assert fibre.active_force_length(1.22, A, B, S) == pytest.approx(0.8108, abs=2e-3)
-    assert fibre.active_force_length(0.71, A, B, S) == pytest.approx(0.573, abs=2e-3)
+def test_force_length_is_one_at_optimum_and_takes_hand_computed_values():
+    # Otten's curve with the paper's a, b, s, evaluated by hand (not by the model) at the
+    # paper's normalized lengths (Fig. 8: 0.71, 0.91 openers; 1.10, 1.22 closers) and at its
+    # half-maximum points l = (1 -+ s ln(2)^(1/a))^(1/b) = 0.68534, 1.36774
+    known = {1.0: 1.0, 0.71: 0.57293, 0.91: 0.97290, 1.10: 0.96849, 1.22: 0.81084,
+             0.68534496: 0.5, 1.36773844: 0.5, 0.5: 0.08029, 1.5: 0.24784}
+    for ln, expected in known.items():
+        assert fibre.active_force_length(ln, A, B, S) == pytest.approx(expected, abs=1e-5), ln
+    # the registry holds the paper's constants
+    assert (REGISTRY['fl_a'].value, REGISTRY['fl_b'].value, REGISTRY['fl_s'].value) == (A, B, S)
 
 
 def test_force_length_rises_then_falls():
@@ -61,10 +63,23 @@ def test_fibre_type_interpolation_and_vmax_recruitment():
     assert fibre.vmax_of_recruitment(2.0, 0.0, 0.3) == pytest.approx(0.6)
 
 
-def test_passive_force_zero_below_slack_and_exponential_above():
-    assert fibre.passive_force(0.9, 1.0, 7.0, 0.01) == 0.0
-    assert fibre.passive_force(1.0, 1.0, 7.0, 0.01) == 0.0
-    assert fibre.passive_force(1.2, 1.0, 7.0, 0.01) == pytest.approx(0.01 * (math.exp(1.4) - 1))
+def test_passive_force_at_known_points():
+    # zero up to the slack length; an exponential of rate k above it: F = scale exactly where
+    # exp(k (l - slack)) = 2, i.e. at l = slack + ln 2 / k, and 10 scale where it is 11
+    k, scale = 7.0, 0.01
+    assert fibre.passive_force(0.9, 1.0, k, scale) == 0.0
+    assert fibre.passive_force(1.0, 1.0, k, scale) == 0.0
+    assert fibre.passive_force(1.0 + 0.6931471805599453 / k, 1.0, k, scale) == \
+        pytest.approx(0.01, rel=1e-12)
+    assert fibre.passive_force(1.0 + 2.3978952727983707 / k, 1.0, k, scale) == \
+        pytest.approx(0.10, rel=1e-12)
+    # the paper's number: the closers' passive force is 19 N before unloading at 100 N and
+    # MO 33.5 mm, where the fibres stand at 1.22 optimal lengths (Results, Fig. 7; +-2 N, the
+    # claims' force tolerance)
+    f_pe = REGISTRY['closer_fmax'].value * fibre.passive_force(
+        1.22, REGISTRY['passive_slack_length'].value, REGISTRY['passive_stiffness'].value,
+        REGISTRY['passive_scale'].value)
+    assert f_pe == pytest.approx(19.0, abs=2.0)
 
 
 def test_tendinous_sheet_reaches_fmax_at_its_strain_and_inverts():

@@ -1,6 +1,6 @@
 """The parameter registry: every value has a unit, bounds and a provenance."""
 
-import json
+import re
 
 import pytest
 
@@ -27,12 +27,38 @@ def test_the_baseline_model_has_every_mechanism_switched_off():
             assert p.value == 0.0, name
 
 
-def test_reconstructed_values_come_from_the_fit_file():
-    doc = json.loads(parameters.RECONSTRUCTED_FILE.read_text())
-    assert doc['method'] and 'seed' in doc
-    for name, value in doc['values'].items():
-        assert parameters.REGISTRY[name].value == value
-        assert parameters.REGISTRY[name].kind in ('tuned', 'reconstructed')
+# paper values that are not a number of their quote as they stand: derived as stated
+_DERIVED = {'closer_internal_mass': 0.060 / 3, 'opener_internal_mass': 0.015 / 3}
+_UNIT_SCALES = (1.0, 1e-3, 1e-2)    # as quoted; mm -> m; % -> fraction
+
+
+def _numbers(text):
+    return [float(x) for x in re.findall(r'(?<![\w.])(\d+(?:\.\d+)?)', text)]
+
+
+def test_every_paper_value_is_a_number_of_its_quote():
+    # a paper value is what the quote says: 5 N s/m sheet damping, 622 N, 75.6 mm, 0.230 kg...
+    for name, p in parameters.REGISTRY.items():
+        if p.kind != 'paper':
+            continue
+        if name in _DERIVED:
+            assert p.value == pytest.approx(_DERIVED[name], rel=1e-12), name
+            continue
+        quoted = [x * s for x in _numbers(p.provenance) for s in _UNIT_SCALES]
+        assert any(abs(p.value - q) <= 1e-12 * max(1.0, abs(q)) for q in quoted), (
+            f'{name} = {p.value:g} {p.unit} is no number of its quote: {p.provenance}')
+        assert p.lower == p.value == p.upper, f'{name}: a paper value is fixed'
+
+
+def test_fitted_values_stay_inside_the_papers_bounds():
+    # Table A4A's boundaries, typed from the text: sheet strain 4-8 %, type 2 fibres 0-30 %
+    # (closers) and 60-90 % (openers); the fit may not leave them
+    quoted = {'tendon_strain_at_fmax': (0.04, 0.08), 'closer_type2_fraction': (0.0, 0.30),
+              'opener_type2_fraction': (0.60, 0.90)}
+    for name, (lo, hi) in quoted.items():
+        p = parameters.REGISTRY[name]
+        assert (p.lower, p.upper) == (lo, hi), name
+        assert lo <= p.value <= hi, name
 
 
 def test_make_rejects_out_of_range_values_with_the_name():

@@ -6,6 +6,8 @@ import sys
 
 import pytest
 
+from jaw_sim_pkg.reproduce.claims import Claim
+
 IDS = (['R1a', 'R1b', 'R2'] + [f'R3{c}' for c in 'abcdef'] + ['R4a', 'R4b', 'R4c', 'R5']
        + [f'R6{c}' for c in 'abcd'] + ['R7a', 'R7b', 'R8', 'R9a', 'R9b', 'R10']
        + [f'R11{c}' for c in 'abc'] + [f'R12{c}' for c in 'abcde'] + [f'R13{c}' for c in 'abc']
@@ -29,13 +31,17 @@ def test_every_claim_id_is_in_the_table_once(report):
         assert set(r) >= {'id', 'claim', 'paper', 'model', 'unit', 'tolerance', 'pass'}
 
 
-def test_pass_follows_from_model_paper_and_tolerance(report):
-    _, rows, _ = report
-    for r in rows:
-        if r['id'] in ('R7a', 'R7b', 'R15a'):     # range claims: both ends are judged
-            continue
-        ok = r['model'] is not None and abs(r['model'] - r['paper']) <= r['tolerance'] + 1e-9
-        assert r['pass'] == ok, r['id']
+def test_a_claim_passes_within_its_tolerance_and_fails_beyond():
+    # the judgement at known numbers: |model - paper| <= tolerance, every end of a range claim
+    def judged(model, ends=()):
+        return Claim('Rx', 'x', 10.0, model, 'N', 2.0, ends=ends).passed
+
+    assert judged(10.0) and judged(12.0) and judged(8.0)
+    assert not judged(12.001) and not judged(7.999)
+    assert not judged(float('nan')) and not judged(float('inf'))
+    assert judged(0.0, ends=((5.0, 6.5), (20.0, 18.5)))
+    assert not judged(0.0, ends=((5.0, 6.5), (20.0, 17.5)))     # the upper end is off
+    assert not judged(0.0, ends=((5.0, float('nan')), (20.0, 20.0)))
 
 
 def test_markdown_and_figures_are_written(report):

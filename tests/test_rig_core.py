@@ -295,5 +295,7 @@ def test_noise_is_seeded_and_off_means_exact():
 
 def test_sample_rate_decimates_sensors():
     run = ls.run_offline(cfg(initial_force=60, auto_trigger=True, sample_rate_hz=2500))
-    assert np.all(run.sample % 4 == 0)
+    # 10 kHz physics, 2.5 kHz sensors: every 4th sample, none skipped, none doubled
+    assert np.all(np.diff(run.sample) == 4)
+    assert run.sample[0] % 4 == 0
     assert np.array_equal(run.counter, np.arange(len(run.counter)))

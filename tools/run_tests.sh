@@ -1,6 +1,9 @@
 #!/usr/bin/env bash
 # `make test`: bootstrap, then pytest over tests/ and jaw_sim_pkg/test/ (pytest.ini) in the
-# workspace environment, with DDS on loopback and a ROS domain of this run's own.
+# workspace environment, with DDS on loopback and a ROS domain of this run's own: pytest
+# (tests/conftest.py, tests/ros_domain.py) locks /tmp/jaw_ros_domain_<N>.lock for a domain no
+# other run holds and whose DDS port is free, for the whole run; JAW_TEST_ROS_DOMAIN_ID=N names
+# the domain instead (locked too; refused while another run holds it).
 # Arguments go to pytest. Exit code: pytest's; 5 (no test ran) is reported as a failure.
 # With JAW_PYTEST_RC_FILE set, pytest's exit code is also written to that file (.ci/run uses it).
 set -euo pipefail
@@ -15,9 +18,11 @@ flock -s -n 9 || { echo "run_tests: waiting for a bootstrap in this tree to fini
 . ros2_ws/env.sh
 
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
-export JAW_TEST_ROS_DOMAIN_ID=$((1 + $$ % 101))   # tests/conftest.py sets ROS_DOMAIN_ID to it
-export ROS_DOMAIN_ID=$JAW_TEST_ROS_DOMAIN_ID
-echo "run_tests: ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_DOMAIN_ID=$ROS_DOMAIN_ID"
+if [ -n "${JAW_TEST_ROS_DOMAIN_ID:-}" ]; then
+    echo "run_tests: ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_DOMAIN_ID=$JAW_TEST_ROS_DOMAIN_ID (given)"
+else
+    echo "run_tests: ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST; pytest takes a free ROS domain (header)"
+fi
 
 rc=0
 python -m pytest "$@" || rc=$?
