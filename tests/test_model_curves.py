@@ -1,6 +1,5 @@
 """Muscle-fibre and tendinous-sheet curves at known points, continuity and monotonicity."""
 
-import math
 
 import numpy as np
 import pytest
