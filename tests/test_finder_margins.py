@@ -1,0 +1,80 @@
+"""
+The finder's margin rule end to end: a mechanism is named only when its BIC beats every
+rival's by ``explain.MIN_MARGIN_BIC`` (10).
+
+The set hides an opening force that builds up after the release (one parameter: its size).
+Two plug-in candidates both reproduce it exactly: ``OpeningForce`` with that one parameter,
+and a twin with the same effect plus ``k`` parameters that do not act (an over-parametrized
+rival).  Both refits reach the same chi-square, so the BIC gains differ by k ln(n) alone (n:
+the residuals counted as N/4 independent samples), a controlled amount:
+
+- k = 2: the twins are 6.9 BIC apart (6-8): neither may be named;
+- k = 4: 13.9 apart: the one-parameter mechanism is named.
+
+(Measured: both twins refit to the same chi-square, 160.909, and gain 89.9, 83.0 and 76.0 BIC
+over the baseline; each diagnosis takes 13-21 s.)
+
+Only the verdict and the named mechanism are asserted (through ``diagnose``), so the test
+holds for any finder that keeps the rule.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from jaw_sim_pkg.diagnosis import explain
+from jaw_sim_pkg.diagnosis.dataset import group
+from jaw_sim_pkg.diagnosis.refit import DECIMATE, FIT_SIGNALS
+from jaw_sim_pkg.diagnosis.synth import Protocol, synthesize
+from jaw_sim_pkg.mechanisms.base import Mechanism, MechanismParameter
+
+pytestmark = pytest.mark.timeout(600)
+
+# two conditions, short travel, 2 subjects x 2 repeats: n = N/4 = 32 residuals, ln n = 3.47
+PROTOCOL = Protocol(fstarts_n=(40.0, 100.0), mouth_openings_m=(0.0335,), travels_m=(0.0011,),
+                    subjects=2, repeats=2)
+BUDGET = 2000         # evaluations per refit: every refit converges, whatever its size
+
+
+class OpeningForce(Mechanism):
+    name = 'opening_force'
+    summary = 'An opening force on the mandible builds up after the release (tau 5 ms).'
+    parameters = (MechanismParameter('opening_force_n', 'N', 0.0, 10.0, (2.0, 5.0)),)
+
+    def tables(self, values, condition, t_s):
+        return {'force_n': values['opening_force_n'] * (1.0 - np.exp(-t_s / 5e-3))}
+
+
+def _twin(k):
+    """The same effect with ``k`` more parameters that do not act."""
+    idle = tuple(MechanismParameter(f'idle_{i}', '1', 0.0, 1.0, (0.2, 0.8)) for i in range(k))
+    return type(f'OpeningForceWith{k}Idle', (OpeningForce,),
+                {'name': f'opening_force_{k}_idle',
+                 'parameters': OpeningForce.parameters + idle})()
+
+
+@pytest.fixture(scope='module')
+def data():
+    trials, _ = synthesize('opening_force', 3, 0.8, PROTOCOL, OpeningForce())
+    return group(trials)
+
+
+def _bic_gap(data, k):
+    n = sum(len(cd.t_s[::DECIMATE]) for cd in data) * len(FIT_SIGNALS) / 4
+    return k * math.log(n)
+
+
+def test_twins_6_to_8_bic_apart_name_neither(data):
+    assert 6.0 <= _bic_gap(data, 2) <= 8.0          # the set is what the test says
+    d = explain.diagnose(data, [OpeningForce(), _twin(2)], budget=BUDGET)
+    assert d.verdict == 'unexplained', [(c.mechanism.name, c.delta_bic) for c in d.candidates]
+    assert d.chosen is None
+
+
+def test_twins_12_or_more_bic_apart_name_the_better(data):
+    assert _bic_gap(data, 4) >= 12.0
+    d = explain.diagnose(data, [_twin(4), OpeningForce()], budget=BUDGET)
+    assert d.verdict == 'missing_physics', [(c.mechanism.name, c.delta_bic)
+                                            for c in d.candidates]
+    assert d.chosen.mechanism.name == 'opening_force'
