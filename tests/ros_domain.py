@@ -56,6 +56,10 @@ def try_lock(domain_id: int):
     # read-only with mode 0666: a lock file another user created can still be locked
     fd = os.open(lock_path(domain_id), os.O_RDONLY | os.O_CREAT, 0o666)
     try:
+        os.fchmod(fd, 0o666)      # past the umask; fails harmlessly on another user's file
+    except OSError:
+        pass
+    try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except BlockingIOError:
         os.close(fd)
@@ -67,8 +71,9 @@ def take(given: str | None = None, start: int | None = None):
     """
     Take a domain: return (domain_id, lock file); keep the file open for as long as the run.
 
-    ``given`` is JAW_TEST_ROS_DOMAIN_ID's text (None: choose one); ``start`` is where the
-    search starts (default: from the process id, so concurrent runs rarely probe alike).
+    ``given`` is JAW_TEST_ROS_DOMAIN_ID's text (None: choose one); ``start`` is the domain
+    the search starts at (default: one from the process id, so concurrent runs rarely probe
+    the same domains first).
     """
     if given is not None:
         try:
@@ -85,7 +90,7 @@ def take(given: str | None = None, start: int | None = None):
                               f'({lock_path(domain_id)}); give another domain or none')
         return domain_id, held
     ids = list(DOMAIN_ID_RANGE)
-    k = (os.getpid() if start is None else start) % len(ids)
+    k = (os.getpid() if start is None else start - ids[0]) % len(ids)
     for domain_id in ids[k:] + ids[:k]:
         held = try_lock(domain_id)
         if held is None:
