@@ -7,6 +7,7 @@ bite whatever the ramp).  Each trial's IMPACT event carries the velocity the rig
 from the exact state: the truth the estimate from the noisy position is checked against.
 """
 
+import dataclasses
 import json
 import math
 import os
@@ -14,6 +15,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from jaw_sim_pkg.analysis import bags, trials as T
@@ -94,15 +96,23 @@ def test_sample_tables_carry_keys_and_condition(loaded):
 
 
 def test_condition_bands_are_mean_and_sd_over_repeats(loaded):
-    t = np.arange(0, 5e-3, 1e-4)
-    bands = T.condition_bands(loaded, ['force_n', 'position_m'], t)
-    assert set(bands['signal']) == {'force_n', 'position_m'}
-    one = bands[(bands['label'] == loaded[0].condition.label) & (bands['signal'] == 'force_n')]
-    pair = [tr for tr in loaded if tr.condition.label == loaded[0].condition.label]
-    a = T.aligned(pair, 'force_n', t)
-    assert np.allclose(one['mean'], a.mean(axis=0))
-    assert np.allclose(one['sd'], a.std(axis=0, ddof=1))
-    assert (one['n'] == 2).all()
+    # two repeats with known sensor traces: 10 + 1 N/ms t over 5 ms and 14 + 1 N/ms t over
+    # 3 ms only; the band is 12 + t, SD |14 - 10| / sqrt(2), n = 2 where both cover, else the
+    # one trial's value with n = 1 and no SD
+    def repeat(offset_n, t_end_s):
+        t = np.arange(0.0, t_end_s + 1e-9, 1e-4)
+        return dataclasses.replace(loaded[0], sensors=pd.DataFrame(
+            {'t_s': t, 'force_n': offset_n + 1e3 * t, 'position_m': 1e-3 * t}))
+
+    t = np.arange(0.0, 5e-3 + 1e-9, 5e-4)
+    bands = T.condition_bands([repeat(10.0, 5e-3), repeat(14.0, 3e-3)], ['force_n'], t)
+    both = t <= 3e-3 + 1e-12
+    assert bands['label'].eq(loaded[0].condition.label).all()
+    assert np.allclose(bands['mean'][both], 12.0 + 1e3 * t[both])
+    assert np.allclose(bands['sd'][both], 2.0 * np.sqrt(2.0))
+    assert bands['n'][both].eq(2).all()
+    assert np.allclose(bands['mean'][~both], 10.0 + 1e3 * t[~both])
+    assert bands['sd'][~both].isna().all() and bands['n'][~both].eq(1).all()
 
 
 def test_impact_velocity_from_the_noisy_position_meets_the_rigs_exact_value(loaded):

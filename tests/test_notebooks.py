@@ -7,6 +7,7 @@ the test checks numbers, not only that a picture appeared.
 """
 
 import pathlib
+import re
 
 import nbformat
 import numpy as np
@@ -15,7 +16,6 @@ import pytest
 from nbclient import NotebookClient
 
 from jaw_sim_pkg import model
-from jaw_sim_pkg.analysis import trials as T
 from jaw_sim_pkg.tools import experiment
 
 NOTEBOOKS = pathlib.Path(__file__).resolve().parents[1] / 'notebooks'
@@ -59,13 +59,17 @@ def test_fig5_notebook(bagset, tmp_path, monkeypatch):
     assert bands['label'].nunique() == 8
     assert set(bands['signal']) == {'force_n', 'velocity_m_s', 'position_m'}
     assert bands.groupby(['label', 'signal'])['n'].max().eq(2).all()
-    # the band is the mean and SD of the two repeats (recomputed from the bags)
-    label = 'F100_MO33.5_TD3.7'
-    pair = [tr for tr in T.load(bagset, jaw_state=False) if tr.condition.label == label]
-    b = bands[(bands['label'] == label) & (bands['signal'] == 'position_m')]
-    a = T.aligned(pair, 'position_m', b['t_s'].to_numpy())
-    assert np.allclose(b['mean'], a.mean(axis=0), equal_nan=True)
-    assert np.allclose(b['sd'], a.std(axis=0, ddof=1), equal_nan=True)
+    # the bands hold each condition's known values: the bite force Fstart at the release
+    # (threshold trigger, within 1 N), the bar at rest before it (within 5 um), and the bar
+    # on its end stop at the travel distance at the end (the rubber cap yields < 0.4 mm)
+    for label, one in bands.groupby('label'):
+        fstart, travel_mm = (float(x) for x in re.fullmatch(
+            r'F([\d.]+)_MO[\d.]+_TD([\d.]+)', label).groups())
+        force = one[one['signal'] == 'force_n'].set_index('t_s')['mean']
+        pos = one[one['signal'] == 'position_m'].set_index('t_s')['mean']
+        assert force[force.index <= 0].iloc[-1] == pytest.approx(fstart, abs=1.0), label
+        assert np.all(np.abs(pos[pos.index < 0]) < 5e-6), label
+        assert travel_mm * 1e-3 <= pos.max() < travel_mm * 1e-3 + 4e-4, label
     text = ''.join(o.get('text', '') for c in nb.cells for o in c.get('outputs', []))
     assert '16 trials in 16 bags, 8 conditions' in text
 
