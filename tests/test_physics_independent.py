@@ -20,6 +20,9 @@ from jaw_sim_pkg.model import Condition, simulate, simulate_batch
 from jaw_sim_pkg.model.parameters import INDEX, REGISTRY, defaults, make
 
 REF = Condition(100.0, 0.0335, 0.0037)      # Fig. 7 / Fig. 8: 100 N, MO 33.5 mm, TD 3.7 mm
+# the paper's masses, typed from its text (fitted values are read from the registry instead)
+MANDIBLE_KG = 0.230     # "The effective mass of the mandible ... was calculated to be 0.230 kg"
+LOWER_BAR_KG = 1.40     # "The effective mass of the lower bar at the bite point was 1.40 kg"
 
 
 def _value(name):
@@ -92,11 +95,11 @@ def test_released_jaw_keeps_geometry_hooke_and_momentum(ref):
     on_mandible = (ref['closer_tendon_force_n'] - ref['opener_tendon_force_n']
                    - ref['f_output_n'])
     on_bar = ref['f_output_n'] - ref['f_resistance_n']
-    for v, force, mass in ((ref['mandible_velocity_m_s'], on_mandible, 'mandible_mass'),
-                           (ref['lower_bar_velocity_m_s'], on_bar, 'lower_bar_mass')):
+    for v, force, mass in ((ref['mandible_velocity_m_s'], on_mandible, MANDIBLE_KG),
+                           (ref['lower_bar_velocity_m_s'], on_bar, LOWER_BAR_KG)):
         dv = v[m][-1] - v[m][0]
         assert dv > 0.3       # the jaw really moved (0.33 m/s at the impact)
-        assert trapezoid(force[m], t[m]) / _value(mass) == pytest.approx(dv, rel=5e-3)
+        assert trapezoid(force[m], t[m]) / mass == pytest.approx(dv, rel=5e-3)
 
 
 def test_free_jaw_impact_velocity_is_below_the_closers_energy_bound():
@@ -120,7 +123,7 @@ def test_free_jaw_impact_velocity_is_below_the_closers_energy_bound():
         work += tr['closer_passive_force_n'][i] * c.travel_m
         stretch = tr['closer_tendon_length_m'][i] - _value('closer_tendon_rest_length')
         work += tr['closer_tendon_force_n'][i] * stretch
-        v_bound = math.sqrt(2.0 * work / _value('mandible_mass'))
+        v_bound = math.sqrt(2.0 * work / MANDIBLE_KG)
         ratio[c.label] = tr.impact_velocity_m_s / v_bound
     assert all(0.0 < x <= 1.0 for x in ratio.values()), ratio
     # the bound is no formality: without force-velocity the jaw gets 63-69 % of it (in
@@ -132,15 +135,15 @@ def test_free_jaw_impact_velocity_is_below_the_closers_energy_bound():
 
 def test_first_natural_frequency_is_sqrt_k_over_the_reduced_mass():
     # After the release the mandible and the lower bar ride on the tooth suspension: a
-    # two-mass spring, f = sqrt(k (1/m_mandible + 1/m_bar)) / 2 pi with the registry's values
-    # (322 Hz at the fitted stiffness).  The sheets add a little stiffness (measured: +1 %).
-    # The device's own vibration is switched off so only the free mode rings.
+    # two-mass spring, f = sqrt(k (1/m_mandible + 1/m_bar)) / 2 pi with the registry's fitted
+    # stiffness and the paper's masses (322 Hz).  The sheets pull on the mandible in parallel:
+    # they can only raise it, by little (measured: +1.0 %).  The device's own vibration is
+    # switched off so only the free mode rings.
     tr = simulate(REF, make(device_vibration_amplitude=0.0))
     m = (tr.t > 0.0) & (tr.t < 0.009)
     t, f = tr.t[m], tr['f_output_n'][m]
     k = _value('tooth_suspension_stiffness')
-    f_hand = math.sqrt(k * (1 / _value('mandible_mass') + 1 / _value('lower_bar_mass'))) / (
-        2 * math.pi)
+    f_hand = math.sqrt(k * (1 / MANDIBLE_KG + 1 / LOWER_BAR_KG)) / (2 * math.pi)
     # frequency from the data: a start from the zero crossings, then a damped sine on a cubic
     detrended = f - np.polyval(np.polyfit(t, f, 3), t)
     crossings = t[np.nonzero(np.diff(np.sign(detrended)))[0]]
@@ -164,9 +167,9 @@ def test_first_natural_frequency_is_sqrt_k_over_the_reduced_mass():
         if best is None or cost < best[0]:
             best = (cost, popt)
     f_fit = abs(best[1][6]) / (2 * math.pi)
-    assert f_fit == pytest.approx(f_hand, rel=0.03)
+    assert 0.0 <= f_fit / f_hand - 1.0 < 0.02
     # and not the mandible alone on a held bar (sqrt(k/m_mandible): 7 % lower)
-    f_held = math.sqrt(k / _value('mandible_mass')) / (2 * math.pi)
+    f_held = math.sqrt(k / MANDIBLE_KG) / (2 * math.pi)
     assert abs(f_fit / f_held - 1.0) > 0.05
 
 

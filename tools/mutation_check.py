@@ -76,6 +76,13 @@ MUTANTS = (
            PKG + 'model/parameters.py', "_P('tendon_damping', 5.0, 'N s/m', 5.0, 5.0,",
            "_P('tendon_damping', 10.0, 'N s/m', 10.0, 10.0,",
            ('tests/test_parameters.py', PHYS)),
+    Mutant('damping_10_quote_too', 'the same, with its quote rewritten to 10 N s/m: the physics '
+           'alone must catch it', PKG + 'model/parameters.py',
+           "_P('tendon_damping', 5.0, 'N s/m', 5.0, 5.0, 'paper',\n"
+           "       '\"We chose a low damping coefficient of the tendinous sheets of 5 N s/m",
+           "_P('tendon_damping', 10.0, 'N s/m', 10.0, 10.0, 'paper',\n"
+           "       '\"We chose a low damping coefficient of the tendinous sheets of 10 N s/m",
+           (PHYS,)),
     Mutant('window_10ms', 'velocity smoothing window 1 ms -> 10 ms (figures, trial tables)',
            PKG + 'analysis/measures.py', 'SMOOTH_WINDOW_S = 1e-3 ', 'SMOOTH_WINDOW_S = 1e-2 ',
            ('tests/test_smoothing_window.py',)),
