@@ -39,8 +39,9 @@ def after_fit(d):
     if d.chosen is not None:
         names = ' + '.join(c.mechanism.name for c in d.accepted) or d.chosen.mechanism.name
         return f'+ {names}', d.final if d.final is not None else d.chosen.fit
-    if d.candidates:
-        best = max(d.candidates, key=lambda c: c.delta_bic)
+    refitted = [c for c in d.candidates if c.fit is not None]
+    if refitted:
+        best = max(refitted, key=lambda c: c.delta_bic)
         return f'+ {best.mechanism.name} (best candidate, not named)', best.fit
     return None, None
 
