@@ -116,10 +116,10 @@ def test_an_effect_local_to_some_conditions_is_located_there_and_after_it_acts()
     latency = answer['hidden_parameters']['opener_reflex_latency_s']
     assert d.verdict != 'match'
     loc = d.location
+    # located where it acts: after its latency, in its one condition of the four, worst first
     assert loc.t_end_s >= latency, loc.as_dict()
-    assert all('MO33.5' in label for label in loc.conditions), loc.as_dict()
-    assert not {c.mechanism.name for c in d.accepted} & PHYSIOLOGY - {'hyoid_mobility'} or \
-        d.verdict == 'unexplained'
+    assert loc.conditions[0] == 'F100_MO33.5_TD3.7', loc.as_dict()
+    assert not {c.mechanism.name for c in d.accepted} & PHYSIOLOGY, d.verdict
 
 
 def test_physics_outside_the_library_gets_no_confident_physiological_name():

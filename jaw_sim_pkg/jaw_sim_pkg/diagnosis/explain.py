@@ -45,7 +45,8 @@ MIN_DELTA_BIC = 10.0
 MIN_MARGIN_BIC = 10.0
 MIN_CV_GAIN = 0.0
 CORRELATION = 4            # residuals per independent sample (as FitResult.bic)
-TOP_K = 3                  # screened candidates refitted in full per round
+TOP_K = 1                  # refitted in full per round whatever their screened gain
+MIN_SCREENED_GAIN = 0.0    # ... and every candidate whose screened BIC gain is above this
 MAX_EFFECTS = 3
 SCREEN_BUDGET = 6          # trust-region iterations per screening start
 SCREEN_MAGNITUDES = (0.5,)
@@ -259,7 +260,10 @@ def select_round(data, current: FitResult, remaining, budget, round_, progress=N
     cv_current = loco_chi2(current)
     out = []
     for k, s in enumerate(screens):
-        if k < TOP_K and s.delta_bic >= MIN_DELTA_BIC:
+        # the screening ranks, it does not judge: a large effect's linearization can
+        # understate its gain several-fold, so every candidate with any screened gain is
+        # refitted in full before names and margins are decided
+        if k < TOP_K or s.delta_bic > MIN_SCREENED_GAIN:
             f = fit(data, current.mechanisms + [s.mechanism], start=current.params,
                     budget=budget, free=_base_free(current), start_unit=s.start_unit)
             out.append(judge(data, current, f, s.mechanism, round_, cv_current, s.delta_bic))

@@ -106,7 +106,13 @@ def _locate(data, prediction):
         for a, b in _runs(frac >= 0.25):
             if (b - a) * GRID_S < MIN_WINDOW_S:
                 continue
-            rows = np.nonzero(beyond[:, a:b].any(axis=1))[0]
+            # the conditions that carry the misfit: beyond the threshold for a quarter of the
+            # window at least (a condition the refit merely bends near it is not one of them)
+            share = beyond[:, a:b].mean(axis=1)
+            level = np.nan_to_num(np.nanmean(az[:, a:b], axis=1), nan=0.0)
+            rows = np.nonzero((share >= 0.25) & (level >= 0.5 * level.max()))[0]
+            if rows.size == 0:
+                rows = np.nonzero(beyond[:, a:b].any(axis=1))[0]
             excess = float(np.nanmean(np.where(beyond[:, a:b], az[:, a:b], np.nan)))
             score = excess * (b - a) * frac[a:b].mean()
             if best is None or score > best[0]:
