@@ -108,7 +108,10 @@ class PythonRhs:
             t_rel = 0.0
         f_start = aux[L.FSTART]
         off = p['device_offset_force']
-        f = off + (f_start - off) * math.exp(-t_rel / p['device_magnet_time_constant'])
+        f_mag = (f_start - off) * math.exp(-t_rel / p['device_magnet_time_constant'])
+        if p['device_magnet_gap'] > 0.0 and x_bar_m > 0.0:
+            f_mag /= (1.0 + x_bar_m / p['device_magnet_gap']) ** 2
+        f = off + f_mag
         f += (p['device_vibration_amplitude'] * f_start
               * math.exp(-t_rel / p['device_vibration_time_constant'])
               * math.sin(2.0 * math.pi * p['device_vibration_frequency'] * t_rel))

@@ -1,4 +1,4 @@
-"""The parameter registry: every value has a unit, bounds and a provenance."""
+"""The parameter registry: every value has a unit, bounds and a provenance; two parameter sets."""
 
 import json
 
@@ -7,8 +7,9 @@ import pytest
 from jaw_sim_pkg.model import parameters
 
 
-def test_every_parameter_is_documented_and_in_bounds():
-    for name, p in parameters.REGISTRY.items():
+@pytest.mark.parametrize('set_name', parameters.PARAMETER_SETS)
+def test_every_parameter_is_documented_and_in_bounds(set_name):
+    for name, p in parameters.parameter_set(set_name).items():
         assert p.unit and p.description and p.provenance, name
         assert p.lower <= p.value <= p.upper, name
         assert p.kind in ('paper', 'tuned', 'reconstructed', 'mechanism'), name
@@ -16,8 +17,43 @@ def test_every_parameter_is_documented_and_in_bounds():
             assert '"' in p.provenance, f'{name}: a paper value needs a quote'
         elif p.kind == 'mechanism':
             assert p.provenance.startswith('mechanism:'), name
+        elif set_name == 'paper' and name in parameters.PAPER_TUNED_RESULTS:
+            assert p.provenance.startswith('paper (its tuned result): "'), name
         else:
             assert p.provenance.startswith(('fitted:', 'reconstructed:')), name
+
+
+def test_the_paper_set_uses_the_values_the_paper_states():
+    # "Tendinous sheet strain ... left by the procedure at a value of 5%"; "88% type 1 and
+    # 12% type 2 for muscle 1 ... 17% type 1 and 83% type 2 for muscle 2"; "the force exerted
+    # by the cocontracting jaw-opening muscles appeared to be 5.1 N"
+    paper = parameters.set_values('paper')
+    stated = {'tendon_strain_at_fmax': 0.05, 'closer_type2_fraction': 0.12,
+              'opener_type2_fraction': 0.83, 'opener_force': 5.1}
+    for name, value in stated.items():
+        assert paper[parameters.INDEX[name]] == value, name
+    # the earlier fit moved them (kept for comparison: 4.908 N, 0.149, 0.748, 0.0504)
+    recon = parameters.set_values('reconstructed')
+    assert recon[parameters.INDEX['opener_force']] == pytest.approx(4.908, abs=1e-3)
+
+
+def test_the_paper_set_fits_only_what_the_lost_tables_held():
+    fitted = set(parameters.fitted_names('paper'))
+    assert not fitted & set(parameters.PAPER_TUNED_RESULTS)
+    doc = json.loads(parameters.PAPER_FILE.read_text())
+    assert set(doc['values']) == fitted
+    assert doc['method'] and 'seed' in doc and doc['runs'][-1]['evaluations'] > 0
+    # no reconstructed value of the paper set sits at a bound (a sign of a structural misfit)
+    assert doc['at_bounds'] == []
+    for name, value in doc['values'].items():
+        p = parameters.REGISTRY[name]
+        assert min(value - p.lower, p.upper - value) > 0.01 * (p.upper - p.lower), name
+
+
+def test_unknown_parameter_set_is_named():
+    with pytest.raises(ValueError, match="parameter set 'fitted' is unknown; allowed: paper, "
+                                         "reconstructed"):
+        parameters.parameter_set('fitted')
 
 
 def test_the_baseline_model_has_every_mechanism_switched_off():
@@ -25,14 +61,6 @@ def test_the_baseline_model_has_every_mechanism_switched_off():
         p = parameters.REGISTRY[name]
         if p.lower == 0.0:
             assert p.value == 0.0, name
-
-
-def test_reconstructed_values_come_from_the_fit_file():
-    doc = json.loads(parameters.RECONSTRUCTED_FILE.read_text())
-    assert doc['method'] and 'seed' in doc
-    for name, value in doc['values'].items():
-        assert parameters.REGISTRY[name].value == value
-        assert parameters.REGISTRY[name].kind in ('tuned', 'reconstructed')
 
 
 def test_make_rejects_out_of_range_values_with_the_name():

@@ -1,52 +1,116 @@
-"""The `reproduce` executable: every claim id present, computed, and judged consistently."""
+"""The `reproduce` executable and its claims: ids, groups, verdicts and the held-out headline."""
 
 import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
-IDS = (['R1a', 'R1b', 'R2'] + [f'R3{c}' for c in 'abcdef'] + ['R4a', 'R4b', 'R4c', 'R5']
-       + [f'R6{c}' for c in 'abcd'] + ['R7a', 'R7b', 'R8', 'R9a', 'R9b', 'R10']
+from jaw_sim_pkg.model.parameters import INDEX, set_values
+from jaw_sim_pkg.reproduce import claims as claims_mod
+from jaw_sim_pkg.reproduce.claims import Claim, stated
+
+IDS = (['R1a', 'R1b', 'R2'] + [f'R3{c}' for c in 'abcdef'] + ['R4b', 'R4c', 'R5']
+       + [f'R6{c}' for c in 'abcd'] + ['R7a', 'R7b', 'R9a', 'R9b']
+       + [f'R10{c}' for c in 'abcd']
        + [f'R11{c}' for c in 'abc'] + [f'R12{c}' for c in 'abcde'] + [f'R13{c}' for c in 'abc']
-       + [f'R14{c}' for c in 'abc'] + ['R15a', 'R15b'] + [f'R16{c}' for c in 'abcd'])
+       + [f'R14{c}' for c in 'abcde'] + ['R15a', 'R15b', 'R15c']
+       + ['R17', 'R18', 'R19', 'R20', 'R21a', 'R21b', 'R22a', 'R22b', 'R23a', 'R23b', 'R24a',
+          'R24b'])
+NEW_IN_V2 = ('R17', 'R18', 'R19', 'R20', 'R21', 'R22', 'R23', 'R24')
 
 
 @pytest.fixture(scope='module')
 def report(tmp_path_factory):
     out = tmp_path_factory.mktemp('reproduce')
-    res = subprocess.run([sys.executable, '-m', 'jaw_sim_pkg.reproduce', '--out-dir', str(out),
-                          '--json', str(out / 'table.json')], capture_output=True, text=True,
-                         timeout=600)
+    res = subprocess.run([sys.executable, '-m', 'jaw_sim_pkg.reproduce', '--parameters', 'paper',
+                          '--out-dir', str(out), '--json', str(out / 'table.json')],
+                         capture_output=True, text=True, timeout=600)
     assert res.returncode == 0, res.stderr
     return out, json.loads((out / 'table.json').read_text()), res.stdout
 
 
-def test_every_claim_id_is_in_the_table_once(report):
+def test_every_claim_id_is_in_the_table_once_with_its_group(report):
     _, rows, _ = report
     assert [r['id'] for r in rows] == IDS
     for r in rows:
-        assert set(r) >= {'id', 'claim', 'paper', 'model', 'unit', 'tolerance', 'pass'}
+        assert set(r) >= {'id', 'group', 'claim', 'paper', 'model', 'unit', 'tolerance', 'pass'}
+        base = r['id'].rstrip('abcdef')
+        assert r['group'] == ('fit' if base in claims_mod.FIT_IDS else 'held_out'), r['id']
+    # the inputs of the model are not claims any more, and the new statements are held out
+    assert not any(r['id'] in ('R4a', 'R8') or r['id'].startswith('R16') for r in rows)
+    assert sum(r['id'].rstrip('ab') in NEW_IN_V2 for r in rows) >= 10
 
 
-def test_pass_follows_from_model_paper_and_tolerance(report):
-    _, rows, _ = report
-    for r in rows:
-        if r['id'] in ('R7a', 'R7b', 'R15a'):     # range claims: both ends are judged
-            continue
-        ok = r['model'] is not None and abs(r['model'] - r['paper']) <= r['tolerance'] + 1e-9
-        assert r['pass'] == ok, r['id']
+def test_held_out_pass_rate_is_printed_last_and_matches_the_json(report):
+    _, rows, stdout = report
+    held = [r for r in rows if r['group'] == 'held_out']
+    met = sum(r['pass'] for r in held)
+    last = stdout.strip().splitlines()[-1]
+    assert last == (f'paper: held-out claims met {met} of {len(held)} '
+                    f'({100.0 * met / len(held):.0f} %)')
 
 
-def test_markdown_and_figures_are_written(report):
-    out, rows, stdout = report
+def test_markdown_has_both_sets_and_embeds_the_figures(report):
+    out, rows, _ = report
     md = (out / 'reproduction.md').read_text()
-    n_ok = sum(r['pass'] for r in rows)
-    assert f'{n_ok} of {len(rows)} claims met.' in md
+    assert 'model (paper)' in md and '5-95 % band' in md
+    assert 'model (reconstructed)' in md and 'pass (reconstructed)' in md
     for name in ('fig4b', 'fig7', 'fig8', 'fig9'):
+        assert f'![{name}]({name}.png)' in md
         png = out / f'{name}.png'
         assert png.stat().st_size > 10_000
         assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+    assert 'Fopeners before unloading (was R4a)' in md
+
+
+def test_verdicts_follow_the_stated_rules_on_constructed_claims():
+    # tolerance: 10 %, but at least half a unit of the last stated digit
+    assert stated(82.0, 0) == pytest.approx(8.2)
+    assert stated(4.0, 0) == 0.5 and stated(0.03, 2) == 0.005
+    assert Claim('R2', '', 9.0, 9.85, 'N', 0.9).passed
+    assert not Claim('R2', '', 9.0, 9.95, 'N', 0.9).passed
+    assert not Claim('R2', '', 9.0, float('nan'), 'N', 0.9).passed
+    # inequalities and intervals
+    assert Claim('R19', '', 52.0, 51.0, '%', 0.0, relation='<=').passed
+    assert not Claim('R19', '', 52.0, 55.1, '%', 0.0, relation='<=').passed
+    assert not Claim('R20', '', 0.01, 0.0, 'mm', 0.0, relation='>=').passed
+    assert Claim('R4b', '', 10.5, 9.2, 'N', 0.5, relation='in', interval=(9.0, 12.0)).passed
+    assert not Claim('R4b', '', 10.5, 8.4, 'N', 0.5, relation='in', interval=(9.0, 12.0)).passed
+    # a range: each end against its own tolerance (0.1 N stated: +-0.05 N)
+    rng = Claim('R7b', '', 1.0, 1.0, 'N', 0.19, ends=((0.1, 0.14, 0.05), (1.9, 1.8, 0.19)))
+    assert rng.passed
+    assert not Claim('R7b', '', 1.0, 1.0, 'N', 0.19,
+                     ends=((0.1, 0.16, 0.05), (1.9, 1.8, 0.19))).passed
+    assert Claim('R1a', '', 1, 1, '', 1).group == 'fit'
+    assert Claim('R10a', '', 1, 1, '', 1).group == 'held_out'
+
+
+def test_fig7_claims_are_read_at_13_ms_not_at_impact():
+    p = set_values('paper')
+    trials = claims_mod.simulate_claims(p)
+    by = {c.id: c for c in claims_mod.compute(p, trials)}
+    ref = trials[0]
+    assert ref.condition == claims_mod.REF
+    assert by['R2'].model == pytest.approx(ref.at('f_output_n', 0.013))
+    assert by['R17'].model == pytest.approx(ref.impact_time_s * 1e3)
+    # R6 tests the change of fibre length, so an unmoved fibre (change 0) cannot pass it
+    assert by['R6b'].paper == pytest.approx(-0.02)
+    assert not Claim('R6b', '', -0.02, 0.0, '1', 0.01).passed
+
+
+def test_a_weaker_force_velocity_moves_the_held_out_ablation_claim():
+    # R12 compares the jaw without force-velocity with the model: doubling Vmax weakens the
+    # model's force-velocity limit, so the ablation's increase must shrink
+    p = set_values('paper')
+    base = {c.id: c.model for c in claims_mod.compute(p)}
+    q = p.copy()
+    q[INDEX['vmax_slow']] *= 2.0
+    q[INDEX['vmax_fast']] *= 2.0
+    faster = {c.id: c.model for c in claims_mod.compute(q)}
+    assert faster['R12b'] < base['R12b'] - 20.0
+    assert np.isfinite(base['R24a']) and faster['R24a'] > base['R24a']
 
 
 def test_unwritable_output_folder_gives_one_line_error(tmp_path):
@@ -57,3 +121,15 @@ def test_unwritable_output_folder_gives_one_line_error(tmp_path):
                          capture_output=True, text=True, timeout=300)
     assert res.returncode == 2
     assert 'cannot create output folder' in res.stderr and 'Traceback' not in res.stderr
+
+
+def test_help_describes_every_option():
+    res = subprocess.run([sys.executable, '-m', 'jaw_sim_pkg.reproduce', '--help'],
+                         capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0
+    text = ' '.join(res.stdout.split())
+    assert 'held-out pass rate' in text
+    for opt in ('--parameters', '--out-dir', '--json', '--no-figures', '--no-sensitivity',
+                '--no-bands'):
+        after = text.split(opt, 2)[-1].strip()
+        assert after and not after.startswith('-'), f'{opt} has no help text'

@@ -3,16 +3,17 @@ Reconstruct the parameters the seed text does not give, the paper's way (Nelder-
 
 The paper tuned seven parameters within physiological bounds against the experiments; the
 appendix tables with its results, and the morphometric and device tables, are missing from
-the seed text.  This script fits every parameter of kind 'tuned' or 'reconstructed' (with
-non-degenerate bounds and not marked "not fitted") to the numbers the paper reports (claims
-R1-R14, each error scaled by its tolerance), and writes model/data/reconstructed.json.
+the seed text.  Two parameter sets (``model.parameters.PARAMETER_SETS``):
 
-Run:  python -m jaw_sim_pkg.fitting.reconstruct [--maxfev N] [--seed S] [--from-start] [--out F]
-The result is deterministic for a given seed and start: Nelder-Mead from the current registry
-(the previous fit; with --from-start, from the starting values in parameters.py), then
-restarts from seeded perturbations of the best point.  The JSON records the chain of runs.
-The committed values came from `--from-start --seed 0 --maxfev 4000 --restarts 3`
-followed by `--seed 1 --maxfev 5000 --restarts 4`.
+* ``paper``: the paper's stated values fixed (its tuned results, 5.1 N Fopeners); fitted are
+  only the values the lost tables held, to the claims of group ``fit`` (R1-R9) and nothing
+  else, so that the held-out claims test the model;
+* ``reconstructed``: the earlier fit of fifteen values to R1-R14 (kept for comparison).
+
+Each error is scaled by its claim's tolerance; the run writes model/data/<set>.json with the
+method, seed, evaluations and wall time.  Deterministic for a given seed and start:
+Nelder-Mead from the set's current values (``--from-start``: the starting values in
+parameters.py), then restarts from seeded perturbations of the best point.
 """
 
 from __future__ import annotations
@@ -27,53 +28,74 @@ import numpy as np
 from scipy.optimize import minimize
 
 from ..model.conditions import ConditionError
-from ..model.parameters import (INDEX, RECONSTRUCTED_FILE, REGISTRY, TUNABLE, defaults,
-                                starting_values)
+from ..model.parameters import (INDEX, PARAMETER_SETS, REGISTRY, SET_FILES, fitted_in_file,
+                                fitted_names, set_values, starting_values)
 from ..reproduce import claims as claims_mod
 from .bounded import to_bounded, to_unbounded
 
-FIT_NAMES = tuple(n for n in TUNABLE if 'not fitted' not in REGISTRY[n].provenance)
-OBJECTIVE_IDS = ('R1', 'R2', 'R3', 'R4', 'R5', 'R6', 'R7', 'R8', 'R9', 'R10', 'R11', 'R12',
-                 'R13', 'R14')
+OBJECTIVE_IDS = {'paper': claims_mod.FIT_IDS,
+                 'reconstructed': ('R1', 'R2', 'R3', 'R4', 'R5', 'R6', 'R7', 'R8', 'R9', 'R10',
+                                   'R11', 'R12', 'R13', 'R14')}
+NAN_ERROR = 5.0       # a claim the model cannot compute counts as 5 tolerances
+MAX_TERM = 100.0      # one term is capped (10 tolerances squared) so one claim cannot rule
 
 
-def objective_terms(params) -> list:
-    return [c for c in claims_mod.compute(params)
-            if c.id.rstrip('abcdef') in OBJECTIVE_IDS]
+def residuals(params, set_name='paper') -> np.ndarray:
+    """Return claim errors in units of their tolerance, for the set's objective claims."""
+    ids = OBJECTIVE_IDS[set_name]
+    out = []
+    for c in claims_mod.compute(params):
+        if c.id.rstrip('abcdef') not in ids:
+            continue
+        pairs = [(pe, me, te) for pe, me, te in c.ends] or [(c.paper, c.model, c.tolerance)]
+        for paper, model, tol in pairs:
+            if not np.isfinite(model):
+                out.append(NAN_ERROR)
+            elif c.relation == '<=':
+                out.append(max(0.0, model - paper) / max(tol, 0.1 * abs(paper)))
+            elif c.relation == '>=':
+                out.append(min(0.0, model - paper) / max(tol, 0.1 * abs(paper)))
+            elif c.relation == 'in':
+                lo, hi = c.interval
+                out.append((min(0.0, model - lo) + max(0.0, model - hi)) / tol)
+            else:
+                out.append((model - paper) / tol)
+    return np.array(out)
 
 
-def cost(params) -> float:
-    """Sum of squared claim errors in units of their tolerance (nan counts as 5 tolerances)."""
+def cost(params, set_name='paper') -> float:
+    """Sum of squared scaled errors, each capped at MAX_TERM (1e6 if the model fails)."""
     try:
-        terms = objective_terms(params)
+        r = residuals(params, set_name)
     except (ConditionError, RuntimeError):
         return 1e6
-    s = 0.0
-    for c in terms:
-        pairs = c.ends or ((c.paper, c.model),)
-        for paper, model in pairs:
-            e = (model - paper) / c.tolerance if np.isfinite(model) else 5.0
-            s += min(e * e, 100.0)
-    return s
+    return float(np.sum(np.minimum(r * r, MAX_TERM)))
 
 
-def fit(maxfev=3000, seed=0, restarts=2, verbose=True, from_start=False):
-    base = starting_values() if from_start else defaults()
-    idx = np.array([INDEX[n] for n in FIT_NAMES])
-    lo = np.array([REGISTRY[n].lower for n in FIT_NAMES])
-    hi = np.array([REGISTRY[n].upper for n in FIT_NAMES])
+def fit(set_name='paper', maxfev=3000, seed=0, restarts=2, verbose=True, from_start=False):
+    """Return (parameter vector, cost, evaluations) of the seeded Nelder-Mead fit."""
+    names = fitted_names(set_name)
+    base = starting_values(set_name) if from_start else set_values(set_name)
+    # a value the set's file does not hold yet (a new parameter) starts where a fresh fit would
+    new = [INDEX[n] for n in names if n not in fitted_in_file(set_name)]
+    base[new] = starting_values(set_name)[new]
+    idx = np.array([INDEX[n] for n in names])
+    lo = np.array([REGISTRY[n].lower for n in names])
+    hi = np.array([REGISTRY[n].upper for n in names])
+    count = [0]
 
     def f(z):
+        count[0] += 1
         p = base.copy()
         p[idx] = to_bounded(z, lo, hi)
-        return cost(p)
+        return cost(p, set_name)
 
     rng = np.random.default_rng(seed)
     z_best = to_unbounded(base[idx], lo, hi)
     c_best = f(z_best)
     t0 = time.time()
     if verbose:
-        print(f'start cost {c_best:.3f}', flush=True)
+        print(f'{set_name}: {len(names)} parameters, start cost {c_best:.3f}', flush=True)
     for r in range(restarts + 1):
         z0 = z_best if r == 0 else z_best + rng.normal(0.0, 0.3, z_best.size)
         res = minimize(f, z0, method='Nelder-Mead',
@@ -86,35 +108,62 @@ def fit(maxfev=3000, seed=0, restarts=2, verbose=True, from_start=False):
                   f'{time.time() - t0:.0f} s', flush=True)
     p = base.copy()
     p[idx] = to_bounded(z_best, lo, hi)
-    return p, c_best
+    return p, c_best, count[0]
+
+
+def at_bounds(values: dict, rel=0.01) -> list:
+    """Names whose value lies within ``rel`` of its range from a bound."""
+    out = []
+    for n, v in values.items():
+        lo, hi = REGISTRY[n].lower, REGISTRY[n].upper
+        if min(v - lo, hi - v) <= rel * (hi - lo):
+            out.append(n)
+    return out
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
-    ap.add_argument('--maxfev', type=int, default=3000)
-    ap.add_argument('--seed', type=int, default=0)
-    ap.add_argument('--restarts', type=int, default=2)
+    """Run the fit and write the set's data file."""
+    ap = argparse.ArgumentParser(
+        prog='python -m jaw_sim_pkg.fitting.reconstruct',
+        description='Fit the parameters the paper does not state (seeded Nelder-Mead within '
+                    'the registry bounds) and write model/data/<set>.json.')
+    ap.add_argument('--parameters', choices=PARAMETER_SETS, default='paper',
+                    help='parameter set to fit: paper (the paper\'s stated values fixed, '
+                         'fitted to the fit-group claims R1-R9) or reconstructed (all fifteen '
+                         'values to R1-R14); default paper')
+    ap.add_argument('--maxfev', type=int, default=3000,
+                    help='evaluations in all rounds together (one is ~0.03 s); default 3000')
+    ap.add_argument('--seed', type=int, default=0, help='seed of the restarts; default 0')
+    ap.add_argument('--restarts', type=int, default=2,
+                    help='restarts from perturbations of the best point; default 2')
     ap.add_argument('--from-start', action='store_true',
-                    help='start from the starting values, not from the previous fit')
-    ap.add_argument('--out', default=str(RECONSTRUCTED_FILE))
+                    help='start from the starting values in parameters.py, not the set\'s file')
+    ap.add_argument('--out', help='output file (default: the set\'s file in model/data/)')
     a = ap.parse_args(argv)
-    previous = (json.loads(RECONSTRUCTED_FILE.read_text()).get('runs', [])
-                if RECONSTRUCTED_FILE.exists() and not a.from_start else [])
-    p, c = fit(a.maxfev, a.seed, a.restarts, from_start=a.from_start)
-    values = {n: float(p[INDEX[n]]) for n in FIT_NAMES}
-    doc = {'method': 'Nelder-Mead (adaptive) in logit-mapped bounds, claims R1-R14 scaled by '
-                     'their tolerances', 'seed': a.seed, 'maxfev': a.maxfev,
-           'restarts': a.restarts, 'cost': c,
-           'date': datetime.date.today().isoformat(),
-           'runs': previous + [{'seed': a.seed, 'maxfev': a.maxfev, 'restarts': a.restarts,
-                                'from_start': a.from_start, 'cost': c}],
-           'values': values}
-    with open(a.out, 'w') as fh:
+    out = a.out or str(SET_FILES[a.parameters])
+    src = SET_FILES[a.parameters]
+    previous = (json.loads(src.read_text()).get('runs', [])
+                if src.exists() and not a.from_start else [])
+    t0 = time.time()
+    p, c, nfev = fit(a.parameters, a.maxfev, a.seed, a.restarts, from_start=a.from_start)
+    wall = time.time() - t0
+    values = {n: float(p[INDEX[n]]) for n in fitted_names(a.parameters)}
+    run = {'seed': a.seed, 'maxfev': a.maxfev, 'restarts': a.restarts,
+           'from_start': a.from_start, 'evaluations': nfev, 'wall_s': round(wall, 1),
+           'cost': c}
+    doc = {'parameter_set': a.parameters,
+           'method': 'Nelder-Mead (adaptive) in logit-mapped bounds, claims '
+                     f'{", ".join(OBJECTIVE_IDS[a.parameters])} scaled by their tolerances',
+           'seed': a.seed, 'maxfev': a.maxfev, 'restarts': a.restarts, 'cost': c,
+           'date': datetime.date.today().isoformat(), 'runs': previous + [run],
+           'at_bounds': at_bounds(values), 'values': values}
+    with open(out, 'w') as fh:
         json.dump(doc, fh, indent=2)
         fh.write('\n')
     for n, v in values.items():
         print(f'{n:32s} {v:.6g} {REGISTRY[n].unit}')
-    print(f'cost {c:.3f}; written to {a.out}')
+    print(f'cost {c:.3f}, {nfev} evaluations, {wall:.0f} s; at a bound: '
+          f'{", ".join(doc["at_bounds"]) or "none"}; written to {out}')
     return 0
 
 

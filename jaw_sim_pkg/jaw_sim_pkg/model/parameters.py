@@ -4,13 +4,20 @@ The one registry of model parameters: value, unit, bounds and provenance.
 Every parameter of the jaw model lives here, in SI units.  Three kinds of provenance:
 
 * ``paper``: a quote of Slager et al. (1997), J. Neurophysiol. 78:3222-3233;
-* ``tuned``: one of the seven parameters the paper tuned (its Table A4A), refitted here
-  within the paper's bounds by ``jaw_sim_pkg.fitting.reconstruct``;
-* ``reconstructed``: a value the seed text does not give (its appendix tables are missing),
-  fitted by the same script to the numbers the paper reports.
+* ``tuned``: one of the seven parameters the paper tuned (its Table A4A);
+* ``reconstructed``: a value the seed text does not give (its appendix tables are missing).
 
-The fitted values are read from ``data/reconstructed.json``, which the fitting script writes;
-the defaults below are the values used as the fit's starting point.
+Two parameter sets fill the tuned and reconstructed values (``PARAMETER_SETS``):
+
+* ``paper``: every value the paper states, its tuned results included (5 % tendon strain,
+  12 % and 83 % type-2 fibres, 5.1 N Fopeners); only what the lost tables held (three tuned
+  values the text does not give, and the appendix values) is fitted, to the claims of group
+  ``fit`` only (``data/paper.json``);
+* ``reconstructed``: the earlier fit of all fifteen values to claims R1-R14
+  (``data/reconstructed.json``), kept for comparison.
+
+``REGISTRY`` and ``defaults()`` are the set ``DEFAULT_SET``; ``parameter_set(name)`` and
+``set_values(name)`` give either.  The values below are the fits' starting point.
 """
 
 from __future__ import annotations
@@ -22,7 +29,20 @@ import pathlib
 
 import numpy as np
 
-RECONSTRUCTED_FILE = pathlib.Path(__file__).with_name('data') / 'reconstructed.json'
+DATA_DIR = pathlib.Path(__file__).with_name('data')
+RECONSTRUCTED_FILE = DATA_DIR / 'reconstructed.json'
+PAPER_FILE = DATA_DIR / 'paper.json'
+PARAMETER_SETS = ('paper', 'reconstructed')
+SET_FILES = {'paper': PAPER_FILE, 'reconstructed': RECONSTRUCTED_FILE}
+# the set the rig, the analysis and the mismatch finder run on (see README "Model")
+DEFAULT_SET = 'reconstructed'
+
+# The tuned results the paper's text states (its Table A4A itself is missing); the ``paper``
+# set uses them as given, with the quote already in each parameter's provenance.
+PAPER_TUNED_RESULTS = {'tendon_strain_at_fmax': 0.05, 'closer_type2_fraction': 0.12,
+                       'opener_type2_fraction': 0.83, 'opener_force': 5.1}
+# where the ``paper`` set's fit starts for values whose registry default is a switch (0 = off)
+PAPER_FIT_START = {'device_magnet_gap': 0.5e-3, 'device_magnet_time_constant': 1.0e-3}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -51,6 +71,9 @@ _MECH = ('mechanism: left out of the paper\'s model (zero there); see '
          'jaw_sim_pkg.mechanisms for its description and literature')
 _FIT = ('fitted: Nelder-Mead within the bounds to the paper\'s reported numbers '
         '(claims R1-R14), seeded, by jaw_sim_pkg.fitting.reconstruct')
+_FIT_PAPER = ('fitted: Nelder-Mead within the bounds to the claims of group "fit" only '
+              '(the held-out claims are not used), the paper\'s stated values fixed, seeded, by '
+              'jaw_sim_pkg.fitting.reconstruct --parameters paper')
 
 _DEFINITIONS = [
     # --- fibre active force-length (Otten 1987a), both muscles
@@ -169,6 +192,10 @@ _DEFINITIONS = [
     _P('device_magnet_time_constant', 1.0e-3, 's', 1.0e-4, 1.0e-2, 'reconstructed', _FIT,
        'Fmagnet: "the decaying remnants of the magnetic field"; Fmagnet(0) = Fstart - Foffset '
        'so Fresistance is continuous at the release'),
+    _P('device_magnet_gap', 0.0, 'm', 0.0, 2.0e-3, 'reconstructed', _FIT,
+       'equivalent air gap of the solenoid\'s magnetic circuit: Fmagnet falls as '
+       '(1 + x/gap)^-2 with the bar travel x (the pull on an armature falls with the gap it '
+       'opens); 0 = no gap dependence (the earlier law, which the reconstructed set keeps)'),
     _P('device_vibration_amplitude', 0.05, 'Fstart', 0.0, 0.3, 'reconstructed',
        'reconstructed: chosen to give a visible damped ripple as in Fig. 4B (not fitted: the '
        'paper gives no number)',
@@ -226,23 +253,48 @@ TUNABLE = tuple(p.name for p in _DEFINITIONS if p.kind in ('tuned', 'reconstruct
 MECHANISM_PARAMETERS = tuple(p.name for p in _DEFINITIONS if p.kind == 'mechanism')
 
 
-def _load_reconstructed() -> dict:
-    if RECONSTRUCTED_FILE.exists():
-        return json.loads(RECONSTRUCTED_FILE.read_text())
+def _load(set_name: str) -> dict:
+    f = SET_FILES[set_name]
+    if f.exists():
+        return json.loads(f.read_text())
     return {'values': {}}
 
 
-def _build_registry() -> dict:
-    fitted = _load_reconstructed().get('values', {})
+def parameter_set(set_name: str) -> dict:
+    """
+    Return name -> Parameter for one parameter set (``PARAMETER_SETS``).
+
+    Raises ValueError naming the set and the allowed ones for an unknown name.
+    """
+    if set_name not in PARAMETER_SETS:
+        raise ValueError(f'parameter set {set_name!r} is unknown; allowed: '
+                         f'{", ".join(PARAMETER_SETS)}')
+    fitted = _load(set_name).get('values', {})
     reg = {}
     for p in _DEFINITIONS:
-        if p.name in fitted:
-            p = dataclasses.replace(p, value=float(fitted[p.name]))
+        if set_name == 'paper' and p.name in PAPER_TUNED_RESULTS:
+            p = dataclasses.replace(p, value=PAPER_TUNED_RESULTS[p.name],
+                                    provenance='paper (its tuned result): ' + p.provenance)
+        elif p.name in fitted:
+            prov = _FIT_PAPER if (set_name == 'paper' and p.provenance == _FIT) else p.provenance
+            p = dataclasses.replace(p, value=float(fitted[p.name]), provenance=prov)
         reg[p.name] = p
     return reg
 
 
-REGISTRY = _build_registry()
+def set_values(set_name: str) -> np.ndarray:
+    """Return one parameter set's values as a flat float64 vector (order of ``NAMES``)."""
+    reg = parameter_set(set_name)
+    return np.array([reg[n].value for n in NAMES], dtype=np.float64)
+
+
+def fitted_names(set_name: str) -> tuple:
+    """Names the reconstruction fits for a set (tunable, not chosen, not stated by the paper)."""
+    return tuple(n for n in TUNABLE if 'not fitted' not in REGISTRY[n].provenance
+                 and not (set_name == 'paper' and n in PAPER_TUNED_RESULTS))
+
+
+REGISTRY = parameter_set(DEFAULT_SET)
 
 
 def defaults() -> np.ndarray:
@@ -250,9 +302,18 @@ def defaults() -> np.ndarray:
     return np.array([REGISTRY[n].value for n in NAMES], dtype=np.float64)
 
 
-def starting_values() -> np.ndarray:
-    """Return the values the fit starts from (before data/reconstructed.json)."""
-    return np.array([p.value for p in _DEFINITIONS], dtype=np.float64)
+def starting_values(set_name: str = 'reconstructed') -> np.ndarray:
+    """Return the values a set's fit starts from (before its data file)."""
+    vec = np.array([p.value for p in _DEFINITIONS], dtype=np.float64)
+    if set_name == 'paper':
+        for n, v in {**PAPER_TUNED_RESULTS, **PAPER_FIT_START}.items():
+            vec[INDEX[n]] = v
+    return vec
+
+
+def fitted_in_file(set_name: str) -> tuple:
+    """Names whose value a set's data file holds."""
+    return tuple(_load(set_name).get('values', {}))
 
 
 def make(**overrides: float) -> np.ndarray:
@@ -282,11 +343,12 @@ def parameter_hash(vec: np.ndarray) -> str:
     return hashlib.sha256(np.ascontiguousarray(vec, dtype=np.float64).tobytes()).hexdigest()[:16]
 
 
-def table_markdown() -> str:
-    """Return the registry as a markdown table (README, reproduce report)."""
+def table_markdown(registry: dict = None) -> str:
+    """Return a registry (default ``REGISTRY``) as a markdown table (README, reproduce)."""
+    registry = REGISTRY if registry is None else registry
     rows = ['| name | value | unit | bounds | kind | provenance |', '|---|---|---|---|---|---|']
     for n in NAMES:
-        p = REGISTRY[n]
+        p = registry[n]
         rows.append(f'| {n} | {p.value:.6g} | {p.unit} | [{p.lower:g}, {p.upper:g}] | {p.kind} '
                     f'| {p.provenance.replace("|", "/")} |')
     return '\n'.join(rows)

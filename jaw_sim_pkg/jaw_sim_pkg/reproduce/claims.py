@@ -1,8 +1,17 @@
 """
-The paper's reported numbers (claims R1-R16) and the model's value for each.
+The paper's reported numbers (claims R1-R24) and the model's value for each.
 
-Every model value is computed here from simulations; nothing is typed in.  Tolerances follow
-the issue: +-10 % relative, +-2 N for forces, +-0.02 for normalized lengths.
+Every model value is computed here from simulations; nothing is typed in.  Two groups:
+
+* ``fit``: the numbers of the device trials (R1-R9: Fig. 7 and 8 and the 100 N unloading of
+  the abstract), which the reconstruction of the ``paper`` parameter set may use;
+* ``held_out``: the free-jaw results, the ablations, the sensitivity ranking and the
+  statements added in v2 (R10-R15, R17-R24), which no fit of the ``paper`` set sees.
+
+Tolerances follow how precisely the paper states each number (``stated``): 10 % of the
+value, but never less than half a unit of its last stated digit (a value given as "4 N" is
+any of 3.5-4.5 N); a note says so where that is more than 20 %.  Inputs of the model (the
+paper's Fopeners, its tuned results) are not claims: they are in the parameter table.
 """
 
 from __future__ import annotations
@@ -15,37 +24,82 @@ from ..model import Condition, simulate_batch
 from ..model.parameters import INDEX, defaults
 
 MM = 1e-3
+T_FIG7_S = 0.013      # "the bite force (Foutput) drops from 98 to 9 N within 13 ms"
+FIT_IDS = ('R1', 'R2', 'R3', 'R4', 'R5', 'R6', 'R7', 'R9')
 
 
 @dataclasses.dataclass
 class Claim:
+    """One reported number of the paper beside the model's value."""
+
     id: str
     claim: str
     paper: float
     model: float
     unit: str
-    tolerance: float          # absolute, in ``unit``
+    tolerance: float          # absolute, in ``unit`` (0 for a pure inequality)
     note: str = ''
-    ends: tuple = ()          # for a range claim: ((paper_lo, model_lo), (paper_hi, model_hi))
+    ends: tuple = ()          # a range claim: ((paper_lo, model_lo, tol_lo), (hi, ...)): each end
+    relation: str = '~'       # '~' within tolerance; '<=' / '>=' against paper; 'in' an interval
+    interval: tuple = ()      # for 'in': (lo, hi); the model must lie in [lo - tol, hi + tol]
+    band: tuple = ()          # (lo, hi) of the model value over the posterior (5-95 %)
+
+    @property
+    def group(self) -> str:
+        return 'fit' if self.id.rstrip('abcdef') in FIT_IDS else 'held_out'
 
     @property
     def passed(self) -> bool:
-        pairs = self.ends or ((self.paper, self.model),)
-        return bool(all(np.isfinite(m) and abs(m - pp) <= self.tolerance for pp, m in pairs))
+        m, tol = self.model, self.tolerance
+        if not np.isfinite(m):
+            return False
+        if self.relation == '<=':
+            return bool(m <= self.paper + tol)
+        if self.relation == '>=':
+            return bool(m >= self.paper - tol)
+        if self.relation == 'in':
+            return bool(self.interval[0] - tol <= m <= self.interval[1] + tol)
+        if self.ends:
+            return bool(all(np.isfinite(me) and abs(me - pe) <= te for pe, me, te in self.ends))
+        return bool(abs(m - self.paper) <= tol)
 
     def as_dict(self) -> dict:
-        return {'id': self.id, 'claim': self.claim, 'paper': self.paper,
-                'model': None if not np.isfinite(self.model) else round(float(self.model), 6),
-                'unit': self.unit, 'tolerance': self.tolerance, 'pass': self.passed,
-                'note': self.note}
+        """Return the JSON object of ``reproduce --json``."""
+        def num(x):
+            return None if not np.isfinite(x) else round(float(x), 6)
+        d = {'id': self.id, 'group': self.group, 'claim': self.claim, 'paper': self.paper,
+             'model': num(self.model), 'unit': self.unit, 'relation': self.relation,
+             'tolerance': self.tolerance, 'pass': self.passed, 'note': self.note}
+        if self.ends:
+            d['ends'] = [{'paper': pe, 'model': num(me), 'tolerance': te}
+                         for pe, me, te in self.ends]
+        if self.interval:
+            d['interval'] = list(self.interval)
+        if self.band:
+            d['band'] = [num(b) for b in self.band]
+        return d
+
+    @property
+    def paper_text(self) -> str:
+        """The paper's value as the table shows it (with its relation or range)."""
+        if self.ends:
+            return f'{self.ends[0][0]:g}-{self.ends[1][0]:g}'
+        if self.interval:
+            return f'{self.interval[0]:g}-{self.interval[1]:g}'
+        return {'~': '', '<=': '<= ', '>=': '>= '}[self.relation] + f'{self.paper:g}'
 
 
-def _rel(x):
-    return abs(x) * 0.10
+def stated(value: float, decimals: int) -> float:
+    """Tolerance of a number the paper states with ``decimals`` decimals (see module doc)."""
+    return max(0.1 * abs(value), 0.5 * 10.0 ** (-decimals))
 
 
-FORCE_TOL = 2.0
-LENGTH_TOL = 0.02
+def _wide(value, tol):
+    """Return the note part for a tolerance above 20 % (half a unit of the last digit)."""
+    if tol > 0.2 * abs(value) + 1e-12:
+        return f'tolerance +-{tol:g}: the paper states {value:g} to its last digit'
+    return ''
+
 
 # conditions simulated for the claims
 REF = Condition(100.0, 0.0335, 0.0037)
@@ -54,6 +108,9 @@ R9_COND = Condition(100.0, 0.0335, 0.008)
 MO_GRID_100 = [Condition(100.0, mo, 0.0037) for mo in (0.0245, 0.0275, 0.0305, 0.0335)]
 FREE_FORCES = (40.0, 100.0, 200.0)
 FREE_TRAVELS_MM = (2.0, 4.0, 6.0, 8.0)
+FREE_MAX_TRAVEL_M = 0.0085
+FREE_T_MAX_S = 0.3        # a free jaw that stops before 8.5 mm is followed this long
+DEVICE_T_MAX_S = 0.08
 FREE_VARIANTS = {
     'baseline': {},
     'no_active_force_length': {'ablation': 'no_active_force_length'},
@@ -61,14 +118,33 @@ FREE_VARIANTS = {
     'rigid_closer_tendon': {'ablation': 'rigid_closer_tendon'},
     'opener_20n': {'opener_force_n': 20.0},
 }
+FREE_TITLES = {'baseline': 'the model', 'no_active_force_length': 'no active force-length',
+               'no_force_velocity': 'no force-velocity', 'rigid_closer_tendon':
+               'rigid closer tendinous sheet', 'opener_20n': 'Fopeners 20 N'}
+
+
+def device_conditions() -> list[Condition]:
+    """Return the device trials the claims read (Fig. 7, 8, the 100 N unloading)."""
+    return [REF, REF_40, R9_COND] + [c for c in MO_GRID_100 if c != REF]
+
+
+def free_conditions() -> list[Condition]:
+    """Return the free-jaw trials of Fig. 9 (every variant at 40, 100, 200 N)."""
+    return [Condition(f, 0.0335, FREE_MAX_TRAVEL_M, free_jaw=True, **kw)
+            for kw in FREE_VARIANTS.values() for f in FREE_FORCES]
 
 
 def claim_conditions() -> list[Condition]:
-    conds = [REF, REF_40, R9_COND] + [c for c in MO_GRID_100 if c != REF]
-    for kw in FREE_VARIANTS.values():
-        for f in FREE_FORCES:
-            conds.append(Condition(f, 0.0335, 0.0085, free_jaw=True, **kw))
-    return conds
+    """Return every condition the claims need (device trials first)."""
+    return device_conditions() + free_conditions()
+
+
+def simulate_claims(params) -> list:
+    """Simulate ``claim_conditions()`` (free jaws followed until they stop or reach 8.5 mm)."""
+    dev = simulate_batch(device_conditions(), params, t_max_s=DEVICE_T_MAX_S,
+                         after_impact_s=0.0)
+    free = simulate_batch(free_conditions(), params, t_max_s=FREE_T_MAX_S, after_impact_s=0.0)
+    return dev + free
 
 
 def _velocity_at_travel(trial, travel_m):
@@ -83,75 +159,144 @@ def _velocity_at_travel(trial, travel_m):
     return float(v[i - 1] + s * (v[i] - v[i - 1]))
 
 
+def stop_travel_m(trial) -> float:
+    """Travel [m] where a free jaw stops (its velocity returns to zero), nan if it never does."""
+    m = trial.t > 0.001
+    v = trial['mandible_velocity_m_s'][m]
+    idx = np.nonzero(v <= 0.0)[0]
+    return float(trial['mandible_position_m'][m][idx[0]]) if idx.size else float('nan')
+
+
+def velocity_profile(trial, travels_m) -> np.ndarray:
+    """Mandible velocity at each travel of ``travels_m`` (nan beyond where the jaw got)."""
+    return np.array([_velocity_at_travel(trial, x) for x in travels_m])
+
+
+def suspension_period_s(p) -> float:
+    """Period [s] of the mandible / lower-bar mode through the tooth suspension (undamped).
+
+    Two masses on the "stiff spring, simulating the suspension of the dental elements":
+    omega^2 = k (1/massm + 1/masslb).  Foutput rings at this mode after the release.
+    """
+    k = p[INDEX['tooth_suspension_stiffness']]
+    inv_m = 1.0 / p[INDEX['mandible_mass']] + 1.0 / p[INDEX['lower_bar_mass']]
+    return float(2.0 * np.pi / np.sqrt(k * inv_m))
+
+
+def period_mean(trial, channel, t_s, period_s) -> float:
+    """Mean of a channel over one period centred at ``t_s`` (the ringing averages out)."""
+    tt = np.linspace(t_s - 0.5 * period_s, t_s + 0.5 * period_s, 41)
+    return float(np.mean(np.interp(tt, trial.t, trial[channel])))
+
+
 def _release_row(trial):
     return int(np.argmin(np.abs(trial.t)))
 
 
+class _Table:
+    """Collects the claims in order."""
+
+    def __init__(self):
+        self.rows: list[Claim] = []
+
+    def value(self, id_, text, paper, decimals, model, unit, note='', tol=None):
+        wide = ''
+        if tol is None:       # an explicit tolerance carries its reason in ``note``
+            tol = stated(paper, decimals)
+            wide = _wide(paper, tol)
+        note = '; '.join(x for x in (note, wide) if x)
+        self.rows.append(Claim(id_, text, paper, float(model), unit, tol, note))
+
+    def bound(self, id_, text, paper, relation, model, unit, note='', tol=0.0):
+        self.rows.append(Claim(id_, text, paper, float(model), unit, tol, note,
+                               relation=relation))
+
+    def range(self, id_, text, lo, hi, decimals, model_lo, model_hi, unit, note=''):
+        ends = ((lo, float(model_lo), stated(lo, decimals)),
+                (hi, float(model_hi), stated(hi, decimals)))
+        self.rows.append(Claim(id_, text, 0.5 * (lo + hi), 0.5 * (model_lo + model_hi), unit,
+                               max(e[2] for e in ends), note, ends))
+
+    def within(self, id_, text, lo, hi, tol, model, unit, note=''):
+        self.rows.append(Claim(id_, text, 0.5 * (lo + hi), float(model), unit, tol, note,
+                               relation='in', interval=(lo, hi)))
+
+
 def compute(params=None, trials=None) -> list[Claim]:
-    """Simulate what the claims need and return one Claim per id."""
+    """Simulate what the claims need and return one Claim per id (R15 is in report.py)."""
     p = defaults() if params is None else np.asarray(params, dtype=np.float64)
     conds = claim_conditions()
     if trials is None:
-        trials = simulate_batch(conds, p, t_max_s=0.08, after_impact_s=0.0)
+        trials = simulate_claims(p)
     by = dict(zip([c.label for c in conds], trials))
+    tab = _Table()
+    _device_claims(tab, p, by)
+    _free_claims(tab, p, by)
+    return tab.rows
+
+
+def _device_claims(tab, p, by):
     ref, ref40 = by[REF.label], by[REF_40.label]
     ref245 = by[MO_GRID_100[0].label]
     lopt_c = p[INDEX['closer_optimal_fibre_length']]
     lopt_o = p[INDEX['opener_optimal_fibre_length']]
-    out: list[Claim] = []
-
-    def add(id_, text, paper, model, unit, tol, note='', ends=()):
-        out.append(Claim(id_, text, paper, float(model), unit, tol, note, ends))
 
     def static(tr, ch):
         return tr[ch][_release_row(tr)]
+
+    period = suspension_period_s(p)
+
+    def at13(ch):
+        return period_mean(ref, ch, T_FIG7_S, period)
 
     def share(tr):
         act = static(tr, 'closer_active_force_n')
         return 100.0 * act / (act + static(tr, 'closer_passive_force_n'))
 
-    add('R1a', 'active share of Fclosers before unloading, 100 N, MO 33.5 mm', 82.0, share(ref),
-        '%', _rel(82.0))
-    add('R1b', 'active share of Fclosers before unloading, 40 N, MO 33.5 mm', 52.0, share(ref40),
-        '%', _rel(52.0))
     t_imp = ref.impact_time_s
-    note_end = f'read at the end of the movement (impact at {t_imp * 1e3:.1f} ms; paper 13 ms)'
-    add('R2', 'Foutput at the end of the movement, 100 N / MO 33.5 / TD 3.7 (from 98 N)', 9.0,
-        ref.value_at_impact('f_output_n'), 'N', FORCE_TOL, note_end)
-    add('R3a', 'closer active force before unloading, 100 N / MO 33.5', 84.0,
-        static(ref, 'closer_active_force_n'), 'N', FORCE_TOL)
-    add('R3b', 'closer active force at the end of the movement, 100 N / MO 33.5', 4.0,
-        ref.value_at_impact('closer_active_force_n'), 'N', FORCE_TOL, note_end)
-    add('R3c', 'closer passive force before unloading, 100 N / MO 33.5', 19.0,
-        static(ref, 'closer_passive_force_n'), 'N', FORCE_TOL)
-    add('R3d', 'closer passive force at the end of the movement, 100 N / MO 33.5', 15.0,
-        ref.value_at_impact('closer_passive_force_n'), 'N', FORCE_TOL)
-    add('R3e', 'closer active force before unloading, 100 N / MO 24.5', 97.0,
-        static(ref245, 'closer_active_force_n'), 'N', FORCE_TOL)
-    add('R3f', 'closer active force at the end of the movement, 100 N / MO 24.5', 9.0,
-        ref245.value_at_impact('closer_active_force_n'), 'N', FORCE_TOL)
-    add('R4a', 'opener active force before unloading, MO 33.5', 5.0,
-        static(ref, 'opener_active_force_n'), 'N', FORCE_TOL)
-    add('R4b', 'opener active force at the end of the movement, MO 33.5 (Fig. 7 reading: 12 N; '
-        'the Fig. 8 text says 9 N)', 12.0, ref.value_at_impact('opener_active_force_n'), 'N',
-        FORCE_TOL, 'Fig. 7 value taken; the Fig. 8 text (9 N) is 3 N lower')
-    add('R4c', 'opener active force at the end of the movement, MO 24.5 (from 5 N)', 8.0,
-        ref245.value_at_impact('opener_active_force_n'), 'N', FORCE_TOL)
-    dlf = (static(ref, 'closer_fibre_length_m') - ref.value_at_impact('closer_fibre_length_m'))
-    add('R5', 'closer fibre length change over the 3.7 mm muscle length change', 1.8, dlf / MM,
-        'mm', _rel(1.8))
-    add('R6a', 'closer normalized fibre length at the end, MO 33.5 (from 1.22)', 1.19,
-        ref.value_at_impact('closer_fibre_length_m') / lopt_c, '1', LENGTH_TOL,
-        f'start {static(ref, "closer_fibre_length_m") / lopt_c:.3f}')
-    add('R6b', 'closer normalized fibre length at the end, MO 24.5 (from 1.10)', 1.08,
-        ref245.value_at_impact('closer_fibre_length_m') / lopt_c, '1', LENGTH_TOL,
-        f'start {static(ref245, "closer_fibre_length_m") / lopt_c:.3f}')
-    add('R6c', 'opener normalized fibre length at the end, MO 33.5 (from 0.71)', 0.78,
-        ref.value_at_impact('opener_fibre_length_m') / lopt_o, '1', LENGTH_TOL,
-        f'start {static(ref, "opener_fibre_length_m") / lopt_o:.3f}')
-    add('R6d', 'opener normalized fibre length at the end, MO 24.5 (from 0.91)', 0.98,
-        ref245.value_at_impact('opener_fibre_length_m') / lopt_o, '1', LENGTH_TOL,
-        f'start {static(ref245, "opener_fibre_length_m") / lopt_o:.3f}')
+    n13 = (f'mean over 13 ms +- half a period of the {1.0 / period:.0f} Hz mandible/bar '
+           f'ringing (the end of the paper\'s Fig. 7 trial; model impact {t_imp * 1e3:.1f} ms)')
+    nimp = 'read at the model\'s impact (the end of the movement)'
+    tab.value('R1a', 'active share of Fclosers before unloading, 100 N, MO 33.5 mm', 82.0, 0,
+              share(ref), '%')
+    tab.value('R1b', 'active share of Fclosers before unloading, 40 N, MO 33.5 mm', 52.0, 0,
+              share(ref40), '%')
+    tab.value('R2', 'Foutput at the end of the Fig. 7 trial ("drops from 98 to 9 N within '
+              '13 ms"), 100 N / MO 33.5 / TD 3.7', 9.0, 0, at13('f_output_n'), 'N', n13)
+    tab.value('R3a', 'closer active force before unloading, 100 N / MO 33.5', 84.0, 0,
+              static(ref, 'closer_active_force_n'), 'N')
+    tab.value('R3b', 'closer active force at the end of the Fig. 7 trial, 100 N / MO 33.5', 4.0,
+              0, at13('closer_active_force_n'), 'N', n13)
+    tab.value('R3c', 'closer passive force before unloading, 100 N / MO 33.5 ("~20 N" in the '
+              'appendix)', 19.0, 0, static(ref, 'closer_passive_force_n'), 'N')
+    tab.value('R3d', 'closer passive force at the end of the Fig. 7 trial, 100 N / MO 33.5',
+              15.0, 0, at13('closer_passive_force_n'), 'N', n13)
+    tab.value('R3e', 'closer active force before unloading, 100 N / MO 24.5', 97.0, 0,
+              static(ref245, 'closer_active_force_n'), 'N')
+    tab.value('R3f', 'closer active force at the end of the movement, 100 N / MO 24.5', 9.0, 0,
+              ref245.value_at_impact('closer_active_force_n'), 'N', nimp)
+    tab.within('R4b', 'opener active force at the end of the Fig. 7 trial, MO 33.5 (from 5 N): '
+               'the Fig. 7 text says 12 N, the Fig. 8 text 9 N', 9.0, 12.0, 0.5,
+               at13('opener_active_force_n'), 'N',
+               n13 + '; the paper gives two values for one number: either is met (+-0.5 N, '
+               'stated to the newton)')
+    tab.value('R4c', 'opener active force at the end of the movement, MO 24.5 (from 5 N)', 8.0,
+              0, ref245.value_at_impact('opener_active_force_n'), 'N', nimp)
+    dlf = static(ref, 'closer_fibre_length_m') - ref.value_at_impact('closer_fibre_length_m')
+    tab.value('R5', 'closer fibre length change over the 3.7 mm muscle length change', 1.8, 1,
+              dlf / MM, 'mm', nimp)
+    for id_, tr, mus, lopt, lo, hi in (('R6a', ref, 'closer', lopt_c, 1.22, 1.19),
+                                       ('R6b', ref245, 'closer', lopt_c, 1.10, 1.08),
+                                       ('R6c', ref, 'opener', lopt_o, 0.71, 0.78),
+                                       ('R6d', ref245, 'opener', lopt_o, 0.91, 0.98)):
+        ch = f'{mus}_fibre_length_m'
+        start, end = static(tr, ch) / lopt, tr.value_at_impact(ch) / lopt
+        mo = 33.5 if tr is ref else 24.5
+        tab.value(id_, f'{mus} normalized fibre length change over the movement, MO {mo:g} '
+                  f'({lo:.2f} to {hi:.2f})', round(hi - lo, 2), 2, end - start,
+                  'optimal lengths',
+                  f'model {start:.3f} to {end:.3f}; +-0.01: the difference of two numbers '
+                  'stated to 0.01', tol=0.01)
     rise_c, rise_o = [], []
     for c in MO_GRID_100:
         tr = by[c.label]
@@ -161,77 +306,169 @@ def compute(params=None, trials=None) -> list[Claim]:
                       - static(tr, 'opener_isometric_active_force_n'))
     for id_, muscle, rise, lo, hi in (('R7a', 'closer', rise_c, 1.2, 4.1),
                                       ('R7b', 'opener', rise_o, 0.1, 1.9)):
-        add(id_, f'{muscle} isometric active force rise during the movement, 100 N / TD 3.7, '
-            f'mid-range over the 4 openings (paper {lo:g}-{hi:g} N)', 0.5 * (lo + hi),
-            0.5 * (min(rise) + max(rise)), 'N', FORCE_TOL,
-            f'model range {min(rise):.2f}-{max(rise):.2f} N; both ends must be within tolerance',
-            ((lo, min(rise)), (hi, max(rise))))
-    add('R8', 'closer passive force at MO 33.5 (100 N bite)', 20.0,
-        static(ref, 'closer_passive_force_n'), 'N', FORCE_TOL)
+        tab.range(id_, f'{muscle} isometric active force rise during the movement, 100 N / '
+                  f'TD 3.7, range over the 4 openings (paper {lo:g}-{hi:g} N)', lo, hi, 1,
+                  min(rise), max(rise), 'N',
+                  f'model {min(rise):.2f}-{max(rise):.2f} N; each end within its stated '
+                  'tolerance')
+    _r9(tab, by[R9_COND.label], period)
+    _fig7_shape(tab, p, ref, ref245, lopt_c, lopt_o)
 
-    free = {(name, f): by[Condition(f, 0.0335, 0.0085, free_jaw=True, **kw).label]
+
+def _r9(tab, tr, period):
+    """R9: when the mandible leaves the bar for good (Foutput zero for a full ringing period)."""
+    t, f = tr.t, tr['f_output_n']
+    n = max(1, int(round(period / (t[1] - t[0]))))
+    zero = (t > 0) & (f <= 0.0)
+    # cumulative count: zero over the n rows from i on
+    c = np.concatenate([[0], np.cumsum(zero)])
+    full = np.nonzero(c[n:] - c[:-n] == n)[0]
+    t0 = t[full[0]] if full.size else float('nan')
+    x0 = tr['lower_bar_position_m'][full[0]] if full.size else float('nan')
+    note = ('device at 100 N, MO 33.5 mm, the end stop beyond reach (TD 8 mm): from when '
+            'Foutput stays zero for a full period of the mandible/bar ringing (a trough of the '
+            'ringing does not count)')
+    tab.value('R9a', 'time from unloading until the bite force reaches zero, 100 N ("~12 ms")',
+              12.0, 0, t0 * 1e3, 'ms', note)
+    tab.value('R9b', 'travel of the incisors when the bite force reaches zero, 100 N', 4.5, 1,
+              x0 / MM, 'mm', note)
+
+
+def _reversal(t, length, sign):
+    """(amount [m], duration [s]) by which ``length`` turns back from its extreme before the end.
+
+    ``sign`` = -1 for a length that first falls (closer sheet), +1 for one that first rises.
+    """
+    y = sign * (length - length[0])
+    i = int(np.argmax(y))
+    return float(y[i] - y[-1]), float(t[-1] - t[i])
+
+
+def _fig7_shape(tab, p, ref, ref245, lopt_c, lopt_o):
+    """Add the Fig. 7/8 statements of v2 (held out: R17-R22)."""
+    tab.value('R17', 'duration of the Fig. 7 movement: release to impact ("within 13 ms")',
+              13.0, 0, ref.impact_time_s * 1e3, 'ms')
+    decel = -p[INDEX['mandible_mass']] * period_mean(ref, 'mandible_acceleration_m_s2',
+                                                      T_FIG7_S, suspension_period_s(p))
+    tab.value('R18', 'force produced by the deceleration of the lower jaw at the end of the '
+              'Fig. 7 trial (-massm accm)', 2.0, 0, decel, 'N',
+              'read as R2 (13 ms, one ringing period)')
+    m = (ref.t >= 0) & (ref.t <= ref.impact_time_s)
+    t = ref.t[m]
+    lt_c = ref['closer_tendon_length_m'][m]
+    lt_o = ref['opener_tendon_length_m'][m]
+    d_mtu = ref['mandible_position_m'][m]
+    share = 100.0 * (lt_c[0] - lt_c[-1]) / d_mtu[-1]
+    tab.bound('R19', 'share of the closers\' muscle length change taken up by the tendinous '
+              'sheet ("<= 52%"), at the end of the movement', 52.0, '<=', share, '%',
+              'the paper\'s 1.8 mm of fibre shortening (R5) leaves 52 % of 3.7 mm to the sheet')
+    amt_c, dur_c = _reversal(t, lt_c, -1)
+    amt_o, dur_o = _reversal(t, lt_o, +1)
+    tab.bound('R20', 'the closers\' tendinous sheet lengthens again at the end of the movement '
+              '(re-lengthening from its shortest)', 0.01, '>=', amt_c / MM, 'mm',
+              f'paper: "the length of the tendinous sheet increases again"; at least 0.01 mm '
+              f'(10 um, so that a numerical wiggle does not count); lasts {dur_c * 1e3:.1f} ms')
+    tab.bound('R21a', 'the openers\' tendinous sheet turns back likewise ("a similar effect")',
+              0.01, '>=', amt_o / MM, 'mm', 'at least 0.01 mm, as R20')
+    tab.bound('R21b', '... and more briefly ("though more short lasting"): its duration over '
+              'the closers\'', 1.0, '<=', dur_o / dur_c if dur_c > 0 else float('nan'), '1',
+              f'opener {dur_o * 1e3:.1f} ms, closer {dur_c * 1e3:.1f} ms')
+    rel = {}
+    for mus, lopt in (('closer', lopt_c), ('opener', lopt_o)):
+        ch = f'{mus}_fibre_length_m'
+        rel[mus] = [100.0 * abs(tr.value_at_impact(ch) - tr[ch][_release_row(tr)]) / lopt
+                    for tr in (ref, ref245)]
+    tab.value('R22a', 'relative change in fibre length of the openers ("7%"), mean of MO 33.5 '
+              'and 24.5', 7.0, 0, float(np.mean(rel['opener'])), '% of optimal length',
+              f'MO 33.5: {rel["opener"][0]:.2f} %, MO 24.5: {rel["opener"][1]:.2f} %')
+    lo, hi = sorted(rel['closer'])
+    tab.range('R22b', 'relative change in fibre length of the closers ("2-3%") over MO 33.5 and '
+              '24.5', 2.0, 3.0, 0, lo, hi, '% of optimal length',
+              f'model {lo:.2f}-{hi:.2f} %')
+
+
+def _free_claims(tab, p, by):
+    free = {(name, f): by[Condition(f, 0.0335, FREE_MAX_TRAVEL_M, free_jaw=True, **kw).label]
             for name, kw in FREE_VARIANTS.items() for f in FREE_FORCES}
 
     def v_free(name, f, td_mm):
         return _velocity_at_travel(free[(name, f)], td_mm * MM)
 
-    # R9: device, 100 N, MO 33.5, the end stop out of the way: when Foutput first reaches zero
-    tr = by[R9_COND.label]
-    after = np.nonzero((tr.t > 0) & (tr['f_output_n'] <= 0.0))[0]
-    t0 = tr.t[after[0]] if after.size else float('nan')
-    x0 = tr['lower_bar_position_m'][after[0]] if after.size else float('nan')
-    r9_note = ('read for the device at 100 N, MO 33.5 mm with the end stop beyond reach (TD 8 mm):'
-               ' the moment Foutput first reaches zero; the bar then coasts at constant velocity')
-    if after.size:
-        i = after[0]
-        v_later = np.interp(t0 + 0.003, tr.t, tr['lower_bar_velocity_m_s'])
-        r9_note += (f' (velocity {tr["lower_bar_velocity_m_s"][i]:.3f} m/s then, {v_later:.3f} '
-                    'm/s 3 ms later)')
-    add('R9a', 'time from unloading until the bite force reaches zero, 100 N', 12.0, t0 * 1e3,
-        'ms', _rel(12.0), r9_note)
-    add('R9b', 'travel of the incisors when the bite force reaches zero, 100 N', 4.5, x0 / MM,
-        'mm', _rel(4.5), r9_note)
-    growth = max(100.0 * (v_free('baseline', f, 8.0) / v_free('baseline', f, 6.0) - 1.0)
-                 for f in FREE_FORCES)
-    add('R10', 'free jaw: growth of impact velocity from 6 to 8 mm travel, largest of '
-        '40/100/200 N',
-        0.0, growth, '%', 5.0, 'paper: "does not increase at distances of travel >4-6 mm"; '
-        'tolerance 5 %')
+    grid = np.arange(1.0, 8.01, 0.25)
+    plateau = 'first travel where the velocity reaches 95 % of its largest value up to 8 mm'
+    growth = []
+    for letter, f in zip('abc', FREE_FORCES):
+        v = velocity_profile(free[('baseline', f)], grid * MM)
+        ok = np.isfinite(v)
+        x95 = float(grid[ok][np.argmax(v[ok] >= 0.95 * np.nanmax(v))]) if ok.any() else np.nan
+        tab.within(f'R10{letter}', f'free jaw, {f:g} N: the velocity stops rising at 4-6 mm '
+                   'travel', 4.0, 6.0, 0.5, x95, 'mm',
+                   f'{plateau}; +-0.5 mm: the paper states whole millimetres')
+        growth.append(100.0 * (v_free('baseline', f, 8.0) / v_free('baseline', f, 6.0) - 1.0))
+    worst = int(np.nanargmax(np.abs(growth)))
+    tab.value('R10d', 'free jaw: the velocity levels out beyond 6 mm (change from 6 to 8 mm, '
+              'largest of 40/100/200 N, sign kept)', 0.0, 0, growth[worst], '%',
+              f'at {FREE_FORCES[worst]:g} N; +-5 %: "does not increase" read as neither rising '
+              'nor falling by more than 5 %', tol=5.0)
     for id_, name, values in (('R11', 'no_active_force_length', (31.0, 13.0, 7.0)),
                               ('R12', 'no_force_velocity', (162.0, 194.0, 194.0)),
                               ('R13', 'rigid_closer_tendon', (-37.0, -63.0, -70.0))):
         for letter, f, paper in zip('abc', FREE_FORCES, values):
             change = 100.0 * (v_free(name, f, 8.0) / v_free('baseline', f, 8.0) - 1.0)
-            add(f'{id_}{letter}', f'free jaw, 8 mm, {name.replace("_", " ")}: change of impact '
-                f'velocity at {f:g} N', paper, change, '%', _rel(paper))
-    add('R12d', 'free jaw, 8 mm, no force-velocity: impact velocity at 100 N', 2.7,
-        v_free('no_force_velocity', 100.0, 8.0), 'm/s', _rel(2.7))
-    add('R12e', 'free jaw, 8 mm, no force-velocity: impact velocity at 200 N', 3.9,
-        v_free('no_force_velocity', 200.0, 8.0), 'm/s', _rel(3.9))
-    r14 = 'read as the mandible velocity when it reaches that travel (nan: it never does)'
-    for letter, f, td, paper in (('a', 40.0, 2.2, 0.03), ('b', 100.0, 4.4, 0.06),
-                                 ('c', 200.0, 7.6, 0.16)):
-        add(f'R14{letter}', f'free jaw, Fopeners 20 N, {f:g} N: velocity at {td:g} mm', paper,
-            v_free('opener_20n', f, td), 'm/s', _rel(paper), r14)
-    for id_, name, paper in (('R16a', 'tendon_strain_at_fmax', 0.05),
-                             ('R16b', 'closer_type2_fraction', 0.12),
-                             ('R16c', 'opener_type2_fraction', 0.83),
-                             ('R16d', 'opener_force', 5.1)):
-        add(id_, f'tuned value of {name}', paper, p[INDEX[name]],
-            'N' if name == 'opener_force' else '1', _rel(paper))
-    return out
+            tab.value(f'{id_}{letter}', f'free jaw, 8 mm, {FREE_TITLES[name]}: change of '
+                      f'impact velocity at {f:g} N', paper, 0, change, '%')
+    tab.value('R12d', 'free jaw, 8 mm, no force-velocity: impact velocity at 100 N', 2.7, 1,
+              v_free('no_force_velocity', 100.0, 8.0), 'm/s')
+    tab.value('R12e', 'free jaw, 8 mm, no force-velocity: impact velocity at 200 N', 3.9, 1,
+              v_free('no_force_velocity', 200.0, 8.0), 'm/s')
+    _r14(tab, free)
+    for letter, f in zip('ab', (100.0, 200.0)):
+        ratio = (v_free('no_force_velocity', f, 8.0) / v_free('baseline', f, 8.0)) ** 2
+        tab.value(f'R23{letter}', f'free jaw, 8 mm, {f:g} N: kinetic energy at impact without '
+                  'force-velocity over with it ("8.6 times larger")', 8.6, 1, ratio, '1')
+    for letter, f, paper in (('a', 100.0, 0.92), ('b', 200.0, 1.33)):
+        nofv = 2.7 if f == 100.0 else 3.9
+        tab.value(f'R24{letter}', f'free jaw, 8 mm: impact velocity of the model at {f:g} N',
+                  paper, 2, v_free('baseline', f, 8.0), 'm/s',
+                  f'implied by the paper: {nofv:g} m/s without force-velocity is an increase '
+                  f'of 194 %, so {nofv:g} / 2.94 = {paper:g} m/s')
+
+
+def _r14(tab, free):
+    """Fopeners 20 N: the velocity after 2.2 mm (40 N) and its level above 4.4 / 7.6 mm."""
+    tr40 = free[('opener_20n', 40.0)]
+    stop = stop_travel_m(tr40)
+    note40 = (f'the jaw stops at {stop / MM:.2f} mm' if np.isfinite(stop)
+              else 'the jaw does not stop before 8.5 mm')
+    tab.value('R14a', 'free jaw, Fopeners 20 N, 40 N: velocity after 2.2 mm travel', 0.03, 2,
+              _velocity_at_travel(tr40, 2.2 * MM), 'm/s',
+              note40 + '; nan: it never gets to 2.2 mm')
+    for letters, f, td, paper in (('bd', 100.0, 4.4, 0.06), ('ce', 200.0, 7.6, 0.16)):
+        grid = np.linspace(td, 8.0, 9) * MM
+        v = velocity_profile(free[('opener_20n', f)], grid)
+        level = float(np.mean(v))
+        spread = float(100.0 * (np.max(v) - np.min(v)) / level) if np.all(np.isfinite(v)) \
+            else float('nan')
+        tab.value(f'R14{letters[0]}', f'free jaw, Fopeners 20 N, {f:g} N: level of the velocity '
+                  f'above {td:g} mm travel', paper, 2, level, 'm/s',
+                  f'mean over {td:g}-8 mm ({", ".join(f"{x:.3f}" for x in v[::4])} m/s at '
+                  f'{td:g}, {0.5 * (td + 8):g}, 8 mm); nan: the jaw stops before 8 mm')
+        tab.bound(f'R14{letters[1]}', f'free jaw, Fopeners 20 N, {f:g} N: the velocity levels '
+                  f'out above {td:g} mm (spread over {td:g}-8 mm, % of its level)', 20.0, '<=',
+                  spread, '%', '"levelled out" read as within +-10 % of its level')
 
 
 def free_jaw_impact_velocities(params=None, trials=None) -> dict:
-    """(variant, Fstart) -> impact velocities [m/s] at 2, 4, 6, 8 mm (for Fig. 9)."""
+    """(variant, Fstart) -> (impact velocities [m/s] at 2, 4, 6, 8 mm, stop travel [m])."""
     p = defaults() if params is None else params
     conds = claim_conditions()
     if trials is None:
-        trials = simulate_batch(conds, p, t_max_s=0.08, after_impact_s=0.0)
+        trials = simulate_claims(p)
     by = dict(zip([c.label for c in conds], trials))
     res = {}
     for name, kw in FREE_VARIANTS.items():
         for f in FREE_FORCES:
-            tr = by[Condition(f, 0.0335, 0.0085, free_jaw=True, **kw).label]
-            res[(name, f)] = [_velocity_at_travel(tr, td * MM) for td in FREE_TRAVELS_MM]
+            tr = by[Condition(f, 0.0335, FREE_MAX_TRAVEL_M, free_jaw=True, **kw).label]
+            res[(name, f)] = ([_velocity_at_travel(tr, td * MM) for td in FREE_TRAVELS_MM],
+                              stop_travel_m(tr))
     return res

@@ -1,11 +1,12 @@
 """
 `reproduce`: compute the reproduction table of Slager et al. (1997) and draw its figures.
 
-    reproduce [--out-dir DIR] [--json FILE] [--no-figures] [--no-sensitivity]
-
-Writes DIR/reproduction.md (and prints it), with --json a JSON list of
-{"id", "claim", "paper", "model", "unit", "tolerance", "pass"} objects, and the PNG figures
-fig4b.png, fig7.png, fig8.png, fig9.png.  Every number is computed when it runs.
+Every number is computed from simulations when it runs.  The table has one column per
+parameter set (the one of ``--parameters`` first, with its prediction band from the committed
+posterior, then the other set for comparison), the group of each claim (``fit``: the
+reconstruction of the ``paper`` set may use it; ``held_out``: it may not), the paper's stated
+inputs, the sensitivities and the parameter table.  The last line printed is the held-out
+pass rate of the leading set.
 """
 
 from __future__ import annotations
@@ -15,38 +16,104 @@ import json
 import pathlib
 import sys
 
-from ..model.parameters import table_markdown
+import numpy as np
+
+from ..model.parameters import PARAMETER_SETS, parameter_set, set_values, table_markdown
 from . import claims as claims_mod
-from .report import all_claims, markdown
+from .report import all_claims, inputs_markdown, markdown, pass_counts
+
+FIGURES = ('fig4b', 'fig7', 'fig8', 'fig9')
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog='reproduce',
+        description='Compute every claim of Slager et al. (1997) from simulations for the '
+                    'parameter sets, write DIR/reproduction.md (also printed) and the figures '
+                    'fig4b/fig7/fig8/fig9.png, and print the held-out pass rate last.')
+    ap.add_argument('--parameters', choices=PARAMETER_SETS, default='paper',
+                    help='parameter set that leads the table, the figures and the JSON: paper '
+                         '(the paper\'s stated values; only what its lost tables held is '
+                         'fitted) or reconstructed (the earlier fit of fifteen values); the '
+                         'other set is shown beside it; default paper')
+    ap.add_argument('--out-dir', default='reports/reproduce', metavar='DIR',
+                    help='folder for reproduction.md and the PNGs; default reports/reproduce')
+    ap.add_argument('--json', metavar='FILE',
+                    help='also write the leading set\'s claims as a JSON list of {id, group, '
+                         'claim, paper, model, unit, relation, tolerance, pass, note[, ends, '
+                         'interval, band]}')
+    ap.add_argument('--no-figures', action='store_true', help='do not draw the PNG figures')
+    ap.add_argument('--no-sensitivity', action='store_true',
+                    help='skip the sensitivity analysis (and so claims R15a-c)')
+    ap.add_argument('--no-bands', action='store_true',
+                    help='skip the prediction bands from the posterior draws')
+    return ap
+
+
+def bands(claims, with_sensitivity=False):
+    """Set each claim's 5-95 % band over the committed posterior draws of the paper set."""
+    from ..fitting import posterior
+    doc = posterior.load()
+    if doc is None:
+        return None
+    P = posterior.draw_vectors(doc)
+    values = {c.id: [] for c in claims}
+    for p in P:
+        for c in claims_mod.compute(p):
+            values[c.id].append(c.model)
+    for c in claims:
+        v = np.asarray(values.get(c.id, []), dtype=float)
+        v = v[np.isfinite(v)]
+        if v.size:
+            c.band = (float(np.percentile(v, 5)), float(np.percentile(v, 95)))
+    return P
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog='reproduce', description=__doc__.split('\n')[0])
-    ap.add_argument('--out-dir', default='reports/reproduce', help='folder for the md and PNGs')
-    ap.add_argument('--json', metavar='FILE', help='also write the table as JSON')
-    ap.add_argument('--no-figures', action='store_true')
-    ap.add_argument('--no-sensitivity', action='store_true')
-    a = ap.parse_args(argv)
+    """Run the reproduction; return the exit code."""
+    a = _parser().parse_args(argv)
     out = pathlib.Path(a.out_dir)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as e:
         print(f'reproduce: cannot create output folder {out}: {e.strerror}', file=sys.stderr)
         return 2
-    claims, sens = all_claims(with_sensitivity=not a.no_sensitivity)
-    md = ('# Reproduction of Slager et al. (1997)\n\n' + markdown(claims, sens)
-          + '\n\n## Parameters\n\n' + table_markdown() + '\n')
-    (out / 'reproduction.md').write_text(md)
-    print(md)
-    if a.json:
-        pathlib.Path(a.json).write_text(json.dumps([c.as_dict() for c in claims], indent=2))
+    order = [a.parameters] + [s for s in PARAMETER_SETS if s != a.parameters]
+    vectors = {s: set_values(s) for s in order}
+    sets, sens = {}, None
+    for s in order:
+        sets[s], sn = all_claims(vectors[s], with_sensitivity=not a.no_sensitivity)
+        sens = sens if sens is not None else sn
+    draws = None
+    if a.parameters == 'paper' and not a.no_bands:
+        draws = bands(sets['paper'])
+    md = ['# Reproduction of Slager et al. (1997)', '',
+          f'Leading set: `{a.parameters}`. Group `fit`: claims the reconstruction of the `paper` '
+          'set uses (R1-R9); `held_out`: claims no fit of the `paper` set sees (the '
+          '`reconstructed` set was fitted to R1-R14, so its R10-R14 are not held out). Band: '
+          '5-95 % of the model value over the posterior draws of the `paper` set '
+          '(model/data/paper_posterior.json).', '',
+          markdown(sets, sens), '', '## Inputs of the model (not claims)', '',
+          inputs_markdown(vectors), '']
     if not a.no_figures:
         from . import figures
-        figures.fig4b(out / 'fig4b.png')
-        figures.fig7(out / 'fig7.png')
-        figures.fig8(out / 'fig8.png')
-        figures.fig9(out / 'fig9.png', claims_mod.free_jaw_impact_velocities())
-        print(f'figures written to {out}/fig4b.png, fig7.png, fig8.png, fig9.png')
+        figures.draw_all(out, vectors[a.parameters], draws)
+        md += ['## Figures', ''] + [f'![{n}]({n}.png)' for n in FIGURES] + ['']
+    md += [f'## Parameters (`{a.parameters}`)', '', table_markdown(parameter_set(a.parameters)),
+           '']
+    text = '\n'.join(md)
+    (out / 'reproduction.md').write_text(text)
+    print(text)
+    if a.json:
+        pathlib.Path(a.json).write_text(json.dumps([c.as_dict() for c in sets[a.parameters]],
+                                                   indent=2))
+    if not a.no_figures:
+        print(f'figures written to {out}/' + ', '.join(f'{n}.png' for n in FIGURES))
+    k = pass_counts(sets[a.parameters])
+    for g in ('fit', 'all'):
+        print(f'{a.parameters}: {g} claims met {k[g][0]} of {k[g][1]}')
+    met, n = k['held_out']
+    print(f'{a.parameters}: held-out claims met {met} of {n} ({100.0 * met / n:.0f} %)')
     return 0
 
 

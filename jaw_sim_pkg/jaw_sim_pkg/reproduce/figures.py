@@ -10,29 +10,60 @@ matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from ..model import fibre, simulate  # noqa: E402
+from ..model import fibre, simulate, simulate_batch  # noqa: E402
 from ..model.parameters import INDEX, defaults  # noqa: E402
-from .claims import FREE_FORCES, FREE_TRAVELS_MM, FREE_VARIANTS, REF  # noqa: E402
+from .claims import (FREE_FORCES, FREE_TITLES, FREE_TRAVELS_MM, FREE_VARIANTS, REF,  # noqa: E402
+                     free_jaw_impact_velocities, simulate_claims)
+
+
+def draw_all(out: pathlib.Path, p, draws=None):
+    """Draw Fig. 4B, 7, 8 and 9 into ``out`` (bands over ``draws``, parameter vectors)."""
+    fig4b(out / 'fig4b.png', p)
+    fig7(out / 'fig7.png', p, draws)
+    fig8(out / 'fig8.png', p)
+    bands = None
+    if draws is not None and len(draws):
+        bands = [free_jaw_impact_velocities(d, simulate_claims(d)) for d in draws]
+    fig9(out / 'fig9.png', free_jaw_impact_velocities(p), bands)
 
 
 def fig4b(out: pathlib.Path, p=None):
     """Fresistance and its components after unloading, 100 N / TD 3.7 mm."""
-    tr = simulate(REF, p)
-    t = tr.t * 1e3
-    fig, ax = plt.subplots(figsize=(6, 4))
-    ax.plot(t, tr['f_resistance_n'], 'k', lw=2.5, label='Fresistance')
+    tr = simulate(REF, p, after_impact_s=0.003)
+    m = tr.t >= -0.001
+    t = tr.t[m] * 1e3
+    fig, (ax, ax2) = plt.subplots(2, 1, figsize=(7, 6.5), sharex=True,
+                                  gridspec_kw={'height_ratios': (1.3, 1)})
+    ax.plot(t, tr['f_resistance_n'][m], 'k', lw=2.5, label='Fresistance')
     for ch, lab in (('f_offset_n', 'Foffset'), ('f_magnet_n', 'Fmagnet'),
                     ('f_vibration_n', 'Fvibration'), ('f_end_n', 'Fend')):
-        ax.plot(t, tr[ch], lw=1, label=lab)
-    ax.set(xlabel='time from unloading [ms]', ylabel='force [N]',
-           title='Fig. 4B: device resistance, 100 N, TD 3.7 mm')
-    ax.legend()
+        ax.plot(t, tr[ch][m], lw=1, label=lab)
+        ax2.plot(t, tr[ch][m], lw=1.2, label=lab)
+    ax.set(ylabel='force [N]', title='Fig. 4B: device resistance, 100 N, TD 3.7 mm',
+           ylim=(-5, 110))
+    ax.legend(fontsize=8)
+    ax.text(0.98, 0.5, f'Fend peaks at {np.max(tr["f_end_n"]):.0f} N at the end stop '
+            '(off scale)', transform=ax.transAxes, ha='right', fontsize=8)
+    small = np.concatenate([tr[c][m] for c in ('f_offset_n', 'f_vibration_n')])
+    lim = max(10.0, 1.5 * float(np.max(np.abs(small))))
+    ax2.set(xlabel='time from unloading [ms]', ylabel='force [N]', ylim=(-lim, lim),
+            title=f'the components at +-{lim:.0f} N (Fend and Fmagnet clipped)')
+    ax2.axhline(0, color='0.8', lw=0.8)
     fig.tight_layout()
     fig.savefig(out, dpi=110)
     plt.close(fig)
 
 
-def fig7(out: pathlib.Path, p=None):
+def _band(ax, t_ms, draws, channel, t_keep):
+    """Shade the 5-95 % band of ``channel`` over the posterior draws (times ``t_keep`` [s])."""
+    trials = simulate_batch([REF] * len(draws), np.asarray(draws), after_impact_s=0.0,
+                            t_max_s=0.05)
+    ys = np.array([np.interp(t_keep, tr.t, tr[channel], right=np.nan) for tr in trials])
+    lo, hi = np.nanpercentile(ys, 5, axis=0), np.nanpercentile(ys, 95, axis=0)
+    ax.fill_between(t_ms, lo, hi, color='0.6', alpha=0.4, lw=0, label='5-95 % band')
+
+
+def fig7(out: pathlib.Path, p=None, draws=None):
     """Draw the internal mechanics of closers and openers, 100 N / MO 33.5 / TD 3.7."""
     tr = simulate(REF, p, after_impact_s=0.0)
     m = tr.t >= -0.002
@@ -45,6 +76,8 @@ def fig7(out: pathlib.Path, p=None):
         ax.plot(t, tr[f'{mus}_passive_force_n'][m], label='Fpassive')
         ax.plot(t, tr[f'{mus}_tendon_force_n'][m], label=f'F{mus}s')
         if mus == 'closer':
+            if draws is not None and len(draws):
+                _band(ax, t, draws, 'f_output_n', tr.t[m])
             ax.plot(t, tr['f_output_n'][m], 'k', label='Foutput')
         ax.set(ylabel='force [N]', title=f'{mus}s')
         ax.legend(fontsize=8)
@@ -105,25 +138,46 @@ def fig8(out: pathlib.Path, p=None):
     a2.set(xlabel='fibre velocity (lengthening +) [m/s]', ylabel='active force [N]',
            title='B: force-velocity during the trial')
     a2.legend(fontsize=8)
-    fig.suptitle('Fig. 8: 100 N, MO 33.5 mm, TD 3.7 mm')
+    for ax in (a1, a2):
+        ax.plot([], [], 'ko', label='start (release)')
+        ax.plot([], [], 'ko', mfc='w', label='end (impact)')
+        ax.legend(fontsize=8)
+    fig.suptitle('Fig. 8: 100 N, MO 33.5 mm, TD 3.7 mm; black symbols: start, white: end')
     fig.tight_layout()
     fig.savefig(out, dpi=110)
     plt.close(fig)
 
 
-def fig9(out: pathlib.Path, velocities: dict):
-    """Free-jaw impact velocities (A) and the ablations (B-E)."""
-    fig, axs = plt.subplots(1, len(FREE_VARIANTS), figsize=(16, 3.8), sharey=False)
+def fig9(out: pathlib.Path, velocities: dict, bands=None):
+    """Free-jaw impact velocities (A) and the ablations (B-E), with 5-95 % bands if given.
+
+    ``velocities``: (variant, Fstart) -> (velocities at 2, 4, 6, 8 mm, stop travel [m]).
+    A missing bar is a travel the jaw never reaches: it stops first (the panel says where).
+    """
+    fig, axs = plt.subplots(1, len(FREE_VARIANTS), figsize=(17, 4.2), sharey=False)
     w = 0.25
     x = np.arange(len(FREE_TRAVELS_MM))
     for ax, (name, letter) in zip(axs, zip(FREE_VARIANTS, 'ABCDE')):
+        stops = []
         for j, f in enumerate(FREE_FORCES):
-            ax.bar(x + (j - 1) * w, velocities[(name, f)], w, label=f'{f:g} N')
+            v, stop = velocities[(name, f)]
+            err = None
+            if bands:
+                b = np.array([bd[(name, f)][0] for bd in bands], dtype=float)
+                lo, hi = np.nanpercentile(b, 5, axis=0), np.nanpercentile(b, 95, axis=0)
+                err = np.vstack([np.clip(np.asarray(v) - lo, 0, None),
+                                 np.clip(hi - np.asarray(v), 0, None)])
+            ax.bar(x + (j - 1) * w, v, w, yerr=err, capsize=2, label=f'{f:g} N')
+            if np.isfinite(stop):
+                stops.append(f'{f:g} N stops at {stop * 1e3:.1f} mm')
         ax.set_xticks(x, [f'{td:g}' for td in FREE_TRAVELS_MM])
-        ax.set(title=f'{letter}: {name.replace("_", " ")}', xlabel='travel [mm]')
+        ax.set(title=f'{letter}: {FREE_TITLES[name]}', xlabel='travel [mm]')
+        ax.text(0.02, 0.98, '\n'.join(stops) or 'every travel reached', transform=ax.transAxes,
+                va='top', fontsize=7)
     axs[0].set_ylabel('impact velocity [m/s]')
-    axs[0].legend(fontsize=8)
-    fig.suptitle('Fig. 9: free jaw, MO 33.5 mm')
+    axs[0].legend(fontsize=8, loc='lower right')
+    fig.suptitle('Fig. 9: free jaw, MO 33.5 mm (each run until the travel is reached or the '
+                 'jaw stops, at most 300 ms); error bars: 5-95 % over the posterior draws')
     fig.tight_layout()
     fig.savefig(out, dpi=110)
     plt.close(fig)

@@ -15,13 +15,16 @@ from ..model import simulate_batch
 from ..model.parameters import NAMES, REGISTRY, defaults
 from .claims import REF
 
-# The paper's dominant group (its words -> our parameter names)
-# (the paper's "optimal length of the fibers ... of muscle 1" acts here through the closers'
-# normalized fibre length at the reference bite, since the muscle length is set from it)
+# The paper's dominant group, its words -> our parameter names, one for one: "the parameters
+# of the passive force-length curve of the muscle fibers in both muscles [passive_stiffness,
+# passive_scale], the parameter determining the stiffness of the tendinous sheet of both
+# muscles [tendon_shape, tendon_strain_at_fmax], the optimal length of the fibers and
+# tendinous sheet of muscle 1 [closer_optimal_fibre_length, closer_tendon_rest_length], the
+# fiber type composition of muscle 1 [closer_type2_fraction], the initial force exerted by the
+# cocontracting jaw-opening muscles [opener_force], and the mass of the lower bar".
 DOMINANT = ('passive_stiffness', 'passive_scale', 'tendon_shape', 'tendon_strain_at_fmax',
-            'closer_optimal_fibre_length', 'closer_norm_fibre_length_ref',
-            'closer_tendon_rest_length', 'closer_type2_fraction', 'opener_force',
-            'lower_bar_mass')
+            'closer_optimal_fibre_length', 'closer_tendon_rest_length',
+            'closer_type2_fraction', 'opener_force', 'lower_bar_mass')
 # values that only define where the reference bite is, or are zero: a 1 % change is no test
 SKIP = ('reference_bite_force', 'reference_mouth_opening', 'passive_slack_length')
 

@@ -64,6 +64,7 @@ class DeviceParams:
 
     offset_n: float
     magnet_tau_s: float
+    magnet_gap_m: float
     vib_amplitude: float
     vib_frequency_hz: float
     vib_tau_s: float
@@ -74,6 +75,7 @@ class DeviceParams:
     def from_vector(p: np.ndarray) -> 'DeviceParams':
         return DeviceParams(float(p[P['device_offset_force']]),
                             float(p[P['device_magnet_time_constant']]),
+                            float(p[P['device_magnet_gap']]),
                             float(p[P['device_vibration_amplitude']]),
                             float(p[P['device_vibration_frequency']]),
                             float(p[P['device_vibration_time_constant']]),
@@ -94,8 +96,9 @@ class ResistanceModel:
         """(Fresistance, Foffset, Fmagnet, Fvibration, Fend) [N]: a fresh array."""
         d = self.dp
         model_device.components(t_rel_s, x_m, v_m_s, self.f_start_n, self.travel_m, d.offset_n,
-                                d.magnet_tau_s, d.vib_amplitude, d.vib_frequency_hz,
-                                d.vib_tau_s, d.end_stiffness, d.end_damping, self._out)
+                                d.magnet_tau_s, d.magnet_gap_m, d.vib_amplitude,
+                                d.vib_frequency_hz, d.vib_tau_s, d.end_stiffness, d.end_damping,
+                                self._out)
         return self._out.copy()
 
     def total(self, t_rel_s: float, x_m: float, v_m_s: float) -> float:
