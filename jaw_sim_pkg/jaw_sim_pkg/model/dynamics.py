@@ -33,8 +33,8 @@ _O_FMAX, _O_LOPT, _O_LTS, _O_M = (_P['opener_fmax'], _P['opener_optimal_fibre_le
                                   _P['opener_tendon_rest_length'], _P['opener_internal_mass'])
 _M_MAND, _M_BAR = _P['mandible_mass'], _P['lower_bar_mass']
 _K_TS = _P['tooth_suspension_stiffness']
-_D_OFF, _D_TAU, _D_GAP = (_P['device_offset_force'], _P['device_magnet_time_constant'],
-                         _P['device_magnet_gap'])
+_D_OFF, _D_TAU = _P['device_offset_force'], _P['device_magnet_time_constant']
+_D_GAP = _P['device_magnet_gap']
 _D_VA, _D_VF, _D_VT = (_P['device_vibration_amplitude'], _P['device_vibration_frequency'],
                        _P['device_vibration_time_constant'])
 _D_EK, _D_ED = _P['device_end_stiffness'], _P['device_end_damping']

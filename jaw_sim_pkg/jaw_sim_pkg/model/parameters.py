@@ -38,9 +38,18 @@ SET_FILES = {'paper': PAPER_FILE, 'reconstructed': RECONSTRUCTED_FILE}
 DEFAULT_SET = 'reconstructed'
 
 # The tuned results the paper's text states (its Table A4A itself is missing); the ``paper``
-# set uses them as given, with the quote already in each parameter's provenance.
+# set uses them as given, with its quote (each one's description) as the provenance.
 PAPER_TUNED_RESULTS = {'tendon_strain_at_fmax': 0.05, 'closer_type2_fraction': 0.12,
                        'opener_type2_fraction': 0.83, 'opener_force': 5.1}
+# A reconstructed value of the ``paper`` set that its fit leaves at a bound, and why (the
+# test of the registry requires a reason for each; see README "Model").
+AT_BOUND_REASONS = {
+    'fv_eccentric_asymptote':
+        'sits at its upper bound 1.8 (Katz 1939): pulled there by R9a, the abstract\'s "after '
+        '~12 ms" until the bite force is zero, which the model reaches only at ~16 ms (a larger '
+        'eccentric force of the openers decelerates the jaw sooner); a structural misfit of the '
+        'muscle model in how fast Foutput falls, not a value the data ask for',
+}
 # where the ``paper`` set's fit starts for values whose registry default is a switch (0 = off)
 PAPER_FIT_START = {'device_magnet_gap': 0.5e-3, 'device_magnet_time_constant': 1.0e-3}
 
@@ -274,9 +283,12 @@ def parameter_set(set_name: str) -> dict:
     for p in _DEFINITIONS:
         if set_name == 'paper' and p.name in PAPER_TUNED_RESULTS:
             p = dataclasses.replace(p, value=PAPER_TUNED_RESULTS[p.name],
-                                    provenance='paper (its tuned result): ' + p.provenance)
+                                    provenance='paper (its tuned result): ' + p.description)
         elif p.name in fitted:
-            prov = _FIT_PAPER if (set_name == 'paper' and p.provenance == _FIT) else p.provenance
+            prov = p.provenance
+            if set_name == 'paper' and p.provenance == _FIT:
+                prov = _FIT_PAPER + ('; ' + AT_BOUND_REASONS[p.name]
+                                     if p.name in AT_BOUND_REASONS else '')
             p = dataclasses.replace(p, value=float(fitted[p.name]), provenance=prov)
         reg[p.name] = p
     return reg

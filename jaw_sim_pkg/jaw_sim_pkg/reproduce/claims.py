@@ -81,7 +81,7 @@ class Claim:
 
     @property
     def paper_text(self) -> str:
-        """The paper's value as the table shows it (with its relation or range)."""
+        """Return the paper's value as the table shows it (with its relation or range)."""
         if self.ends:
             return f'{self.ends[0][0]:g}-{self.ends[1][0]:g}'
         if self.interval:
@@ -159,12 +159,19 @@ def _velocity_at_travel(trial, travel_m):
     return float(v[i - 1] + s * (v[i] - v[i - 1]))
 
 
-def stop_travel_m(trial) -> float:
-    """Travel [m] where a free jaw stops (its velocity returns to zero), nan if it never does."""
-    m = trial.t > 0.001
-    v = trial['mandible_velocity_m_s'][m]
-    idx = np.nonzero(v <= 0.0)[0]
-    return float(trial['mandible_position_m'][m][idx[0]]) if idx.size else float('nan')
+def free_end(trial) -> tuple:
+    """
+    Return how a free-jaw run ended: (farthest travel [m], 'reached' | 'stopped' | 'moving').
+
+    'reached': the jaw got to FREE_MAX_TRAVEL_M; 'stopped': it came to rest before (its
+    velocity at the end of the run is zero or negative); 'moving': still closing at
+    FREE_T_MAX_S.
+    """
+    x = trial['mandible_position_m']
+    far = float(np.max(x))
+    if far >= FREE_MAX_TRAVEL_M - 1e-9:
+        return far, 'reached'
+    return far, ('stopped' if trial['mandible_velocity_m_s'][-1] <= 1e-4 else 'moving')
 
 
 def velocity_profile(trial, travels_m) -> np.ndarray:
@@ -173,7 +180,8 @@ def velocity_profile(trial, travels_m) -> np.ndarray:
 
 
 def suspension_period_s(p) -> float:
-    """Period [s] of the mandible / lower-bar mode through the tooth suspension (undamped).
+    """
+    Return the period [s] of the mandible / lower-bar mode through the tooth suspension.
 
     Two masses on the "stiff spring, simulating the suspension of the dental elements":
     omega^2 = k (1/massm + 1/masslb).  Foutput rings at this mode after the release.
@@ -335,7 +343,8 @@ def _r9(tab, tr, period):
 
 
 def _reversal(t, length, sign):
-    """(amount [m], duration [s]) by which ``length`` turns back from its extreme before the end.
+    """
+    Return (amount [m], duration [s]) by which ``length`` turns back before the end.
 
     ``sign`` = -1 for a length that first falls (closer sheet), +1 for one that first rises.
     """
@@ -348,8 +357,8 @@ def _fig7_shape(tab, p, ref, ref245, lopt_c, lopt_o):
     """Add the Fig. 7/8 statements of v2 (held out: R17-R22)."""
     tab.value('R17', 'duration of the Fig. 7 movement: release to impact ("within 13 ms")',
               13.0, 0, ref.impact_time_s * 1e3, 'ms')
-    decel = -p[INDEX['mandible_mass']] * period_mean(ref, 'mandible_acceleration_m_s2',
-                                                      T_FIG7_S, suspension_period_s(p))
+    acc = period_mean(ref, 'mandible_acceleration_m_s2', T_FIG7_S, suspension_period_s(p))
+    decel = -p[INDEX['mandible_mass']] * acc
     tab.value('R18', 'force produced by the deceleration of the lower jaw at the end of the '
               'Fig. 7 trial (-massm accm)', 2.0, 0, decel, 'N',
               'read as R2 (13 ms, one ringing period)')
@@ -437,12 +446,14 @@ def _free_claims(tab, p, by):
 def _r14(tab, free):
     """Fopeners 20 N: the velocity after 2.2 mm (40 N) and its level above 4.4 / 7.6 mm."""
     tr40 = free[('opener_20n', 40.0)]
-    stop = stop_travel_m(tr40)
-    note40 = (f'the jaw stops at {stop / MM:.2f} mm' if np.isfinite(stop)
-              else 'the jaw does not stop before 8.5 mm')
+    far, how = free_end(tr40)
+    note40 = {'reached': 'the jaw reaches 8.5 mm',
+              'stopped': f'the jaw stops at {far / MM:.2f} mm',
+              'moving': f'the jaw is at {far / MM:.2f} mm after {FREE_T_MAX_S * 1e3:.0f} ms, '
+                        'still closing'}[how]
+    v22 = _velocity_at_travel(tr40, 2.2 * MM)
     tab.value('R14a', 'free jaw, Fopeners 20 N, 40 N: velocity after 2.2 mm travel', 0.03, 2,
-              _velocity_at_travel(tr40, 2.2 * MM), 'm/s',
-              note40 + '; nan: it never gets to 2.2 mm')
+              v22, 'm/s', note40 + ('' if np.isfinite(v22) else '; it never gets to 2.2 mm'))
     for letters, f, td, paper in (('bd', 100.0, 4.4, 0.06), ('ce', 200.0, 7.6, 0.16)):
         grid = np.linspace(td, 8.0, 9) * MM
         v = velocity_profile(free[('opener_20n', f)], grid)
@@ -452,14 +463,15 @@ def _r14(tab, free):
         tab.value(f'R14{letters[0]}', f'free jaw, Fopeners 20 N, {f:g} N: level of the velocity '
                   f'above {td:g} mm travel', paper, 2, level, 'm/s',
                   f'mean over {td:g}-8 mm ({", ".join(f"{x:.3f}" for x in v[::4])} m/s at '
-                  f'{td:g}, {0.5 * (td + 8):g}, 8 mm); nan: the jaw stops before 8 mm')
+                  f'{td:g}, {0.5 * (td + 8):g}, 8 mm)'
+                  + ('' if np.all(np.isfinite(v)) else '; the jaw never gets to 8 mm'))
         tab.bound(f'R14{letters[1]}', f'free jaw, Fopeners 20 N, {f:g} N: the velocity levels '
                   f'out above {td:g} mm (spread over {td:g}-8 mm, % of its level)', 20.0, '<=',
                   spread, '%', '"levelled out" read as within +-10 % of its level')
 
 
 def free_jaw_impact_velocities(params=None, trials=None) -> dict:
-    """(variant, Fstart) -> (impact velocities [m/s] at 2, 4, 6, 8 mm, stop travel [m])."""
+    """(variant, Fstart) -> (impact velocities [m/s] at 2, 4, 6, 8 mm, ``free_end``)."""
     p = defaults() if params is None else params
     conds = claim_conditions()
     if trials is None:
@@ -470,5 +482,5 @@ def free_jaw_impact_velocities(params=None, trials=None) -> dict:
         for f in FREE_FORCES:
             tr = by[Condition(f, 0.0335, FREE_MAX_TRAVEL_M, free_jaw=True, **kw).label]
             res[(name, f)] = ([_velocity_at_travel(tr, td * MM) for td in FREE_TRAVELS_MM],
-                              stop_travel_m(tr))
+                              free_end(tr))
     return res

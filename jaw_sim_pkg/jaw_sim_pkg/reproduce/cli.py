@@ -69,6 +69,25 @@ def bands(claims, with_sensitivity=False):
     return P
 
 
+def posterior_markdown() -> str:
+    """Return the table of the paper set's posterior intervals (empty without the file)."""
+    from ..fitting import posterior
+    from ..model.parameters import REGISTRY
+    doc = posterior.load()
+    if doc is None:
+        return ''
+    lines = [f'Posterior of the reconstructed values of `paper` ({doc["method"]}; '
+             f'{doc["walkers"]} walkers x {doc["steps"]} steps, {doc["burn_in"]} discarded, '
+             f'{doc["evaluations"]} evaluations in {doc["wall_s"]:.0f} s, acceptance '
+             f'{doc["acceptance"]:.2f}; a short chain: the intervals are indicative).', '',
+             '| parameter | fit | median | 5-95 % | bounds | unit |', '|---|---|---|---|---|---|']
+    for n, q in doc['quantiles'].items():
+        p = REGISTRY[n]
+        lines.append(f'| {n} | {q["at_fit"]:.4g} | {q["q50"]:.4g} | {q["q05"]:.4g}-'
+                     f'{q["q95"]:.4g} | [{p.lower:g}, {p.upper:g}] | {p.unit} |')
+    return '\n'.join(lines)
+
+
 def main(argv=None) -> int:
     """Run the reproduction; return the exit code."""
     a = _parser().parse_args(argv)
@@ -94,7 +113,7 @@ def main(argv=None) -> int:
           '5-95 % of the model value over the posterior draws of the `paper` set '
           '(model/data/paper_posterior.json).', '',
           markdown(sets, sens), '', '## Inputs of the model (not claims)', '',
-          inputs_markdown(vectors), '']
+          inputs_markdown(vectors), '', '## Uncertainty', '', posterior_markdown(), '']
     if not a.no_figures:
         from . import figures
         figures.draw_all(out, vectors[a.parameters], draws)

@@ -13,7 +13,7 @@ import numpy as np  # noqa: E402
 from ..model import fibre, simulate, simulate_batch  # noqa: E402
 from ..model.parameters import INDEX, defaults  # noqa: E402
 from .claims import (FREE_FORCES, FREE_TITLES, FREE_TRAVELS_MM, FREE_VARIANTS, REF,  # noqa: E402
-                     free_jaw_impact_velocities, simulate_claims)
+                     free_jaw_impact_velocities, simulate_claims, suspension_period_s)
 
 
 def draw_all(out: pathlib.Path, p, draws=None):
@@ -79,6 +79,9 @@ def fig7(out: pathlib.Path, p=None, draws=None):
             if draws is not None and len(draws):
                 _band(ax, t, draws, 'f_output_n', tr.t[m])
             ax.plot(t, tr['f_output_n'][m], 'k', label='Foutput')
+            f_hz = 1.0 / suspension_period_s(defaults() if p is None else p)
+            ax.text(0.02, 0.03, f'Foutput rings at the mandible/bar mode through the tooth '
+                    f'suspension ({f_hz:.0f} Hz, undamped)', transform=ax.transAxes, fontsize=7)
         ax.set(ylabel='force [N]', title=f'{mus}s')
         ax.legend(fontsize=8)
         mtu = -tr['mandible_position_m'][m] if mus == 'closer' else tr['mandible_position_m'][m]
@@ -149,10 +152,12 @@ def fig8(out: pathlib.Path, p=None):
 
 
 def fig9(out: pathlib.Path, velocities: dict, bands=None):
-    """Free-jaw impact velocities (A) and the ablations (B-E), with 5-95 % bands if given.
+    """
+    Draw the free-jaw impact velocities (A) and the ablations (B-E), with bands if given.
 
-    ``velocities``: (variant, Fstart) -> (velocities at 2, 4, 6, 8 mm, stop travel [m]).
-    A missing bar is a travel the jaw never reaches: it stops first (the panel says where).
+    ``velocities``: (variant, Fstart) -> (velocities at 2, 4, 6, 8 mm, ``claims.free_end``).
+    A missing bar is a travel the jaw never reaches: it stops first, or is still closing after
+    300 ms (the panel says which, and where).
     """
     fig, axs = plt.subplots(1, len(FREE_VARIANTS), figsize=(17, 4.2), sharey=False)
     w = 0.25
@@ -160,7 +165,7 @@ def fig9(out: pathlib.Path, velocities: dict, bands=None):
     for ax, (name, letter) in zip(axs, zip(FREE_VARIANTS, 'ABCDE')):
         stops = []
         for j, f in enumerate(FREE_FORCES):
-            v, stop = velocities[(name, f)]
+            v, (far, how) = velocities[(name, f)]
             err = None
             if bands:
                 b = np.array([bd[(name, f)][0] for bd in bands], dtype=float)
@@ -168,12 +173,14 @@ def fig9(out: pathlib.Path, velocities: dict, bands=None):
                 err = np.vstack([np.clip(np.asarray(v) - lo, 0, None),
                                  np.clip(hi - np.asarray(v), 0, None)])
             ax.bar(x + (j - 1) * w, v, w, yerr=err, capsize=2, label=f'{f:g} N')
-            if np.isfinite(stop):
-                stops.append(f'{f:g} N stops at {stop * 1e3:.1f} mm')
+            if how == 'stopped':
+                stops.append(f'{f:g} N stops at {far * 1e3:.1f} mm')
+            elif how == 'moving':
+                stops.append(f'{f:g} N: {far * 1e3:.1f} mm at 300 ms, still closing')
         ax.set_xticks(x, [f'{td:g}' for td in FREE_TRAVELS_MM])
         ax.set(title=f'{letter}: {FREE_TITLES[name]}', xlabel='travel [mm]')
-        ax.text(0.02, 0.98, '\n'.join(stops) or 'every travel reached', transform=ax.transAxes,
-                va='top', fontsize=7)
+        ax.text(0.02, 0.98, '\n'.join(stops) or 'every run reaches 8.5 mm',
+                transform=ax.transAxes, va='top', fontsize=7)
     axs[0].set_ylabel('impact velocity [m/s]')
     axs[0].legend(fontsize=8, loc='lower right')
     fig.suptitle('Fig. 9: free jaw, MO 33.5 mm (each run until the travel is reached or the '

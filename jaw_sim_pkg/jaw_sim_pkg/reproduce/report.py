@@ -29,8 +29,8 @@ def sensitivity_claims(sens: dict) -> list:
         c('R15b', 'sensitivity: % change of Foutput per +1 % of the dominant parameters, range '
           '(paper 0.1-0.9 %)', 0.5, 0.5 * (min(dom) + max(dom)), '%', 0.09,
           f'model {min(dom):.3f}-{max(dom):.3f} %; each end within its stated tolerance',
-          ((0.1, min(dom), claims_mod.stated(0.1, 1)), (0.9, max(dom),
-                                                         claims_mod.stated(0.9, 1)))),
+          ((0.1, min(dom), claims_mod.stated(0.1, 1)),
+           (0.9, max(dom), claims_mod.stated(0.9, 1)))),
         c('R15c', 'sensitivity: largest % change of Foutput per +1 % of any other parameter '
           '(paper 0.0-0.07 %)', 0.07, sens[top_other], '%', claims_mod.stated(0.07, 2),
           f'largest: {top_other}', relation='<='),
@@ -103,7 +103,7 @@ def markdown(sets: dict, sens=None) -> str:
 
 
 def inputs_markdown(vectors: dict) -> str:
-    """The paper's stated inputs (not claims): its tuned results and Fopeners, per set."""
+    """Return the paper's stated inputs (not claims) per set: its tuned results, Fopeners."""
     names = list(vectors)
     lines = ['| input | paper | ' + ' | '.join(names) + ' |', '|---|---|' + '---|' * len(names)]
     rows = [('Fopeners before unloading (was R4a)', 'opener_force')]

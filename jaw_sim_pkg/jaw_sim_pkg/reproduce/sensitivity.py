@@ -25,8 +25,16 @@ from .claims import REF
 DOMINANT = ('passive_stiffness', 'passive_scale', 'tendon_shape', 'tendon_strain_at_fmax',
             'closer_optimal_fibre_length', 'closer_tendon_rest_length',
             'closer_type2_fraction', 'opener_force', 'lower_bar_mass')
-# values that only define where the reference bite is, or are zero: a 1 % change is no test
-SKIP = ('reference_bite_force', 'reference_mouth_opening', 'passive_slack_length')
+# values that only define where the reference bite is, or are zero: a 1 % change is no test;
+# the normalized fibre lengths at the reference bite (1.22, 0.71) are results of the paper's
+# geometric transformation, not parameters of its model (see COUPLED)
+SKIP = ('reference_bite_force', 'reference_mouth_opening', 'passive_slack_length',
+        'closer_norm_fibre_length_ref', 'opener_norm_fibre_length_ref')
+# The paper's muscle lengths come from the morphometry, so +1 % on an optimal fibre length
+# leaves the fibres' length in metres at the reference bite as it was: the normalized length
+# there falls by the same factor.
+COUPLED = {'closer_optimal_fibre_length': 'closer_norm_fibre_length_ref',
+           'opener_optimal_fibre_length': 'opener_norm_fibre_length_ref'}
 
 
 def sensitivities(params=None) -> dict:
@@ -36,6 +44,8 @@ def sensitivities(params=None) -> dict:
     P = np.repeat(p[None, :], len(names) + 1, axis=0)
     for i, n in enumerate(names):
         P[i + 1, NAMES.index(n)] *= 1.01
+        if n in COUPLED:
+            P[i + 1, NAMES.index(COUPLED[n])] /= 1.01
     trials = simulate_batch([REF] * (len(names) + 1), P, t_max_s=0.05, after_impact_s=0.0)
     base = trials[0]
     mask = (base.t >= 0) & (base.t <= base.impact_time_s)
