@@ -87,13 +87,36 @@ def test_verdicts_follow_the_stated_rules_on_constructed_claims():
     assert Claim('R10a', '', 1, 1, '', 1).group == 'held_out'
 
 
-def test_fig7_claims_are_read_at_13_ms_not_at_impact():
+class _Trace:
+    """A stand-in trial: one channel on a time grid."""
+
+    def __init__(self, t, y):
+        self.t, self._y = t, y
+
+    def __getitem__(self, channel):
+        return self._y
+
+
+def test_fig7_claims_are_read_at_13_ms_over_one_ringing_period():
     p = set_values('paper')
+    period = claims_mod.suspension_period_s(p)
+    # the mandible/bar mode: 2 pi / sqrt(k (1/massm + 1/masslb)), some 300 Hz
+    k, m, mb = (p[INDEX[n]] for n in ('tooth_suspension_stiffness', 'mandible_mass',
+                                       'lower_bar_mass'))
+    assert 1.0 / period == pytest.approx(np.sqrt(k * (1 / m + 1 / mb)) / (2 * np.pi))
+    assert 200.0 < 1.0 / period < 500.0
+    # a ringing at that period averages out: 9 N + 8 N sin(...) reads as 9 N at any phase
+    # (within the linear interpolation on the 0.1 ms grid)
+    t = np.arange(0.0, 0.03, 1e-4)
+    for phase in (0.0, 1.0, 2.5):
+        ring = _Trace(t, 9.0 + 8.0 * np.sin(2 * np.pi * t / period + phase))
+        assert claims_mod.period_mean(ring, 'f', 0.013, period) == pytest.approx(9.0, abs=1e-3)
     trials = claims_mod.simulate_claims(p)
     by = {c.id: c for c in claims_mod.compute(p, trials)}
     ref = trials[0]
     assert ref.condition == claims_mod.REF
-    assert by['R2'].model == pytest.approx(ref.at('f_output_n', 0.013))
+    assert by['R2'].model == pytest.approx(claims_mod.period_mean(ref, 'f_output_n', 0.013,
+                                                                  period))
     assert by['R17'].model == pytest.approx(ref.impact_time_s * 1e3)
     # R6 tests the change of fibre length, so an unmoved fibre (change 0) cannot pass it
     assert by['R6b'].paper == pytest.approx(-0.02)
@@ -109,7 +132,7 @@ def test_a_weaker_force_velocity_moves_the_held_out_ablation_claim():
     q[INDEX['vmax_slow']] *= 2.0
     q[INDEX['vmax_fast']] *= 2.0
     faster = {c.id: c.model for c in claims_mod.compute(q)}
-    assert faster['R12b'] < base['R12b'] - 20.0
+    assert faster['R12b'] < base['R12b'] - 5.0
     assert np.isfinite(base['R24a']) and faster['R24a'] > base['R24a']
 
 

@@ -193,7 +193,7 @@ def suspension_period_s(p) -> float:
 
 def period_mean(trial, channel, t_s, period_s) -> float:
     """Mean of a channel over one period centred at ``t_s`` (the ringing averages out)."""
-    tt = np.linspace(t_s - 0.5 * period_s, t_s + 0.5 * period_s, 41)
+    tt = t_s + period_s * ((np.arange(40) + 0.5) / 40 - 0.5)     # midpoint rule
     return float(np.mean(np.interp(tt, trial.t, trial[channel])))
 
 
