@@ -101,8 +101,8 @@ def test_fig7_claims_are_read_at_13_ms_over_one_ringing_period():
     p = set_values('paper')
     period = claims_mod.suspension_period_s(p)
     # the mandible/bar mode: 2 pi / sqrt(k (1/massm + 1/masslb)), some 300 Hz
-    k, m, mb = (p[INDEX[n]] for n in ('tooth_suspension_stiffness', 'mandible_mass',
-                                       'lower_bar_mass'))
+    names = ('tooth_suspension_stiffness', 'mandible_mass', 'lower_bar_mass')
+    k, m, mb = (p[INDEX[n]] for n in names)
     assert 1.0 / period == pytest.approx(np.sqrt(k * (1 / m + 1 / mb)) / (2 * np.pi))
     assert 200.0 < 1.0 / period < 500.0
     # a ringing at that period averages out: 9 N + 8 N sin(...) reads as 9 N at any phase
