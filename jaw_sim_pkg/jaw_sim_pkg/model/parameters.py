@@ -49,6 +49,11 @@ AT_BOUND_REASONS = {
         '~12 ms" until the bite force is zero, which the model reaches only at ~16 ms (a larger '
         'eccentric force of the openers decelerates the jaw sooner); a structural misfit of the '
         'muscle model in how fast Foutput falls, not a value the data ask for',
+    'device_magnet_time_constant':
+        'within 1 % of its range (0.1-10 ms) from the lower bound 0.1 ms, but its optimum is '
+        'inside: with the other values held, the fit cost is 24.1 at 0.1 ms, 23.6 at 0.17 ms and '
+        '61 at 0.5 ms (R9a again wants a quick release); the gap law (device_magnet_gap) ends '
+        'the pull within the first millimetre of travel',
 }
 # where the ``paper`` set's fit starts for values whose registry default is a switch (0 = off)
 PAPER_FIT_START = {'device_magnet_gap': 0.5e-3, 'device_magnet_time_constant': 1.0e-3}
