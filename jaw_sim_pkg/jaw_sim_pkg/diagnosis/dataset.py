@@ -15,6 +15,10 @@ least-squares line of the condition's pre-release force over ``HOLD_FIT_S``, end
 by the trigger itself, the release sample high); its value at t = 0 is the release force.
 The cocontraction force (Fopeners) is never taken from a recording: a lab does not know it, so
 it stays a fitted parameter of the subject.
+
+Calibration trials (the lower bar released against a known spring, no subject:
+``model.calibration_trial``) are grouped by their fixture and carry it (``fixture``); the
+finder fits the device and sensor constants to them before it looks at the subject.
 """
 
 from __future__ import annotations
@@ -45,6 +49,7 @@ class TrialRecord:
     repeat: int = 0
     source: str = ''
     calibration: dict = dataclasses.field(default_factory=dict)  # registry slot -> value
+    fixture: object = None     # model.calibration_trial.Fixture: a calibration trial, no subject
 
 
 def velocity(position_m: np.ndarray, dt_s: float) -> np.ndarray:
@@ -73,6 +78,7 @@ class ConditionData:
     impact_s: float                 # release to the (mean) first contact with the end stop
     hold_line: tuple = (0.0, 0.0)   # (force at release [N], slope [N/s]) of the held bite
     calibration: dict = dataclasses.field(default_factory=dict)
+    fixture: object = None          # set for the calibration trials of one fixture
 
     @property
     def release_force_n(self) -> float:
@@ -102,9 +108,10 @@ SIGNALS = ('force_n', 'position_m', 'velocity_m_s')
 SIGNAL_WORDS = {'force_n': 'force', 'position_m': 'position', 'velocity_m_s': 'velocity'}
 
 
-def condition_key(c: Condition) -> tuple:
+def condition_key(c: Condition, fixture=None) -> tuple:
+    """What groups trials: the condition, and for calibration trials the fixture."""
     return (round(c.fstart_n, 6), round(c.mouth_opening_m, 7), round(c.travel_m, 7),
-            c.free_jaw)
+            c.free_jaw, fixture is not None, repr(fixture))
 
 
 def fit_hold_line(trials: list[TrialRecord]) -> tuple[float, float]:
@@ -148,7 +155,7 @@ def group(trials: list[TrialRecord], dt_s: float = 1e-4) -> list[ConditionData]:
         if tr.condition.opener_force_n is not None:
             tr = dataclasses.replace(tr, condition=dataclasses.replace(tr.condition,
                                                                        opener_force_n=None))
-        by.setdefault(condition_key(tr.condition), []).append(tr)
+        by.setdefault(condition_key(tr.condition, tr.fixture), []).append(tr)
     calibration = _merged_calibration(trials)
     out = []
     for key in sorted(by):
@@ -168,7 +175,7 @@ def group(trials: list[TrialRecord], dt_s: float = 1e-4) -> list[ConditionData]:
         f = np.array([np.interp(t, tr.t_s, tr.force_n) for tr in group_])
         x = np.array([np.interp(t, tr.t_s, tr.position_m) for tr in group_])
         out.append(ConditionData(cond, t, f, x, velocity(x, dt_s), impact, fit_hold_line(group_),
-                                 calibration))
+                                 calibration, group_[0].fixture))
     return out
 
 

@@ -39,6 +39,7 @@ from ..mechanisms import LIBRARY, Mechanism
 from . import locate as loc_mod
 from .dataset import ConditionData
 from .refit import DEFAULT_BUDGET, FitResult, Problem, fit, residual_vector
+from .refit import calibrate as refit_calibrate
 
 WINDOW_FACTOR = 1.5
 MIN_DELTA_BIC = 10.0
@@ -90,6 +91,7 @@ class Diagnosis:
     remaining: loc_mod.Location | None = None   # misfit left after the final model
     look_alikes: list = dataclasses.field(default_factory=list)
     removed: list = dataclasses.field(default_factory=list)    # dropped by elimination
+    calibration: FitResult | None = None   # the device fitted to calibration trials
 
 
 @dataclasses.dataclass
@@ -323,11 +325,43 @@ def eliminate(data, current: FitResult, accepted: list, budget) -> tuple:
     return current, accepted, removed
 
 
+def calibrate_first(data, budget):
+    """
+    Split off calibration trials, fit the device to them, fix its constants for the subject.
+
+    Returns (subject conditions, calibration FitResult or None).  The subject conditions get
+    the calibrated constants as declared calibration (``ConditionData.calibration``), so the
+    subject's baseline no longer frees them.
+    """
+    cal = [cd for cd in data if cd.fixture is not None]
+    subject = [cd for cd in data if cd.fixture is None]
+    if not subject:
+        raise ValueError('the recordings hold calibration trials only: no subject to diagnose')
+    if not cal:
+        return subject, None
+    cal_fit = refit_calibrate(cal, budget)
+    values = {f.name: cal_fit.value_of(f.name) for f in cal_fit.free}
+    out = []
+    for cd in subject:
+        cd = dataclasses.replace(cd, calibration={**cd.calibration, **values})
+        out.append(cd)
+    return out, cal_fit
+
+
 def diagnose(data: list[ConditionData], mechanisms=None, budget=DEFAULT_BUDGET,
              progress=None, max_effects: int = MAX_EFFECTS) -> Diagnosis:
     """Locate, explain and model the mismatch between the model and ``data``."""
     mechanisms = list(LIBRARY.values()) if mechanisms is None else list(mechanisms)
-    pool = candidates_of(mechanisms)
+    data, cal_fit = calibrate_first(data, budget)
+    if progress and cal_fit is not None:
+        progress('calibration')
+    d = _select(data, candidates_of(mechanisms), budget, progress, max_effects)
+    d.calibration = cal_fit
+    return d
+
+
+def _select(data, pool, budget, progress, max_effects) -> Diagnosis:
+    """Baseline, detection, forward selection and elimination on the subject's conditions."""
     baseline = fit(data, None, budget=budget)
     if progress:
         progress('baseline')

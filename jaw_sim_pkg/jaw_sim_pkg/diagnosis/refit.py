@@ -245,9 +245,11 @@ class FitResult:
 class Problem:
     """The least-squares problem of one refit: data, free parameters, priors, mechanisms."""
 
-    def __init__(self, data, mechanisms=(), start=None, free=None, n_sub=FIT_N_SUB):
+    def __init__(self, data, mechanisms=(), start=None, free=None, n_sub=FIT_N_SUB,
+                 predictor=None):
         self.data = data
         self.n_sub = n_sub
+        self.predict = predict if predictor is None else predictor
         self.mechanisms = as_list(mechanisms)
         self.base = start_vector(data, start)
         self.free = tuple(baseline_free(data) if free is None else free) + tuple(
@@ -288,8 +290,9 @@ class Problem:
         if key not in self._cache:
             p, vals = self.unpack(u)
             try:
-                r = residual_vector(self.data, predict(self.data, p, self.mechanisms, vals,
-                                                       signals=FIT_SIGNALS, n_sub=self.n_sub))
+                r = residual_vector(self.data, self.predict(self.data, p, self.mechanisms, vals,
+                                                            signals=FIT_SIGNALS,
+                                                            n_sub=self.n_sub))
                 if not np.all(np.isfinite(r)):
                     raise RuntimeError('non-finite prediction')
             except (ConditionError, RuntimeError, FloatingPointError):
@@ -315,7 +318,7 @@ class Problem:
     def result(self, u, nfev, jac=None) -> FitResult:
         """Return the FitResult at ``u``: a full prediction, chi-square, uncertainty."""
         p, vals = self.unpack(u)
-        prediction = predict(self.data, p, self.mechanisms, vals, n_sub=self.n_sub)
+        prediction = self.predict(self.data, p, self.mechanisms, vals, n_sub=self.n_sub)
         blocks = residual_blocks(self.data, prediction)
         r = np.concatenate(blocks)
         chi2 = float(r @ r)
@@ -324,6 +327,48 @@ class Problem:
         return FitResult(p, self.mechanisms, vals, chi2, float(pr @ pr), r.size, len(self.free),
                          prediction, nfev, unc, self.free, np.asarray(u), jac, blocks,
                          self.n_failed, pr)
+
+
+# what calibration trials measure: the device and its sensors, not the mandible
+CALIBRATED = ('device_offset_force', 'device_magnet_time_constant', 'device_vibration_amplitude',
+              'device_vibration_frequency', 'device_vibration_time_constant',
+              'device_end_stiffness', 'device_end_damping', 'lower_bar_mass',
+              'strain_gauge_time_constant', 'position_sensor_delay', 'strain_gauge_gain',
+              'strain_gauge_offset')
+
+
+def predict_calibration(data, params, mechanisms=None, values=None, signals=None, n_sub=4):
+    """Predict calibration trials (``ConditionData.fixture``) through the sensors."""
+    from ..model.calibration_trial import simulate_calibration
+    from .predict import sensor_view
+    from .dataset import velocity
+    out = []
+    for cd in data:
+        dt = float(cd.t_s[1] - cd.t_s[0])
+        t, f_true, x_true = simulate_calibration(cd.fixture, params, static_s=0.005,
+                                                 t_max_s=float(cd.t_s[-1]) + 1e-3, dt_s=dt,
+                                                 n_sub=max(int(n_sub), 2))
+        f_s, x_s = sensor_view(t, f_true, x_true, params, dt)
+        x_grid = np.interp(cd.t_s, t, x_s)
+        out.append({'force_n': np.interp(cd.t_s, t, f_s), 'position_m': x_grid,
+                    'velocity_m_s': velocity(x_grid, dt), 'trial': None})
+    return out
+
+
+def calibrate(cal_data: list[ConditionData], budget: int = DEFAULT_BUDGET) -> FitResult:
+    """
+    Fit the device and sensor constants to calibration trials (``CALIBRATED``).
+
+    Coarse to fine as the subject's baseline, with the same priors; constants the recordings
+    declare (``ConditionData.calibration``) stay fixed.
+    """
+    declared = cal_data[0].calibration
+    free = tuple(f for f in BASELINE if f.name in CALIBRATED and f.name not in declared)
+    prob = Problem(cal_data, None, None, free, predictor=predict_calibration)
+    u0 = staged_start(prob, prob.start_unit(), budget)
+    res = least_squares(prob.residuals, u0, bounds=(0.0, 1.0), method='trf', diff_step=1e-3,
+                        max_nfev=max(2, budget))
+    return prob.result(res.x, res.nfev, res.jac)
 
 
 def fit(data: list[ConditionData], mechanism=None, start=None, budget: int = DEFAULT_BUDGET,

@@ -124,8 +124,14 @@ def _calibration(d) -> dict:
     """Device and sensor constants: declared by the recordings, or fitted as nuisance."""
     final = d.final if d.final is not None else d.baseline
     declared = d.data[0].calibration if d.data else {}
-    out = {k: {'value': float(v), 'sd': 0.0, 'source': 'recordings (declared)'}
-           for k, v in declared.items()}
+    trials = {f.name for f in d.calibration.free} if d.calibration is not None else set()
+    out = {}
+    for k, v in declared.items():
+        if k in trials:
+            out[k] = {'value': float(v), 'sd': _finite(d.calibration.uncertainty.get(k, np.nan)),
+                      'source': 'calibration trials (fitted before the subject)'}
+        else:
+            out[k] = {'value': float(v), 'sd': 0.0, 'source': 'recordings (declared)'}
     for f in final.free:
         if f.role == 'calibration':
             out[f.name] = {'value': final.value_of(f.name),

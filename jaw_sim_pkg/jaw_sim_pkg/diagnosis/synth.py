@@ -18,6 +18,7 @@ import numpy as np
 
 from ..mechanisms import LIBRARY, Mechanism
 from ..model import Condition, simulate_batch
+from ..model.calibration_trial import DEFAULT_FIXTURES, simulate_calibration
 from ..model.parameters import INDEX, REGISTRY, defaults
 from . import variants as variant_mod
 from .dataset import TrialRecord
@@ -48,6 +49,7 @@ class Protocol:
     ramp_n_s: float = 0.0      # the subject's force ramp before the release (0: a steady hold)
     noise: bool = True         # sensor noise and quantization (False: the exact signals)
     subject_spread: bool = True   # subjects and repeats differ (False: all are the registry's)
+    calibration_repeats: int = 3  # calibration trials per fixture (model.calibration_trial)
 
     def conditions(self) -> list[Condition]:
         return [Condition(f, mo, td) for f, mo, td in
@@ -118,6 +120,28 @@ def _hidden_values(mechs, mags, settings) -> dict:
     return values
 
 
+def calibration_trials(base: np.ndarray, protocol: Protocol, rng, dt: float) -> list:
+    """
+    Return the device's calibration session: each fixture released ``calibration_repeats`` times.
+
+    The device and sensors are the truth model's (variants included); no subject, so no
+    hidden mechanism acts.  Noise as on the subject trials.
+    """
+    out = []
+    for fx in DEFAULT_FIXTURES:
+        for r in range(protocol.calibration_repeats):
+            t, f_true, x_true = simulate_calibration(fx, base, dt_s=dt)
+            f, x = sensor_view(t, f_true, x_true, base, dt)
+            if protocol.noise:
+                f = f + FORCE_NOISE_N * rng.standard_normal(f.size)
+                x = x + POSITION_NOISE_M * rng.standard_normal(x.size)
+                x = np.round(x / POSITION_RESOLUTION_M) * POSITION_RESOLUTION_M
+            cond = Condition(fx.preload_n, REGISTRY['reference_mouth_opening'].value,
+                             fx.travel_m)
+            out.append(TrialRecord(cond, t, f, x, 'calibration', r + 1, fixture=fx))
+    return out
+
+
 def synthesize(mechanism, seed: int, magnitude=None, protocol: Protocol | None = None,
                plugin=None, variants: dict | None = None, settings: dict | None = None):
     """
@@ -172,6 +196,9 @@ def synthesize(mechanism, seed: int, magnitude=None, protocol: Protocol | None =
             x = x + POSITION_NOISE_M * rng.standard_normal(x.size)
             x = np.round(x / POSITION_RESOLUTION_M) * POSITION_RESOLUTION_M
         trials.append(TrialRecord(c, tr.t.copy(), f, x, subj, rep))
+    # the sensors are the device's: a hidden calibration-kind effect acts on these trials too
+    device = apply_all(base, [m for m in mechs if m.kind == 'calibration'], values)
+    trials += calibration_trials(device, protocol, rng, dt)
     order = rng.permutation(len(trials))      # recording order says nothing either
     trials = [trials[i] for i in order]
     answer = {'mechanism': mechs[0].name if mechs else None,
