@@ -15,6 +15,7 @@ internal steps: 6e-5 and 5e-5; every claim of ``reproduce`` moves by less than 0
 from __future__ import annotations
 
 import dataclasses
+import os
 
 import numba
 import numpy as np
@@ -141,16 +142,32 @@ def _n_rows(static_s, t_max_s, dt):
     return int(round(static_s / dt)) + int(np.ceil(t_max_s / dt)) + 2
 
 
+KERNELS = ('scalar', 'simd')     # simd: model.simd, all trials of a batch in SIMD lanes
+KERNEL_ENV = 'JAW_SIM_KERNEL'   # the default kernel when ``kernel`` is not given
+
+
+def _kernel(kernel):
+    k = os.environ.get(KERNEL_ENV, 'scalar') if kernel is None else kernel
+    if k not in KERNELS:
+        src = f'{KERNEL_ENV}={k!r}' if kernel is None else f'kernel={k!r}'
+        raise ValueError(f'{src} is not a kernel; allowed: {", ".join(KERNELS)}')
+    return k
+
+
 def simulate_batch(conditions, params=None, *, static_s=0.005, after_impact_s=0.010,
-                   t_max_s=0.2, dt_s=DT_S, n_sub=N_SUB, aux_hooks=None) -> list[Trial]:
+                   t_max_s=0.2, dt_s=DT_S, n_sub=N_SUB, aux_hooks=None,
+                   kernel=None) -> list[Trial]:
     """
     Simulate many trials in one parallel call.
 
     ``params`` is one parameter vector for all trials or an array (n_trials x n_params).
     ``aux_hooks``, one callable or None per trial, may edit a trial's auxiliary vector after
     the static equilibrium is set (the plug-in mechanisms' time tables).
+    ``kernel`` 'scalar' (the reference) or 'simd' (``model.simd``, the same integration with
+    one SIMD lane per trial); default: the environment variable JAW_SIM_KERNEL, else scalar.
     Raises ConditionError (a ValueError) for a condition the model cannot hold.
     """
+    kernel = _kernel(kernel)
     conditions = list(conditions)
     nb = len(conditions)
     p = defaults() if params is None else np.asarray(params, dtype=np.float64)
@@ -166,7 +183,10 @@ def simulate_batch(conditions, params=None, *, static_s=0.005, after_impact_s=0.
     OUT = np.empty((nb, rows, L.N_CHANNELS))   # only the rows a trial writes are read
     SUM = np.zeros((nb, 4))
     recruit = AUX[:, [L.CLOSER_RECRUITMENT, L.OPENER_RECRUITMENT]].copy()
-    if nb == 1:     # one trial: the parallel loop's thread start-up would cost more than it gives
+    if kernel == 'simd':
+        from .simd import run_batch
+        run_batch(P, AUX, Y, dt_s, n_sub, n_static, after_impact_s, t_max_s, OUT, SUM)
+    elif nb == 1:   # one trial: the parallel loop's thread start-up would cost more than it gives
         _run(P[0], AUX[0], Y[0], dt_s, n_sub, n_static, after_impact_s, t_max_s, OUT[0], SUM[0])
     else:
         _run_batch(P, AUX, Y, dt_s, n_sub, n_static, after_impact_s, t_max_s, OUT, SUM,
