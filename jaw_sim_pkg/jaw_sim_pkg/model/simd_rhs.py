@@ -44,7 +44,10 @@ CONST_PARAMS = (
     'deactivation_depth', 'deactivation_time_constant', 'sarcomere_length_spread',
     'tooth_suspension_damping',
 )
-MECHANISM_PARAMS = CONST_PARAMS[CONST_PARAMS.index('hyoid_follow_fraction'):]
+# the mechanisms' switches: any of them non-zero in a lane needs the general variant (the
+# hyoid and the suspension damping are arithmetic the paper's variant does anyway)
+SWITCHES = ('force_depression', 'force_enhancement', 'short_range_stiffness', 'reflex_depth',
+            'deactivation_depth', 'sarcomere_length_spread')
 CONST_AUX = (
     L.FSTART, L.TRAVEL, L.FLAGS, L.RELEASED, L.CLOSER_MTU_STATIC, L.OPENER_MTU_STATIC,
     L.CLOSER_RECRUITMENT, L.OPENER_RECRUITMENT, L.SUSPENSION_PRECOMPRESSION, L.CLOSER_VMAX,
@@ -128,7 +131,7 @@ def constants(P, AUX):
 
 def needs_general(P, AUX) -> bool:
     """Whether any lane uses a mechanism or the time tables (the general variant)."""
-    mech = P[:, [INDEX[n] for n in MECHANISM_PARAMS]]
+    mech = P[:, [INDEX[n] for n in SWITCHES]]
     return bool(np.any(mech != 0.0) or np.any(AUX[:, L.HAS_TABLES] > 0.5))
 
 
