@@ -50,19 +50,24 @@ _LEVELS = 7         # advance: up to 2**6 sub-steps, as integrator.advance
 @vjit
 def _eval_packed(general, with_obs, m, ys, c, aux, dy, obs, w):
     """
-    Evaluate m packed lanes: ys (state, t, trial) and c (constants) in, dy (and obs) out.
+    Evaluate m packed lanes: ys (state, t, trial) in, dy (and obs) out.
+
+    ``c`` holds every trial's constants, gathered here by the trial in row N + 1 of ys.
 
     Runs in chunks of ``simd_rhs.CAP`` lanes through the flat workspace ``w`` (the SIMD loop).
     """
     cap = R.CAP
+    sub = np.empty(cap, dtype=np.int64)
     for j0 in range(0, m, cap):
         n = min(cap, m - j0)
         for r in range(N + 2):
             for j in range(n):
                 w[(R.W_Y + r) * cap + j] = ys[r, j0 + j]
+        for j in range(n):      # the lanes' trials, for the constants' gather below
+            sub[j] = int(ys[N + 1, j0 + j])
         for r in range(R.N_CONST):
             for j in range(n):
-                w[(R.W_C + r) * cap + j] = c[r, j0 + j]
+                w[(R.W_C + r) * cap + j] = c[r, sub[j]]
         if general:
             R.general_inputs(n, w, aux)
             R.lanes(True, n, w)
@@ -77,27 +82,17 @@ def _eval_packed(general, with_obs, m, ys, c, aux, dy, obs, w):
                     obs[r, j0 + j] = w[(R.W_OBS + r) * cap + j]
 
 
-@vjit
-def _pack_constants(m, lanes, C, c, ys):
-    """Gather the constants of the lanes ``lanes[:m]`` into c[:, :m]; their ids into ys."""
-    for r in range(R.N_CONST):
-        for j in range(m):
-            c[r, j] = C[r, lanes[j]]
-    for j in range(m):
-        ys[N + 1, j] = lanes[j]
-
-
 @njit
-def _record(general, t, alive, n_alive, Y, C, AUX, F0, F0_AT, OUT, row, trial_of, ys, c, dy,
-            obs, w):
+def _record(general, t, alive, n_alive, Y, C, AUX, F0, F0_AT, OUT, row, trial_of, ys, dy, obs,
+            w):
     """Record the channels of every alive lane at (t, Y) into OUT[:, row]; f0 as integrator."""
-    _pack_constants(n_alive, alive, C, c, ys)
     for j in range(n_alive):
         b = alive[j]
         for i in range(N):
             ys[i, j] = Y[i, b]
         ys[N, j] = t
-    _eval_packed(general, True, n_alive, ys, c, AUX, dy, obs, w)
+        ys[N + 1, j] = b
+    _eval_packed(general, True, n_alive, ys, C, AUX, dy, obs, w)
     for j in range(n_alive):
         b = alive[j]
         for i in range(N):
@@ -108,7 +103,7 @@ def _record(general, t, alive, n_alive, Y, C, AUX, F0, F0_AT, OUT, row, trial_of
 
 
 @njit
-def _jacobians(general, lanes, m, TB, YC, C, AUX, F0, F0_AT, JAC, ys, c, dy, obs, w):
+def _jacobians(general, lanes, m, TB, YC, C, AUX, F0, F0_AT, JAC, ys, dy, obs, w):
     """integrator.jacobian for the lanes ``lanes[:m]``: 9 rhs per lane in at most two calls."""
     # f0 where ``record`` did not leave it (a sub-step, or a retry)
     k = 0
@@ -121,10 +116,7 @@ def _jacobians(general, lanes, m, TB, YC, C, AUX, F0, F0_AT, JAC, ys, c, dy, obs
             ys[N + 1, k] = b
             k += 1
     if k > 0:
-        for r in range(R.N_CONST):
-            for q in range(k):
-                c[r, q] = C[r, int(ys[N + 1, q])]
-        _eval_packed(general, False, k, ys, c, AUX, dy, obs, w)
+        _eval_packed(general, False, k, ys, C, AUX, dy, obs, w)
         for q in range(k):
             b = int(ys[N + 1, q])
             for i in range(N):
@@ -140,11 +132,7 @@ def _jacobians(general, lanes, m, TB, YC, C, AUX, F0, F0_AT, JAC, ys, c, dy, obs
             ys[col, q] = YC[col, b] + 1.5e-8 * max(abs(YC[col, b]), _SCALE[col])
             ys[N, q] = TB[b]
             ys[N + 1, q] = b
-    mm = N * m
-    for r in range(R.N_CONST):
-        for q in range(mm):
-            c[r, q] = C[r, int(ys[N + 1, q])]
-    _eval_packed(general, False, mm, ys, c, AUX, dy, obs, w)
+    _eval_packed(general, False, N * m, ys, C, AUX, dy, obs, w)
     for col in range(N):
         for j in range(m):
             b = lanes[j]
@@ -155,7 +143,7 @@ def _jacobians(general, lanes, m, TB, YC, C, AUX, F0, F0_AT, JAC, ys, c, dy, obs
 
 
 @njit
-def _stages(general, lanes, m, TB, HB, YC, Z, C, AUX, ys, c, dy, obs, w):
+def _stages(general, lanes, m, TB, HB, YC, Z, C, AUX, ys, dy, obs, w):
     """Both stage right-hand sides of the lanes ``lanes[:m]`` (stage 1 at q = j, 2 at m + j)."""
     for j in range(m):
         b = lanes[j]
@@ -166,19 +154,14 @@ def _stages(general, lanes, m, TB, HB, YC, Z, C, AUX, ys, c, dy, obs, w):
         ys[N, m + j] = TB[b] + _C2 * HB[b]
         ys[N + 1, j] = b
         ys[N + 1, m + j] = b
-    for r in range(R.N_CONST):
-        for j in range(m):
-            v = C[r, lanes[j]]
-            c[r, j] = v
-            c[r, m + j] = v
-    _eval_packed(general, False, 2 * m, ys, c, AUX, dy, obs, w)
+    _eval_packed(general, False, 2 * m, ys, C, AUX, dy, obs, w)
 
 
 @njit
-def _newton(general, lanes, m, fresh, TB, HB, YC, Z, ST_ETA, C, AUX, LU, PIV, G, ys, c, dy,
-            obs, w, conv, slow, iters, eta_out):
+def _newton(general, lanes, m, fresh, TB, HB, YC, Z, ST_ETA, C, AUX, LU, PIV, G, ys, dy, obs,
+            w, conv, slow, iters, eta_out):
     """
-    The simplified Newton iterations of ``radau_step`` for the lanes ``lanes[:m]`` together.
+    Run the simplified Newton iterations of ``radau_step`` for the lanes ``lanes[:m]``.
 
     Each lane iterates until it converges, diverges or is found stale, as in the scalar
     step; a round evaluates the stage right-hand sides of the lanes still iterating.
@@ -203,7 +186,7 @@ def _newton(general, lanes, m, fresh, TB, HB, YC, Z, ST_ETA, C, AUX, LU, PIV, G,
             break
         for q in range(n_act):
             sub[q] = lanes[act[q]]
-        _stages(general, sub, n_act, TB, HB, YC, Z, C, AUX, ys, c, dy, obs, w)
+        _stages(general, sub, n_act, TB, HB, YC, Z, C, AUX, ys, dy, obs, w)
         n_next = 0
         for q in range(n_act):
             j = act[q]
@@ -246,7 +229,7 @@ def _newton(general, lanes, m, fresh, TB, HB, YC, Z, ST_ETA, C, AUX, LU, PIV, G,
 
 @njit
 def _radau(general, lanes, m, TB, HB, YC, YN, Z, ST, F0, F0_AT, JAC, LU, PIV, G, C, AUX,
-           ys, c, dy, obs, w, ok):
+           ys, dy, obs, w, ok):
     """``integrator.radau_step`` for the lanes ``lanes[:m]``; ok[j] as its return value."""
     # ST columns: integrator's workspace flags (_W_JAC_OK, _W_LU_H, _W_PRED_H, _W_ETA)
     pend = np.empty(m, dtype=np.int64)
@@ -277,7 +260,7 @@ def _radau(general, lanes, m, TB, HB, YC, YN, Z, ST, F0, F0_AT, JAC, LU, PIV, G,
                 fl[n_f] = b
                 n_f += 1
         if n_f > 0:
-            _jacobians(general, fl, n_f, TB, YC, C, AUX, F0, F0_AT, JAC, ys, c, dy, obs, w)
+            _jacobians(general, fl, n_f, TB, YC, C, AUX, F0, F0_AT, JAC, ys, dy, obs, w)
             for q in range(n_f):
                 ST[fl[q], 0] = 1.0
                 ST[fl[q], 1] = np.nan
@@ -305,7 +288,7 @@ def _radau(general, lanes, m, TB, HB, YC, YN, Z, ST, F0, F0_AT, JAC, LU, PIV, G,
             keep += 1
         n_pend = keep
         _newton(general, pend, n_pend, fresh, TB, HB, YC, Z, ST[:, 3], C, AUX, LU, PIV, G,
-                ys, c, dy, obs, w, conv, slow, iters, eta)
+                ys, dy, obs, w, conv, slow, iters, eta)
         keep = 0
         for q in range(n_pend):
             b = pend[q]
@@ -338,7 +321,7 @@ def _radau(general, lanes, m, TB, HB, YC, YN, Z, ST, F0, F0_AT, JAC, LU, PIV, G,
 
 @njit
 def _advance(general, lanes, m, t, h, first_level, Y, YC, YN, Z, ST, F0, F0_AT, JAC, LU, PIV,
-             G, C, AUX, TB, HB, ys, c, dy, obs, w, ok_out):
+             G, C, AUX, TB, HB, ys, dy, obs, w, ok_out):
     """``integrator.advance`` for the lanes ``lanes[:m]``, each with its own sub-step level."""
     level = np.empty(m, dtype=np.int64)
     sub = np.empty(m, dtype=np.int64)
@@ -363,7 +346,7 @@ def _advance(general, lanes, m, t, h, first_level, Y, YC, YN, Z, ST, F0, F0_AT, 
             TB[b] = t + sub[j] * hk
             cur[q] = b
         _radau(general, cur, n_pend, TB, HB, YC, YN, Z, ST, F0, F0_AT, JAC, LU, PIV, G, C,
-               AUX, ys, c, dy, obs, w, okr)
+               AUX, ys, dy, obs, w, okr)
         keep = 0
         for q in range(n_pend):
             j = pend[q]
@@ -407,7 +390,6 @@ def _run(general, C, AUX, Y0, dt, n_sub, n_static, release_level, after_impact_s
     HB = np.empty(nb)
     cap = N * nb + 1            # the widest call: a Jacobian of every lane
     ys = np.empty((N + 2, cap))
-    c = np.empty((R.N_CONST, cap))
     dy = np.empty((N, cap))
     obs = np.empty((L.N_CHANNELS, cap))
     w = np.zeros(R.W_ROWS * R.CAP)
@@ -436,8 +418,8 @@ def _run(general, C, AUX, Y0, dt, n_sub, n_static, release_level, after_impact_s
     max_rows = OUT.shape[1]
     t0 = -n_static * dt
     n_alive = nb
-    _record(general, t0, alive, n_alive, Y, C, AUX, F0, F0_AT, OUT, 0, trial_of, ys, c, dy,
-            obs, w)
+    _record(general, t0, alive, n_alive, Y, C, AUX, F0, F0_AT, OUT, 0, trial_of, ys, dy, obs,
+            w)
     row = 1
     k = 0
     while row < max_rows and n_alive > 0:
@@ -453,14 +435,14 @@ def _run(general, C, AUX, Y0, dt, n_sub, n_static, release_level, after_impact_s
         if k < n_static:
             k += 1
             _record(general, t0 + k * dt, alive, n_alive, Y, C, AUX, F0, F0_AT, OUT, row,
-                    trial_of, ys, c, dy, obs, w)
+                    trial_of, ys, dy, obs, w)
             row += 1
             continue
         for s in range(n_sub):
             ts = t_k + s * h
             first = release_level if (k == n_static and s == 0) else 0
             _advance(general, alive, n_alive, ts, h, first, Y, YC, YN, Z, ST, F0, F0_AT, JAC,
-                     LU, PIV, G, C, AUX, TB, HB, ys, c, dy, obs, w, ok_step)
+                     LU, PIV, G, C, AUX, TB, HB, ys, dy, obs, w, ok_step)
             keep = 0
             for j in range(n_alive):
                 b = alive[j]
@@ -484,7 +466,7 @@ def _run(general, C, AUX, Y0, dt, n_sub, n_static, release_level, after_impact_s
         k += 1
         t_next = t0 + k * dt
         _record(general, t_next, alive, n_alive, Y, C, AUX, F0, F0_AT, OUT, row, trial_of,
-                ys, c, dy, obs, w)
+                ys, dy, obs, w)
         row += 1
         keep = 0
         for j in range(n_alive):

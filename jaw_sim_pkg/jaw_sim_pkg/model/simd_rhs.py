@@ -232,7 +232,7 @@ def _fibre(general, lf, vf, l_static, r, vmax, k, fmax, l_opt, flags, fl_a, fl_b
 @njit
 def general_inputs(m, w, aux):
     """
-    The general variant's inputs of lanes 0..m-1 that ``lanes`` reads from the workspace.
+    Put the general variant's inputs of lanes 0..m-1 into the workspace, for ``lanes``.
 
     The plug-in table values into the W_TAB rows (gathers, not SIMD), and the force-length
     factor with the sarcomere spread into the W_FL rows (its own SIMD loop: five curves per

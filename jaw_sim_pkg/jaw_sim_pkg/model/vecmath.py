@@ -145,7 +145,7 @@ _C10, _C12, _C14, _C16 = (-1.0 / 3628800, 1.0 / 479001600, -1.0 / 87178291200,
 
 @njit
 def sin(x):
-    """Return sin(x) [1] for |x| < 1e5; vectorizable."""
+    """Return the sine of x [rad] for |x| < 1e5; vectorizable."""
     n = np.floor(x * _TWO_OVER_PI + 0.5)
     r = ((x - n * _PIO2_1) - n * _PIO2_2) - n * _PIO2_3
     r2 = r * r
