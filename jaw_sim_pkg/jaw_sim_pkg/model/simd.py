@@ -158,8 +158,38 @@ def _stages(general, lanes, m, TB, HB, YC, Z, C, AUX, ys, dy, obs, w):
 
 
 @njit
-def _newton(general, lanes, m, fresh, TB, HB, YC, Z, ST_ETA, C, AUX, LU, PIV, G, ys, dy, obs,
-            w, conv, slow, iters, eta_out):
+def _permute(piv, G, b):
+    """The row exchanges of ``integrator._lu_solve`` on lane b's right-hand side G[:, b]."""
+    for k in range(N2):
+        m = piv[k]
+        if m != k:
+            G[k, b], G[m, b] = G[m, b], G[k, b]
+
+
+@njit
+def _solve_all(LUS, G):
+    """
+    Finish ``integrator._lu_solve`` (after ``_permute``) for every lane at once.
+
+    The same operations in the same order per lane as the scalar solve, with the lane loop
+    innermost over contiguous rows, so that it runs as SIMD.
+    """
+    nb = G.shape[1]
+    for i in range(N2):
+        for k in range(i):
+            for b in range(nb):
+                G[i, b] -= LUS[i, k, b] * G[k, b]
+    for i in range(N2 - 1, -1, -1):
+        for k in range(i + 1, N2):
+            for b in range(nb):
+                G[i, b] -= LUS[i, k, b] * G[k, b]
+        for b in range(nb):
+            G[i, b] = G[i, b] / LUS[i, i, b]
+
+
+@njit
+def _newton(general, lanes, m, fresh, TB, HB, YC, Z, ST_ETA, C, AUX, LU, LUS, PIV, G, ys, dy,
+            obs, w, conv, slow, iters, eta_out):
     """
     Run the simplified Newton iterations of ``radau_step`` for the lanes ``lanes[:m]``.
 
@@ -181,27 +211,41 @@ def _newton(general, lanes, m, fresh, TB, HB, YC, Z, ST_ETA, C, AUX, LU, PIV, G,
     for j in range(m):
         act[j] = j
     sub = np.empty(m, dtype=np.int64)
+    g1 = np.empty(N2)
     for _ in range(_NEWTON_MAXITER):
         if n_act == 0:
             break
         for q in range(n_act):
             sub[q] = lanes[act[q]]
         _stages(general, sub, n_act, TB, HB, YC, Z, C, AUX, ys, dy, obs, w)
+        wide = 4 * n_act >= G.shape[1]      # enough lanes for one solve across all of them
+        if wide:
+            G[:, :] = 0.0                   # lanes not iterating solve zeros (no subnormals)
+        for q in range(n_act):
+            b = sub[q]
+            h = HB[b]
+            for i in range(N):
+                G[i, b] = -(Z[i, b] - h * (_A11 * dy[i, q] + _A12 * dy[i, n_act + q]))
+                G[N + i, b] = -(Z[N + i, b] - h * (_A21 * dy[i, q] + _A22 * dy[i, n_act + q]))
+            if wide:
+                _permute(PIV[b], G, b)
+            else:
+                for i in range(N2):
+                    g1[i] = G[i, b]
+                _lu_solve(LU[b], PIV[b], g1)
+                for i in range(N2):
+                    G[i, b] = g1[i]
+        if wide:
+            _solve_all(LUS, G)
         n_next = 0
         for q in range(n_act):
             j = act[q]
             b = sub[q]
-            h = HB[b]
             iters[j] += 1
-            g = G[b]
-            for i in range(N):
-                g[i] = -(Z[i, b] - h * (_A11 * dy[i, q] + _A12 * dy[i, n_act + q]))
-                g[N + i] = -(Z[N + i, b] - h * (_A21 * dy[i, q] + _A22 * dy[i, n_act + q]))
-            _lu_solve(LU[b], PIV[b], g)
             err = 0.0
             for i in range(N2):
-                Z[i, b] += g[i]
-                e = abs(g[i]) / (_NEWTON_ATOL * _SCALE[i % N] + _NEWTON_RTOL * abs(Z[i, b]))
+                Z[i, b] += G[i, b]
+                e = abs(G[i, b]) / (_NEWTON_ATOL * _SCALE[i % N] + _NEWTON_RTOL * abs(Z[i, b]))
                 if e > err:
                     err = e
             if not np.isfinite(err):
@@ -228,8 +272,8 @@ def _newton(general, lanes, m, fresh, TB, HB, YC, Z, ST_ETA, C, AUX, LU, PIV, G,
 
 
 @njit
-def _radau(general, lanes, m, TB, HB, YC, YN, Z, ST, F0, F0_AT, JAC, LU, PIV, G, C, AUX,
-           ys, dy, obs, w, ok):
+def _radau(general, lanes, m, TB, HB, YC, YN, Z, ST, F0, F0_AT, JAC, LU, LUS, PIV, G, C,
+           AUX, ys, dy, obs, w, ok):
     """``integrator.radau_step`` for the lanes ``lanes[:m]``; ok[j] as its return value."""
     # ST columns: integrator's workspace flags (_W_JAC_OK, _W_LU_H, _W_PRED_H, _W_ETA)
     pend = np.empty(m, dtype=np.int64)
@@ -274,6 +318,9 @@ def _radau(general, lanes, m, TB, HB, YC, YN, Z, ST, F0, F0_AT, JAC, LU, PIV, G,
                     ST[b, 2] = np.nan
                     continue        # ok stays False
                 ST[b, 1] = h
+                for i in range(N2):
+                    for k in range(N2):
+                        LUS[i, k, b] = LU[b, i, k]
             if ST[b, 2] != h:
                 if fresh[q]:
                     for i in range(N):
@@ -287,7 +334,7 @@ def _radau(general, lanes, m, TB, HB, YC, YN, Z, ST, F0, F0_AT, JAC, LU, PIV, G,
             ppos[keep] = ppos[q]
             keep += 1
         n_pend = keep
-        _newton(general, pend, n_pend, fresh, TB, HB, YC, Z, ST[:, 3], C, AUX, LU, PIV, G,
+        _newton(general, pend, n_pend, fresh, TB, HB, YC, Z, ST[:, 3], C, AUX, LU, LUS, PIV, G,
                 ys, dy, obs, w, conv, slow, iters, eta)
         keep = 0
         for q in range(n_pend):
@@ -320,8 +367,8 @@ def _radau(general, lanes, m, TB, HB, YC, YN, Z, ST, F0, F0_AT, JAC, LU, PIV, G,
 
 
 @njit
-def _advance(general, lanes, m, t, h, first_level, Y, YC, YN, Z, ST, F0, F0_AT, JAC, LU, PIV,
-             G, C, AUX, TB, HB, ys, dy, obs, w, ok_out):
+def _advance(general, lanes, m, t, h, first_level, Y, YC, YN, Z, ST, F0, F0_AT, JAC, LU, LUS,
+             PIV, G, C, AUX, TB, HB, ys, dy, obs, w, ok_out):
     """``integrator.advance`` for the lanes ``lanes[:m]``, each with its own sub-step level."""
     level = np.empty(m, dtype=np.int64)
     sub = np.empty(m, dtype=np.int64)
@@ -345,8 +392,8 @@ def _advance(general, lanes, m, t, h, first_level, Y, YC, YN, Z, ST, F0, F0_AT, 
             HB[b] = hk
             TB[b] = t + sub[j] * hk
             cur[q] = b
-        _radau(general, cur, n_pend, TB, HB, YC, YN, Z, ST, F0, F0_AT, JAC, LU, PIV, G, C,
-               AUX, ys, dy, obs, w, okr)
+        _radau(general, cur, n_pend, TB, HB, YC, YN, Z, ST, F0, F0_AT, JAC, LU, LUS, PIV, G,
+               C, AUX, ys, dy, obs, w, okr)
         keep = 0
         for q in range(n_pend):
             j = pend[q]
@@ -384,8 +431,12 @@ def _run(general, C, AUX, Y0, dt, n_sub, n_static, release_level, after_impact_s
     F0_AT = np.full(nb, np.nan)
     JAC = np.empty((nb, N, N))
     LU = np.empty((nb, N2, N2))
+    LUS = np.zeros((N2, N2, nb))        # the same factors, lane innermost (``_solve_all``)
+    for b in range(nb):
+        for i in range(N2):
+            LUS[i, i, b] = 1.0
     PIV = np.empty((nb, N2), dtype=np.int64)
-    G = np.empty((nb, N2))
+    G = np.zeros((N2, nb))
     TB = np.empty(nb)
     HB = np.empty(nb)
     cap = N * nb + 1            # the widest call: a Jacobian of every lane
@@ -442,7 +493,7 @@ def _run(general, C, AUX, Y0, dt, n_sub, n_static, release_level, after_impact_s
             ts = t_k + s * h
             first = release_level if (k == n_static and s == 0) else 0
             _advance(general, alive, n_alive, ts, h, first, Y, YC, YN, Z, ST, F0, F0_AT, JAC,
-                     LU, PIV, G, C, AUX, TB, HB, ys, dy, obs, w, ok_step)
+                     LU, LUS, PIV, G, C, AUX, TB, HB, ys, dy, obs, w, ok_step)
             keep = 0
             for j in range(n_alive):
                 b = alive[j]
