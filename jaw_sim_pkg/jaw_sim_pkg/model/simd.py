@@ -159,7 +159,7 @@ def _stages(general, lanes, m, TB, HB, YC, Z, C, AUX, ys, dy, obs, w):
 
 @njit
 def _permute(piv, G, b):
-    """The row exchanges of ``integrator._lu_solve`` on lane b's right-hand side G[:, b]."""
+    """Apply the row exchanges of ``integrator._lu_solve`` to lane b's right-hand side G[:, b]."""
     for k in range(N2):
         m = piv[k]
         if m != k:
