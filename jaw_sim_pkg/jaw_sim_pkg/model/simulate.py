@@ -25,7 +25,7 @@ from ._jit import njit, njit_parallel
 from .conditions import Condition
 from .equilibrium import static_state
 from .integrator import advance, hermite_crossing, invalidate, record, workspace
-from .parameters import defaults
+from .parameters import INDEX, defaults
 
 DT_S = 1e-4
 N_SUB = 1   # internal steps per 0.1 ms output row (see above)
@@ -144,6 +144,7 @@ def _n_rows(static_s, t_max_s, dt):
 
 KERNELS = ('scalar', 'simd')     # simd: model.simd, all trials of a batch in SIMD lanes
 KERNEL_ENV = 'JAW_SIM_KERNEL'   # the default kernel when ``kernel`` is not given
+_SIMD_UNKNOWN = [INDEX['tendon_linear_fraction'], INDEX['device_magnet_gap']]
 
 
 def _kernel(kernel):
@@ -183,6 +184,10 @@ def simulate_batch(conditions, params=None, *, static_s=0.005, after_impact_s=0.
     OUT = np.empty((nb, rows, L.N_CHANNELS))   # only the rows a trial writes are read
     SUM = np.zeros((nb, 4))
     recruit = AUX[:, [L.CLOSER_RECRUITMENT, L.OPENER_RECRUITMENT]].copy()
+    if kernel == 'simd' and np.any(P[:, _SIMD_UNKNOWN] != 0.0):
+        # laws the SIMD kernel does not have yet (the tendon's linear share, the magnet's
+        # gap): the reference kernel computes these batches
+        kernel = 'scalar'
     if kernel == 'simd':
         from .simd import run_batch
         run_batch(P, AUX, Y, dt_s, n_sub, n_static, after_impact_s, t_max_s, OUT, SUM)
