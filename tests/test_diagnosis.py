@@ -164,7 +164,7 @@ def test_report_json_has_the_contract_keys(tmp_path):
     assert set(rep['mechanisms'][0]) >= {'name', 'kind', 'located', 'values', 'delta_bic',
                                          'cv_gain'}
     assert set(rep['discrepancy']) == {'force', 'position'}
-    assert all(v['source'].startswith(('fitted', 'recordings')) for v in
+    assert all(v['source'].startswith(('fitted', 'recordings', 'calibration trials')) for v in
                rep['calibration'].values())
     if rep['verdict'] != 'match':
         assert set(rep['located']) >= {'signal', 't_start_ms', 't_end_ms', 'conditions'}

@@ -79,6 +79,9 @@ class ConditionData:
     hold_line: tuple = (0.0, 0.0)   # (force at release [N], slope [N/s]) of the held bite
     calibration: dict = dataclasses.field(default_factory=dict)
     fixture: object = None          # set for the calibration trials of one fixture
+    # constants measured by calibration trials: name -> (value, sd) in SI, a prior of the
+    # subject's fit (refit.Problem), tighter than the registry's nuisance prior
+    calibration_prior: dict = dataclasses.field(default_factory=dict)
 
     @property
     def release_force_n(self) -> float:

@@ -327,11 +327,11 @@ def eliminate(data, current: FitResult, accepted: list, budget) -> tuple:
 
 def calibrate_first(data, budget):
     """
-    Split off calibration trials, fit the device to them, fix its constants for the subject.
+    Split off calibration trials, fit the device to them, centre the subject's priors there.
 
     Returns (subject conditions, calibration FitResult or None).  The subject conditions get
-    the calibrated constants as declared calibration (``ConditionData.calibration``), so the
-    subject's baseline no longer frees them.
+    the calibrated constants with their SDs (``ConditionData.calibration_prior``): the
+    subject's fit starts from them and is held to them by priors of that width.
     """
     cal = [cd for cd in data if cd.fixture is not None]
     subject = [cd for cd in data if cd.fixture is None]
@@ -340,12 +340,10 @@ def calibrate_first(data, budget):
     if not cal:
         return subject, None
     cal_fit = refit_calibrate(cal, budget)
-    values = {f.name: cal_fit.value_of(f.name) for f in cal_fit.free}
-    out = []
-    for cd in subject:
-        cd = dataclasses.replace(cd, calibration={**cd.calibration, **values})
-        out.append(cd)
-    return out, cal_fit
+    prior = {f.name: (cal_fit.value_of(f.name), cal_fit.uncertainty.get(f.name, np.nan))
+             for f in cal_fit.free}
+    prior = {k: v for k, v in prior.items() if np.isfinite(v[1])}
+    return [dataclasses.replace(cd, calibration_prior=prior) for cd in subject], cal_fit
 
 
 def diagnose(data: list[ConditionData], mechanisms=None, budget=DEFAULT_BUDGET,

@@ -142,11 +142,37 @@ def baseline_free(data: list[ConditionData]) -> tuple[FreeParameter, ...]:
 
 
 def start_vector(data: list[ConditionData], start=None) -> np.ndarray:
-    """Registry values (or ``start``) with the recordings' declared calibration applied."""
+    """Registry values (or ``start``) with the recordings' calibration applied."""
     p = defaults() if start is None else np.asarray(start, dtype=np.float64).copy()
     for name, v in (data[0].calibration if data else {}).items():
         p[INDEX[name]] = v
+    if start is None:
+        for name, (v, _) in (data[0].calibration_prior if data else {}).items():
+            p[INDEX[name]] = v
     return p
+
+
+# a calibration trial's SD is the curvature's, of another fixture than the jaw: widened so
+# the subject's recordings can still correct a constant it determined poorly (a vibration
+# frequency a spring barely excites) without being bent by one it determined well
+CALIBRATION_PRIOR_WIDTH = 3.0
+
+
+def with_calibration_priors(free, data) -> tuple:
+    """The free parameters, with calibration trials' results as their priors' centres."""
+    cal = data[0].calibration_prior if data else {}
+    out = []
+    for f in free:
+        if f.name in cal:
+            v, sd = cal[f.name]
+            sd = CALIBRATION_PRIOR_WIDTH * max(float(sd), 1e-12)
+            if f.log:
+                sd = sd / (max(v, f.lower) * math.log(10.0))
+            if f.prior_sd is not None:
+                sd = min(sd, f.prior_sd)
+            f = dataclasses.replace(f, prior_sd=sd, start=None)
+        out.append(f)
+    return tuple(out)
 
 
 def mechanism_free(mechanisms) -> list[FreeParameter]:
@@ -252,9 +278,13 @@ class Problem:
         self.predict = predict if predictor is None else predictor
         self.mechanisms = as_list(mechanisms)
         self.base = start_vector(data, start)
-        self.free = tuple(baseline_free(data) if free is None else free) + tuple(
+        self.free = tuple(with_calibration_priors(
+            baseline_free(data) if free is None else free, data)) + tuple(
             mechanism_free(self.mechanisms))
-        self.centre = np.array([self.base[INDEX[f.name]] if f.name in INDEX and
+        # priors are centred on the registry (or the calibration trials), never on the
+        # start of a refit, so every refit of one set has the same posterior
+        centre = start_vector(data)
+        self.centre = np.array([centre[INDEX[f.name]] if f.name in INDEX and
                                 f.role in ('subject', 'calibration') else np.nan
                                 for f in self.free])
         self.n_failed = 0

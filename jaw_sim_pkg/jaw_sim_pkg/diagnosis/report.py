@@ -121,22 +121,22 @@ def _discrepancy(d) -> dict:
 
 
 def _calibration(d) -> dict:
-    """Device and sensor constants: declared by the recordings, or fitted as nuisance."""
+    """Device and sensor constants: declared, from calibration trials, or fitted as nuisance."""
     final = d.final if d.final is not None else d.baseline
     declared = d.data[0].calibration if d.data else {}
-    trials = {f.name for f in d.calibration.free} if d.calibration is not None else set()
-    out = {}
-    for k, v in declared.items():
-        if k in trials:
-            out[k] = {'value': float(v), 'sd': _finite(d.calibration.uncertainty.get(k, np.nan)),
-                      'source': 'calibration trials (fitted before the subject)'}
-        else:
-            out[k] = {'value': float(v), 'sd': 0.0, 'source': 'recordings (declared)'}
+    trials = d.data[0].calibration_prior if d.data else {}
+    out = {k: {'value': float(v), 'sd': 0.0, 'source': 'recordings (declared)'}
+           for k, v in declared.items()}
     for f in final.free:
-        if f.role == 'calibration':
-            out[f.name] = {'value': final.value_of(f.name),
-                           'sd': _finite(final.uncertainty.get(f.name, np.nan)),
-                           'source': 'fitted (nuisance parameter with a prior)'}
+        if f.role != 'calibration':
+            continue
+        source = ('calibration trials, refined by the subject\'s fit' if f.name in trials
+                  else 'fitted (nuisance parameter with a prior)')
+        out[f.name] = {'value': final.value_of(f.name),
+                       'sd': _finite(final.uncertainty.get(f.name, np.nan)), 'source': source}
+        if f.name in trials:
+            out[f.name]['calibration_trials'] = {'value': float(trials[f.name][0]),
+                                                 'sd': _finite(trials[f.name][1])}
     return out
 
 
