@@ -15,6 +15,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/TrialEvent.msg"
   "msg/ResistanceBlock.msg"
   "msg/BarStateBlock.msg"
+  "msg/RigRun.msg"
   "srv/ArmSolenoid.srv"
   "srv/ReleaseSolenoid.srv"
   "srv/StartTrial.srv"

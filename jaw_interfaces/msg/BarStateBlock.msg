@@ -20,3 +20,4 @@ uint32 trial_index               # trial the samples belong to, 0 before the fir
 float64[] mandible_position_m    # incisor (mandible) displacement at each step (m)
 float64[] mandible_velocity_m_s  # incisor (mandible) velocity at each step (m/s)
 uint8[] subject_phase            # the subject's phase at each step, one of PHASE_* (1)
+uint64 run_id                    # random id of the rig run; the device ignores other runs' blocks (1)

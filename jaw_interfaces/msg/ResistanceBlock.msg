@@ -30,3 +30,4 @@ int64 rollback_sample_index      # -1: keep the whole previous block; else its l
 uint8 command                    # one of COMMAND_* (1)
 uint32 trial_index               # trial this block belongs to (1)
 jaw_interfaces/TrialCondition condition   # with COMMAND_START_TRIAL: the trial's condition (SI)
+uint64 run_id                # the rig run this reply belongs to (its BarStateBlock's run_id) (1)

@@ -6,74 +6,97 @@ Takes the simulator's BarStateBlock, publishes the sensors at sample_rate_hz
 /rig/trial_condition, and answers with the next ResistanceBlock.  Its services change the
 solenoid's state at once and take effect at the next block boundary; a call the state does
 not allow is answered accepted=false with the reason, never with an exception.
+
+Isolation: the device answers only blocks of its run (``run_id``; a standalone device
+adopts the run of the first block 0 it sees); blocks of another run are dropped and
+counted in ``foreign_dropped``.  A release carries the wall-clock time the experimenter
+asked for it; one asked before the current trial began was meant for an earlier trial and
+is refused.
 """
 
 from __future__ import annotations
 
 import sys
+import time
 
 from rclpy.node import Node
 
 from jaw_interfaces.msg import (BarStateBlock, DeviceResistance, LowerBarPosition,
-                                ResistanceBlock, StrainGaugeForce, TrialCondition, TrialEvent)
+                                StrainGaugeForce)
 from jaw_interfaces.srv import ArmSolenoid, ReleaseSolenoid, StartTrial
 
+from ..recording import format as fmt
 from ..rig import config as rc
-from ..rig.device_model import CommandRejected
+from ..rig.device_model import CommandRejected, ThresholdOutOfRange
 from ..rig.lockstep import Command, DeviceEndpoint, EventKind
 from . import messages as mm
+from .publishing import RigPublisher
 
 
 class DeviceNode(Node):
     """The solenoid, the device's Fresistance and the rig's sensors."""
 
     def __init__(self, config: rc.RigConfig | None = None, params=None,
-                 name: str = 'unloading_device', **kwargs):
+                 name: str = 'unloading_device', sink=None, run_id: int | None = None,
+                 **kwargs):
         super().__init__(name, **kwargs)
         self.config = config if config is not None else mm.config_from_node(self, params)
         self.endpoint = DeviceEndpoint(self.config, params)
-        q = mm.RELIABLE_ALL
-        self.pub_gauge = self.create_publisher(StrainGaugeForce, rc.TOPIC_STRAIN_GAUGE, q)
-        self.pub_position = self.create_publisher(LowerBarPosition, rc.TOPIC_POSITION, q)
-        self.pub_resistance = self.create_publisher(DeviceResistance, rc.TOPIC_RESISTANCE, q)
-        self.pub_events = self.create_publisher(TrialEvent, rc.TOPIC_EVENTS, q)
-        self.pub_condition = self.create_publisher(TrialCondition, rc.TOPIC_TRIAL_CONDITION,
-                                                   mm.LATCHED)
-        self.pub_reply = self.create_publisher(ResistanceBlock, rc.TOPIC_RESISTANCE_BLOCK, q)
-        self.create_subscription(BarStateBlock, rc.TOPIC_BAR_STATE_BLOCK, self._on_block, q)
+        self.run_id = run_id          # None: adopt the run of the first block 0
+        self.foreign_dropped = 0
+        self.pub_gauge = RigPublisher(self, fmt.STRAIN_GAUGE, sink)
+        self.pub_position = RigPublisher(self, fmt.POSITION, sink)
+        self.pub_resistance = RigPublisher(self, fmt.RESISTANCE, sink)
+        self.pub_events = RigPublisher(self, fmt.EVENTS, sink)
+        self.pub_condition = RigPublisher(self, fmt.TRIAL_CONDITION, sink)
+        self.pub_reply = RigPublisher(self, fmt.RESISTANCE_BLOCK, sink)
+        self._pubs = (self.pub_gauge, self.pub_position, self.pub_resistance, self.pub_events,
+                      self.pub_condition, self.pub_reply)
+        self.create_subscription(BarStateBlock, fmt.BAR_STATE_BLOCK.ros_name, self._on_block,
+                                 mm.RELIABLE_ALL)
         self.create_service(ArmSolenoid, rc.SERVICE_ARM, self._arm)
         self.create_service(ReleaseSolenoid, rc.SERVICE_RELEASE, self._release)
         self.create_service(StartTrial, rc.SERVICE_START_TRIAL, self._start_trial)
-        self.published = dict.fromkeys((rc.TOPIC_STRAIN_GAUGE, rc.TOPIC_POSITION,
-                                        rc.TOPIC_RESISTANCE, rc.TOPIC_EVENTS,
-                                        rc.TOPIC_TRIAL_CONDITION, rc.TOPIC_RESISTANCE_BLOCK), 0)
         self.finished = False
+        self._trial_began_unix_ns = 0     # wall clock of the current trial's LOADING
         self._msg_gauge = StrainGaugeForce()
-        self._msg_gauge.header.frame_id = 'strain_gauge'
+        self._msg_gauge.header.frame_id = fmt.STRAIN_GAUGE.frame_id
         self._msg_position = LowerBarPosition()
-        self._msg_position.header.frame_id = 'lower_bar_position_sensor'
+        self._msg_position.header.frame_id = fmt.POSITION.frame_id
         self._msg_resistance = DeviceResistance()
-        self._msg_resistance.header.frame_id = 'unloading_device'
+        self._msg_resistance.header.frame_id = fmt.RESISTANCE.frame_id
+
+    @property
+    def published(self) -> dict:
+        """Messages published per topic."""
+        return {p.topic: p.count for p in self._pubs}
 
     # --- lockstep ------------------------------------------------------------------------------
     def _on_block(self, msg: BarStateBlock) -> None:
+        if self.run_id is None and msg.block_index == 0:
+            self.run_id = msg.run_id
+        if msg.run_id != self.run_id:
+            self.foreign_dropped += 1
+            if self.foreign_dropped == 1:
+                self.get_logger().warn(f'dropping lockstep blocks of another rig run '
+                                       f'({msg.run_id:x}; this run is {self.run_id or 0:x})')
+            return
         block = mm.bar_block_from_msg(msg)
         reply, out = self.endpoint.on_bar_state(block)
         self._publish_samples(out)
         for event in out.events:
             self.pub_events.publish(mm.event_to_msg(event))
-            self.published[rc.TOPIC_EVENTS] += 1
             if event.kind == EventKind.LOADING:
-                self.pub_condition.publish(mm.condition_to_msg(self.endpoint.condition))
-                self.published[rc.TOPIC_TRIAL_CONDITION] += 1
+                self._trial_began_unix_ns = time.time_ns()
+                self.pub_condition.publish(mm.condition_to_msg(self.endpoint.condition,
+                                                               self.endpoint.p))
             self.get_logger().info(f'{EventKind(event.kind).name} trial {event.trial_index} '
                                    f'sample {event.sample}: {event.detail}')
         if reply.rollback_sample >= 0:
             first = reply.rollback_sample + 1
         else:
             first = block.first_sample + block.steps
-        self.pub_reply.publish(mm.reply_to_msg(reply, first))
-        self.published[rc.TOPIC_RESISTANCE_BLOCK] += 1
+        self.pub_reply.publish(mm.reply_to_msg(reply, first, self.run_id))
         if reply.command == Command.STOP:
             self.finished = True
 
@@ -98,9 +121,6 @@ class DeviceNode(Node):
             (r.f_resistance_n, r.f_offset_n, r.f_magnet_n, r.f_vibration_n,
              r.f_end_n) = out.resistance[j].tolist()
             self.pub_resistance.publish(r)
-        k = len(ns)
-        for topic in (rc.TOPIC_STRAIN_GAUGE, rc.TOPIC_POSITION, rc.TOPIC_RESISTANCE):
-            self.published[topic] += k
 
     # --- services --------------------------------------------------------------------------------
     def _answer(self, response, action):
@@ -110,6 +130,8 @@ class DeviceNode(Node):
         except CommandRejected as why:
             response.accepted = False
             response.message = str(why)
+            if isinstance(why, ThresholdOutOfRange):
+                response.out_of_range = True
         self.get_logger().info(f'{"accepted" if response.accepted else "rejected"}: '
                                f'{response.message}')
         return response
@@ -118,7 +140,17 @@ class DeviceNode(Node):
         return self._answer(response, lambda: self.endpoint.arm(request.threshold_n))
 
     def _release(self, request, response):
-        return self._answer(response, self.endpoint.release)
+        def release():
+            asked = request.requested_unix_ns
+            began = self._trial_began_unix_ns
+            if asked and began and asked < began:
+                late = (began - asked) * 1e-9
+                raise CommandRejected(
+                    f'this release was asked {late:.1f} s before trial '
+                    f'{self.endpoint.trial_index} began, so it was meant for an earlier trial; '
+                    'not applied (release again to release this one)')
+            return self.endpoint.release()
+        return self._answer(response, release)
 
     def _start_trial(self, request, response):
         def start():

@@ -2,27 +2,35 @@
 Shared by the rig's nodes: QoS, topic types, rig parameters, and rig <-> message records.
 
 The conversions are exact (float64 in, float64 out), so the ROS rig and
-``rig.lockstep.run_offline`` see the same numbers.
+``rig.lockstep.run_offline`` see the same numbers.  Topic names, frame ids and the
+condition's rule for the opener force come from ``recording.format``.
 """
 
 from __future__ import annotations
 
 import math
+import signal
+import sys
 
 import numpy as np
+import rclpy
+import yaml
 from builtin_interfaces.msg import Time
 from jaw_interfaces.msg import (BarStateBlock, DeviceResistance, JawState, LowerBarPosition,
                                 ResistanceBlock, StrainGaugeForce, TrialCondition, TrialEvent)
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.executors import ExternalShutdownException
+from rclpy.signals import SignalHandlerOptions
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
 from .. import model
 from ..model import layout as L
+from ..recording import format as fmt
 from ..rig import config as rc
 from ..rig.config import DT_S
 from ..rig.jaw_simulator import Linearization
-from ..rig.lockstep import BarBlock, Command, Event, ResistanceReply
+from ..rig.lockstep import BarBlock, Command, Event, EventKind, ResistanceReply
 
 # Every rig topic: reliable, keep-all.  No sample may be dropped: the lockstep and the bag
 # (contiguous sample indices) rely on it.
@@ -32,6 +40,13 @@ RELIABLE_ALL = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=Reliabilit
 LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                      reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+
+def qos_of(channel: fmt.Channel) -> QoSProfile:
+    """The QoS every node uses for ``channel``."""
+    return LATCHED if channel.latched else RELIABLE_ALL
+
 
 TOPIC_TYPES = {
     rc.TOPIC_CLOCK: Clock,
@@ -45,7 +60,7 @@ TOPIC_TYPES = {
     rc.TOPIC_TRIAL_CONDITION: TrialCondition,
 }
 
-NS_PER_SAMPLE = 100_000   # 0.1 ms: sample n is exactly n * 100000 ns
+NS_PER_SAMPLE = fmt.NS_PER_SAMPLE
 
 
 # --- parameters ----------------------------------------------------------------------------
@@ -77,13 +92,50 @@ def _plain(value):
     return value
 
 
-def config_from_node(node, params=None) -> rc.RigConfig:
-    """Declare the rig parameters on a node and validate them (raises ConfigError)."""
+def cli_parameter_overrides(argv, node_name: str) -> dict:
+    """
+    Name -> value of the ``-p name:=value`` items of a command line, the last one winning.
+
+    rcl keeps a value per YAML type, so after ``--params-file`` with ``sample_rate_hz:
+    10000`` a ``-p sample_rate_hz:=5000.0`` of the other numeric type is silently lost;
+    reading the command line again makes every ``-p`` take effect, of either type.
+    """
+    out, in_ros = {}, False
+    argv = list(sys.argv if argv is None else argv)
+    for i, arg in enumerate(argv):
+        if arg == '--ros-args':
+            in_ros = True
+        elif arg == '--':
+            in_ros = False
+        elif in_ros and arg in ('-p', '--param') and i + 1 < len(argv):
+            name, sep, text = argv[i + 1].partition(':=')
+            if not sep:
+                continue
+            scope, _, name = name.rpartition(':')
+            if scope not in ('', '*', node_name):
+                continue
+            try:
+                out[name] = yaml.safe_load(text)
+            except yaml.YAMLError:
+                out[name] = text
+    return out
+
+
+def config_from_node(node, params=None, argv=None) -> rc.RigConfig:
+    """
+    Declare the rig parameters on a node and validate them (raises ConfigError).
+
+    ``argv``: the command line the node's context was made from (None: sys.argv), whose
+    ``-p`` items override what rcl reports (see ``cli_parameter_overrides``).
+    """
     values = declare_rig_parameters(node)
     unknown = unknown_overrides(node)
     if unknown:
         raise rc.ConfigError(f'unknown parameter {unknown[0]}; known parameters: '
                              f'{", ".join(rc.SPEC)}.')
+    for name, value in cli_parameter_overrides(argv, node.get_name()).items():
+        if name in values:
+            values[name] = _plain(value)
     return rc.RigConfig.from_values(values, params)
 
 
@@ -98,8 +150,9 @@ def sample_of_stamp(stamp) -> int:
 
 
 # --- lockstep records <-> messages ---------------------------------------------------------
-def bar_block_to_msg(b: BarBlock) -> BarStateBlock:
+def bar_block_to_msg(b: BarBlock, run_id: int = 0) -> BarStateBlock:
     m = BarStateBlock()
+    m.run_id = run_id
     m.block_index = b.block_index
     m.t_start_s = (b.first_sample - 1) * DT_S
     m.dt_s = DT_S
@@ -126,25 +179,17 @@ def bar_block_from_msg(m: BarStateBlock) -> BarBlock:
 
 
 def condition_to_msg(c: model.Condition | None, p=None) -> TrialCondition:
-    m = TrialCondition()
+    """The TrialCondition of ``c`` with the true opener force under parameters ``p``."""
     if c is None:
-        return m
-    m.initial_force_n = float(c.fstart_n)
-    m.mouth_opening_m = float(c.mouth_opening_m)
-    m.travel_distance_m = float(c.travel_m)
-    p = model.defaults() if p is None else p
-    m.opener_force_n = float(p[model.parameters.INDEX['opener_force']]
-                             if c.opener_force_n is None else c.opener_force_n)
-    m.free_jaw = bool(c.free_jaw)
-    m.label = c.label
-    return m
+        return TrialCondition()
+    return TrialCondition(**fmt.condition_fields(c, p))
 
 
 def condition_from_msg(m: TrialCondition, default: model.Condition) -> model.Condition:
     """Turn a TrialCondition request into a Condition (fields <= 0: configured value)."""
     def pick(value, fallback):
         return float(value) if value > 0.0 else fallback
-    tuned = float(model.defaults()[model.parameters.INDEX['opener_force']])
+    tuned = fmt.tuned_opener_force_n()
     opener = pick(m.opener_force_n, default.opener_force_n)
     return model.Condition(
         fstart_n=pick(m.initial_force_n, default.fstart_n),
@@ -154,8 +199,9 @@ def condition_from_msg(m: TrialCondition, default: model.Condition) -> model.Con
         free_jaw=bool(m.free_jaw) or default.free_jaw)
 
 
-def reply_to_msg(r: ResistanceReply, first_sample: int) -> ResistanceBlock:
+def reply_to_msg(r: ResistanceReply, first_sample: int, run_id: int = 0) -> ResistanceBlock:
     m = ResistanceBlock()
+    m.run_id = run_id
     m.block_index = r.block_index
     m.t_start_s = (first_sample - 1) * DT_S
     lin = r.lin
@@ -179,11 +225,7 @@ def reply_to_msg(r: ResistanceReply, first_sample: int) -> ResistanceBlock:
 def reply_from_msg(m: ResistanceBlock) -> ResistanceReply:
     cond = None
     if m.command == Command.START_TRIAL:
-        c = m.condition
-        tuned = float(model.defaults()[model.parameters.INDEX['opener_force']])
-        cond = model.Condition(c.initial_force_n, c.mouth_opening_m, c.travel_distance_m,
-                               None if c.opener_force_n == tuned else c.opener_force_n,
-                               bool(c.free_jaw))
+        cond = fmt.condition_from_fields(m.condition)
     lin = Linearization(m.f_resistance_n, m.df_dx_n_per_m, m.df_dv_n_s_per_m, m.df_dt_n_per_s,
                         m.x_ref_m, m.v_ref_m_s, m.t_ref_s)
     return ResistanceReply(int(m.block_index), int(m.steps), bool(m.solenoid_holding), lin,
@@ -194,7 +236,7 @@ def reply_from_msg(m: ResistanceBlock) -> ResistanceReply:
 def event_to_msg(e: Event) -> TrialEvent:
     m = TrialEvent()
     m.header.stamp = stamp_of_sample(e.sample)
-    m.header.frame_id = 'rig'
+    m.header.frame_id = fmt.EVENTS.frame_id
     m.event = int(e.kind)
     m.trial_index = e.trial_index
     m.value = e.value if math.isfinite(e.value) else float('nan')
@@ -205,7 +247,6 @@ def event_to_msg(e: Event) -> TrialEvent:
 
 
 def event_from_msg(m: TrialEvent) -> Event:
-    from ..rig.lockstep import EventKind
     return Event(EventKind(m.event), int(m.trial_index), int(m.sample_index), float(m.value),
                  m.detail, bool(m.by_service))
 
@@ -238,7 +279,7 @@ _JAW_SLOTS = tuple((field, L.CH[ch]) for field, ch in _JAW_FIELDS)
 def jaw_state_msg(n: int, counter: int, row: np.ndarray, recruitment) -> JawState:
     m = JawState()
     m.header.stamp = stamp_of_sample(n)
-    m.header.frame_id = 'jaw'
+    m.header.frame_id = fmt.JAW_STATE.frame_id
     m.sample_index = counter
     values = row.tolist()
     for field, i in _JAW_SLOTS:
@@ -262,30 +303,41 @@ def spin_until_finished(make_node, prog: str, args=None) -> int:
     """
     Run one node alone until it is finished (ros2/examples style ``main``).
 
-    Inits rclpy, builds the node (a configuration error: one line on stderr, exit code 2),
-    spins until ``node.finished`` or shutdown, and handles KeyboardInterrupt and
-    ExternalShutdownException.
+    A configuration error: one line on stderr, exit code 2.  SIGINT/SIGTERM end the spin
+    between two callbacks (``StopFlag``), without a traceback.
     """
-    import sys
-
-    import rclpy
-    from rclpy.executors import ExternalShutdownException
-
-    from ..rig.config import ConfigError
-    rclpy.init(args=args)
-    node = None
-    try:
+    with rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO):
+        stop = StopFlag()
         try:
             node = make_node()
-        except ConfigError as error:
+        except rc.ConfigError as error:
             print(f'{prog}: {error}', file=sys.stderr)
             return 2
-        while rclpy.ok() and not node.finished:
-            rclpy.spin_once(node, timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
+        try:
+            while not stop and not node.finished:
+                rclpy.spin_once(node, timeout_sec=0.05)
+        except ExternalShutdownException:
+            pass
+        finally:
             node.destroy_node()
-        rclpy.try_shutdown()
     return 0
+
+
+class StopFlag:
+    """
+    SIGINT and SIGTERM set this flag, nothing else: the spin loop stops between callbacks.
+
+    rclpy's own handlers shut the context down from inside the signal, while a callback may
+    be publishing, which is what gave tracebacks and half-written chunks.
+    """
+
+    def __init__(self):
+        self.signal = None
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, self._set)
+
+    def _set(self, signum, frame) -> None:
+        self.signal = signal.Signals(signum).name
+
+    def __bool__(self) -> bool:
+        return self.signal is not None

@@ -1,35 +1,53 @@
 """
-The `rig` executable: simulator, device and recorder nodes in one process.
+The `rig` executable: simulator, device and their recording in one process.
 
     rig --ros-args -p initial_force:=100 -p auto_trigger:=true -p realtime:=false
+    rig --ros-args -r __ns:=/rig2 -p bag_path:=bags/rig2.mcap      (a second rig beside one)
 
-The parameters are validated before any node starts: a bad value prints one sentence on
-stderr and exits with code 2.  One SingleThreadedExecutor spins all three nodes, so every
-callback runs in one fixed order and the service calls land between two blocks; the
-lockstep (not the executor) decides every number.  After `trials` trials the rig waits until
-the recorder holds every message the nodes published, closes the bag and exits 0.
-SIGINT/SIGTERM end it early, with the bag closed properly.
+Contract:
+
+1. The parameters are validated before anything starts: a bad value, an existing
+   ``bag_path`` (without ``overwrite:=true``) or a path that cannot be written prints one
+   sentence on stderr and exits 2, leaving no file behind.
+2. The rig announces its run (random ``run_id``) on ``rig/run`` and listens ``SETTLE_S`` for
+   other rigs on the same names.  If an earlier one is there, it refuses (exit 2) with one
+   line that names it and says how to separate the two: a namespace or a ROS domain.
+3. One executor spins both nodes; every lockstep message carries the run id, and messages
+   of another run are dropped and counted.  The nodes' publishers write each message to the
+   bag as they publish it (``nodes.publishing``), so the bag is exactly this run's.
+4. SIGINT/SIGTERM set a flag; the rig stops between two callbacks and closes the bag with
+   everything published until then, with true statistics; exit 0.  A SIGKILL loses at most
+   the open 1 ms chunk, never an event (``recover BAG`` completes such a file).
 """
 
 from __future__ import annotations
 
+import os
+import random
+import socket
 import sys
 import time
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
+from jaw_interfaces.msg import RigRun
+
+from ..recording import format as fmt
+from ..recording.mcap_writer import RecordingError
 from ..rig.config import ConfigError
 from . import messages as mm
 from .device_node import DeviceNode
-from .recorder_node import RecorderNode
+from .publishing import BagSink
+from .recorder_node import open_bag
 from .simulator_node import SimulatorNode
 
-DRAIN_TIMEOUT_S = 10.0
+SETTLE_S = 1.5     # time for DDS discovery to show another rig before this one starts
 
 
-def _executor():
+def _executor(context=None):
     """
     Return rclpy's C++ EventsExecutor where there is one, else the SingleThreadedExecutor.
 
@@ -40,81 +58,173 @@ def _executor():
     """
     try:
         from rclpy.experimental import EventsExecutor
-        return EventsExecutor()
+        return EventsExecutor(context=context)
     except ImportError:
-        return SingleThreadedExecutor()
+        return SingleThreadedExecutor(context=context)
 
 
-def _config(args):
+class RunGuard(Node):
+    """This rig's announcement on rig/run, and the other rigs heard there."""
+
+    def __init__(self, run_id: int, bag_path: str, **kwargs):
+        super().__init__('rig', **kwargs)
+        self.own = RigRun(run_id=run_id, created_unix_ns=time.time_ns(), pid=os.getpid(),
+                          host=socket.gethostname(),
+                          fully_qualified_namespace=self.get_namespace(), bag_path=bag_path)
+        self.others: dict[int, RigRun] = {}
+        self._pub = self.create_publisher(RigRun, fmt.RIG_RUN.ros_name, mm.LATCHED)
+        self.create_subscription(RigRun, fmt.RIG_RUN.ros_name, self._heard, mm.LATCHED)
+        self._pub.publish(self.own)
+
+    def _heard(self, msg: RigRun) -> None:
+        if msg.run_id != self.own.run_id:
+            self.others[msg.run_id] = msg
+
+    def conflict(self) -> str | None:
+        """One sentence naming an earlier rig on these names (None when there is none)."""
+        mine = (self.own.created_unix_ns, self.own.run_id)
+        earlier = [r for r in self.others.values() if (r.created_unix_ns, r.run_id) < mine]
+        if earlier:
+            r = min(earlier, key=lambda r: (r.created_unix_ns, r.run_id))
+            bag = f', recording {r.bag_path}' if r.bag_path else ''
+            started = time.strftime('%H:%M:%S', time.localtime(r.created_unix_ns * 1e-9))
+            who = (f'another rig runs on these topics: run {r.run_id:016x} (pid {r.pid} on '
+                   f'{r.host}, namespace {r.fully_qualified_namespace}{bag}, started '
+                   f'{started})')
+        else:
+            topic = self.resolve_topic_name(fmt.BAR_STATE_BLOCK.ros_name)
+            pubs = self.get_publishers_info_by_topic(topic)
+            if not pubs:
+                return None
+            node = pubs[0].node_namespace.rstrip('/') + '/' + pubs[0].node_name
+            who = f'another jaw simulator (node {node}) publishes on {topic}'
+        ns = self.get_namespace().rstrip('/')
+        return (f'{who}; give this rig its own namespace (--ros-args -r __ns:={ns}/rig2) or '
+                f'ROS domain (ROS_DOMAIN_ID=<n> for both it and its trigger)')
+
+    def wait(self, executor, stop, settle_s: float = SETTLE_S) -> str | None:
+        """Spin ``settle_s`` (discovery), then return ``conflict()``."""
+        deadline = time.monotonic() + settle_s
+        while time.monotonic() < deadline and not stop:
+            executor.spin_once(timeout_sec=0.05)
+        return self.conflict()
+
+
+def _config(argv):
     """Read and validate the rig parameters from the command line (raises ConfigError)."""
     node = Node('rig')
     try:
-        return mm.config_from_node(node)
+        return mm.config_from_node(node, argv=argv)
     finally:
         node.destroy_node()
 
 
+class RigNodes:
+    """The simulator and device of one run, recording into ``writer`` (None: no bag)."""
+
+    def __init__(self, config, params=None, writer=None, run_id: int | None = None,
+                 context=None):
+        self.run_id = run_id or random.getrandbits(63) | 1
+        self.writer = writer
+        self.sink = BagSink(writer, config.topics) if writer is not None else None
+        kw = {} if context is None else {'context': context}
+        self.device = DeviceNode(config, params, sink=self.sink, run_id=self.run_id, **kw)
+        self.simulator = SimulatorNode(config, params, sink=self.sink, run_id=self.run_id,
+                                       **kw)
+        self.nodes = (self.device, self.simulator)
+
+    def run_until_recorded(self, executor, stop=None, timeout_s: float | None = None,
+                           guard: RunGuard | None = None) -> str:
+        """
+        Spin until the last trial is done, ``stop`` is set, or another rig shows up.
+
+        Returns why it ended: 'done', the signal's name, or the guard's conflict sentence.
+        Every message published until then is already in the bag.
+        """
+        deadline = None if timeout_s is None else time.monotonic() + timeout_s
+        while not self.simulator.finished:
+            if stop:
+                return stop.signal
+            if guard is not None and guard.others:
+                conflict = guard.conflict()
+                if conflict is not None and 'another rig' in conflict:
+                    return conflict
+            if deadline is not None and time.monotonic() > deadline:
+                raise RuntimeError(f'the rig did not finish in {timeout_s:g} s')
+            executor.spin_once(timeout_sec=0.05)
+        return 'done'
+
+    def close(self) -> None:
+        """Close the bag (summary, statistics) and destroy the nodes."""
+        if self.writer is not None:
+            self.writer.close()
+        for node in self.nodes:
+            node.destroy_node()
+
+
 def main(args=None):
+    argv = sys.argv if args is None else list(args)
     try:
-        rclpy.init(args=args)
+        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     except Exception as error:  # a malformed --ros-args line: say so, no traceback
         print(f'rig: the command line is not valid ROS arguments ({error}).'.replace('\n', ' '),
               file=sys.stderr)
         return 2
-    nodes = []
-    recorder = None
+    stop = mm.StopFlag()
     try:
+        return _run(argv, stop)
+    except ExternalShutdownException:
+        return 0
+    finally:
+        rclpy.try_shutdown()
+
+
+def _run(argv, stop) -> int:
+    try:
+        config = _config(argv)
+    except ConfigError as error:
+        print(f'rig: {error}', file=sys.stderr)
+        return 2
+    executor = _executor()
+    run_id = random.getrandbits(63) | 1
+    record = config.bag_path.lower() != 'none'
+    guard = RunGuard(run_id, config.bag_path if record else '')
+    executor.add_node(guard)
+    conflict = guard.wait(executor, stop)
+    if conflict is not None:
+        print(f'rig: {conflict}', file=sys.stderr)
+        return 2
+    if stop:
+        return 0
+    writer = None
+    if record:
         try:
-            config = _config(args)
-        except ConfigError as error:
+            writer = open_bag(config, None, None, run_id)
+        except RecordingError as error:
             print(f'rig: {error}', file=sys.stderr)
             return 2
-        executor = _executor()
-        if config.bag_path.lower() != 'none':
-            recorder = RecorderNode(config, drain=isinstance(executor, SingleThreadedExecutor))
-            nodes.append(recorder)
-        device = DeviceNode(config)
-        simulator = SimulatorNode(config, ready=recorder.subscribed if recorder else None)
-        nodes += [device, simulator]
-        for node in nodes:
+    rig = RigNodes(config, writer=writer, run_id=run_id)
+    log = rig.simulator.get_logger()
+    try:
+        for node in rig.nodes:
             executor.add_node(node)
-        if recorder is not None:
-            simulator.get_logger().info(f'recording to {recorder.path}')
-        while rclpy.ok() and not simulator.finished:
-            executor.spin_once(timeout_sec=0.1)
-        if recorder is not None:
-            _drain(executor, recorder, (simulator, device))
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception:
-        # SIGINT/SIGTERM shut the context down from the signal handler, possibly while a
-        # callback publishes: that publish fails, and it is the shutdown, not an error
-        if rclpy.ok():
-            raise
+        if writer is not None:
+            log.info(f'recording to {writer.path} (run {run_id:016x})')
+        why = rig.run_until_recorded(executor, stop, guard=guard)
     finally:
-        if recorder is not None:
-            recorder.close()
-        for node in nodes:
-            node.destroy_node()
-        rclpy.try_shutdown()
+        n = sum(rig.sink.counts.values()) if rig.sink else 0
+        rig.close()
+        guard.destroy_node()
+    stopped = '' if why == 'done' else f' (stopped: {why})'
+    if writer is not None:
+        print(f'[rig] bag closed: {writer.path} ({n} messages){stopped}', file=sys.stderr)
+    dropped = rig.simulator.foreign_dropped + rig.device.foreign_dropped
+    if dropped:
+        print(f'[rig] dropped {dropped} lockstep messages of other rig runs', file=sys.stderr)
+    if why.startswith('another rig'):
+        print(f'rig: {why}', file=sys.stderr)
+        return 2
     return 0
-
-
-def _drain(executor, recorder, publishers) -> None:
-    """Spin until the recorder got every message the nodes published (or a timeout)."""
-    expected = {}
-    for node in publishers:
-        for topic, n in node.published.items():
-            if topic in recorder.received:
-                expected[topic] = n
-    deadline = time.monotonic() + DRAIN_TIMEOUT_S
-    while rclpy.ok() and time.monotonic() < deadline:
-        if all(recorder.received[t] >= n for t, n in expected.items()):
-            return
-        executor.spin_once(timeout_sec=0.05)
-    missing = {t: n - recorder.received[t] for t, n in expected.items()
-               if recorder.received[t] < n}
-    recorder.get_logger().error(f'messages not recorded after {DRAIN_TIMEOUT_S:g} s: {missing}')
 
 
 if __name__ == '__main__':

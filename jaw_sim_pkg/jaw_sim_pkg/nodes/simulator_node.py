@@ -7,23 +7,29 @@ wall-clock race can change a result.  Pacing only decides *when* a block goes ou
 ``realtime`` keeps simulated time behind the wall clock; without it the rig runs as fast as
 it can, except while it waits for the experimenter (subject holding or at rest), where it
 paces too, so that a human's trigger meets a bag of sensible size.
+
+Every lockstep message carries the rig's random ``run_id``; a reply of another run (a
+second rig on the same topics) is dropped and counted in ``foreign_dropped``, never applied.
 """
 
 from __future__ import annotations
 
+import random
 import sys
 import time
 
-from rclpy.task import Future
 from rclpy.node import Node
+from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
 
-from jaw_interfaces.msg import BarStateBlock, JawState, ResistanceBlock
+from jaw_interfaces.msg import ResistanceBlock
 
+from ..recording import format as fmt
 from ..rig import config as rc
 from ..rig.lockstep import SimulatorEndpoint
 from ..rig.subject import Phase
 from . import messages as mm
+from .publishing import RigPublisher
 
 _WAITING_PHASES = (Phase.HOLDING, Phase.REST)
 
@@ -32,21 +38,21 @@ class SimulatorNode(Node):
     """The jaw, the subject in it, and the simulated clock."""
 
     def __init__(self, config: rc.RigConfig | None = None, params=None, ready=None,
-                 name: str = 'jaw_simulator', **kwargs):
+                 name: str = 'jaw_simulator', sink=None, run_id: int | None = None, **kwargs):
         super().__init__(name, **kwargs)
         self.config = config if config is not None else mm.config_from_node(self, params)
         self.endpoint = SimulatorEndpoint(self.config, params)
-        self._ready = ready          # extra start condition (the rig: recorder subscribed)
-        self.pub_clock = self.create_publisher(Clock, rc.TOPIC_CLOCK, mm.RELIABLE_ALL)
-        self.pub_state = self.create_publisher(JawState, rc.TOPIC_JAW_STATE, mm.RELIABLE_ALL)
-        self.pub_block = self.create_publisher(BarStateBlock, rc.TOPIC_BAR_STATE_BLOCK,
-                                               mm.RELIABLE_ALL)
-        self.create_subscription(ResistanceBlock, rc.TOPIC_RESISTANCE_BLOCK, self._on_reply,
+        self.run_id = run_id if run_id else random.getrandbits(63) | 1
+        self._ready = ready          # extra start condition
+        self.pub_clock = RigPublisher(self, fmt.CLOCK, sink)
+        self.pub_state = RigPublisher(self, fmt.JAW_STATE, sink)
+        self.pub_block = RigPublisher(self, fmt.BAR_STATE_BLOCK, sink)
+        self.create_subscription(ResistanceBlock, fmt.RESISTANCE_BLOCK.ros_name, self._on_reply,
                                  mm.RELIABLE_ALL)
         self.started = False
         self.finished = False
+        self.foreign_dropped = 0      # replies of another rig run (another run_id)
         self.done = Future()          # set after the last trial
-        self.published = {rc.TOPIC_CLOCK: 0, rc.TOPIC_JAW_STATE: 0, rc.TOPIC_BAR_STATE_BLOCK: 0}
         self._state_counter = 0
         self._next_block = None
         self._pace_timer = None
@@ -59,7 +65,7 @@ class SimulatorNode(Node):
             return
         if self.pub_block.get_subscription_count() < 1:
             return
-        if self.count_publishers(rc.TOPIC_RESISTANCE_BLOCK) < 1:
+        if self.count_publishers(fmt.RESISTANCE_BLOCK.ros_name) < 1:
             return
         if self._ready is not None and not self._ready():
             return
@@ -72,7 +78,18 @@ class SimulatorNode(Node):
         self._send(self.endpoint.first_block())
 
     # --- one exchange --------------------------------------------------------------------------
+    @property
+    def published(self) -> dict:
+        """Messages published per topic."""
+        return {p.topic: p.count for p in (self.pub_clock, self.pub_state, self.pub_block)}
+
     def _on_reply(self, msg: ResistanceBlock) -> None:
+        if msg.run_id != self.run_id:
+            self.foreign_dropped += 1
+            if self.foreign_dropped == 1:
+                self.get_logger().warn(f'dropping lockstep replies of another rig run '
+                                       f'({msg.run_id:x}; this run is {self.run_id:x})')
+            return
         if self.finished or not self.started:
             return
         final, block = self.endpoint.on_resistance(mm.reply_from_msg(msg))
@@ -96,8 +113,7 @@ class SimulatorNode(Node):
         self._send(block)
 
     def _send(self, block) -> None:
-        self.pub_block.publish(mm.bar_block_to_msg(block))
-        self.published[rc.TOPIC_BAR_STATE_BLOCK] += 1
+        self.pub_block.publish(mm.bar_block_to_msg(block, self.run_id))
 
     def _pace(self, block) -> float:
         """Seconds to wait before ``block`` goes out (0 when simulated time is behind)."""
@@ -121,10 +137,8 @@ class SimulatorNode(Node):
                 self.pub_state.publish(mm.jaw_state_msg(n, self._state_counter, final.rows[i],
                                                         final.recruitment[i]))
                 self._state_counter += 1
-                self.published[rc.TOPIC_JAW_STATE] += 1
         if len(final.rows):
             self.pub_clock.publish(Clock(clock=mm.stamp_of_sample(first + len(final.rows) - 1)))
-            self.published[rc.TOPIC_CLOCK] += 1
 
 
 def main(args=None):

@@ -4,35 +4,58 @@ The `trigger` executable: the experimenter's hand on the unloading device.
     trigger arm --threshold 100     arm the solenoid: release at the first force sample >= 100 N
     trigger release                 release the lower bar now
     trigger start [--initial-force N --mouth-opening MM --travel-distance MM]
+    trigger --rig /rig2 release     the rig in namespace /rig2 (when several rigs answer)
 
-Prints the device's answer; exit code 0 when accepted, 1 when not accepted (the reason is
-printed), 2 for a bad command line, 3 when the service does not appear.  ROS arguments go
-after --ros-args as usual.
+It first finds the rigs that answer (their release services on the graph); with more than
+one it refuses unless told which with ``--rig NS``.  A release carries the time it was
+asked, so the device refuses it if a new trial has begun in the meantime.  Prints the
+device's answer; exit code 0 when accepted, 1 when not accepted (the reason is printed),
+2 for a bad command line or a threshold the subject cannot reach, 3 when no rig answers.
+ROS arguments go after --ros-args as usual.
 """
 
 from __future__ import annotations
 
-import argparse
-import sys
+import time
 
-import rclpy
-from rclpy.executors import ExternalShutdownException
+INVOKED_UNIX_NS = time.time_ns()   # before the slow imports: when the experimenter asked
 
-from jaw_interfaces.srv import ArmSolenoid, ReleaseSolenoid, StartTrial
+import argparse  # noqa: E402
+import sys  # noqa: E402
 
-from ..rig import config as rc
-from . import messages as mm
+import rclpy  # noqa: E402
+from rclpy.executors import ExternalShutdownException  # noqa: E402
+
+from jaw_interfaces.srv import ArmSolenoid, ReleaseSolenoid, StartTrial  # noqa: E402
+
+from ..rig import config as rc  # noqa: E402
+from . import messages as mm  # noqa: E402
 
 WAIT_S = 10.0
+SETTLE_S = 1.0     # after the first rig appears, time for the others to be discovered
+
+
+def _positive(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'{text!r} is not a number') from None
+    if not value > 0.0 or value == float('inf'):
+        raise argparse.ArgumentTypeError(f'{text} must be a positive, finite number')
+    return value
 
 
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog='trigger', description=__doc__.split('\n\n')[0])
-    p.add_argument('--timeout', type=float, default=WAIT_S,
-                   help='seconds to wait for the service (default %(default)s)')
+    p.add_argument('--timeout', type=_positive, default=WAIT_S,
+                   help='seconds to wait for the rig (> 0; default %(default)s)')
+    p.add_argument('--rig', metavar='NS', default=None,
+                   help='namespace of the rig to command, e.g. /rig2 (needed when several '
+                        'rigs answer)')
     sub = p.add_subparsers(dest='command', required=True)
     arm = sub.add_parser('arm', help='arm the solenoid with a release threshold')
-    arm.add_argument('--threshold', type=float, required=True, help='release threshold (N)')
+    arm.add_argument('--threshold', type=_positive, required=True,
+                     help='release threshold (N, > 0)')
     sub.add_parser('release', help='release the lower bar now')
     start = sub.add_parser('start', help='start a trial (rig with autostart:=false)')
     start.add_argument('--initial-force', type=float, default=0.0, help='N (0: configured)')
@@ -40,6 +63,50 @@ def _parser() -> argparse.ArgumentParser:
     start.add_argument('--travel-distance', type=float, default=0.0, help='mm (0: configured)')
     start.add_argument('--opener-force', type=float, default=0.0, help='N (0: configured)')
     return p
+
+
+def _namespace(ns: str) -> str:
+    return '/' + ns.strip('/')
+
+
+def rig_namespaces(node) -> list[str]:
+    """Namespaces of the rigs whose release service is on the graph ('/' for the root)."""
+    tail = '/' + rc.SERVICE_RELEASE
+    out = []
+    for name, types in node.get_service_names_and_types():
+        if name.endswith(tail) and 'jaw_interfaces/srv/ReleaseSolenoid' in types:
+            out.append(name[:-len(tail)] or '/')
+    return sorted(out)
+
+
+def find_rig(node, wanted: str | None, timeout_s: float):
+    """
+    Return (namespace, None, 0) of the one rig to command, else (None, reason, exit code).
+
+    Waits up to ``timeout_s`` for a first rig, then ``SETTLE_S`` for others.
+    """
+    deadline = time.monotonic() + timeout_s
+    found, settle = [], None
+    while time.monotonic() < deadline:
+        found = rig_namespaces(node)
+        if wanted is not None and wanted in found:
+            return wanted, None, 0
+        if found and settle is None:
+            settle = min(deadline, time.monotonic() + SETTLE_S)
+        if settle is not None and time.monotonic() >= settle:
+            break
+        rclpy.spin_once(node, timeout_sec=0.05)
+    if wanted is not None:
+        others = f' (rigs answering: {", ".join(found)})' if found else ''
+        return None, (f'no rig in namespace {wanted} did answer within {timeout_s:g} s'
+                      f'{others}'), 3
+    if not found:
+        return None, (f'service {rc.SERVICE_RELEASE} did not answer within {timeout_s:g} s '
+                      '(is the rig running, with the same ROS_DOMAIN_ID?)'), 3
+    if len(found) > 1:
+        return None, (f'{len(found)} rigs answer ({", ".join(found)}); say which with '
+                      f'--rig NS, e.g. trigger --rig {found[-1]} ...'), 2
+    return found[0], None, 0
 
 
 def call(node, srv_type, name, request, timeout_s=WAIT_S):
@@ -55,28 +122,37 @@ def call(node, srv_type, name, request, timeout_s=WAIT_S):
         node.destroy_client(client)
 
 
+def _request(opts):
+    if opts.command == 'arm':
+        return ArmSolenoid, rc.SERVICE_ARM, ArmSolenoid.Request(threshold_n=opts.threshold)
+    if opts.command == 'release':
+        return ReleaseSolenoid, rc.SERVICE_RELEASE, ReleaseSolenoid.Request(
+            requested_unix_ns=INVOKED_UNIX_NS)
+    req = StartTrial.Request()
+    c = req.condition
+    c.initial_force_n = opts.initial_force
+    c.mouth_opening_m = opts.mouth_opening * 1e-3
+    c.travel_distance_m = opts.travel_distance * 1e-3
+    c.opener_force_n = opts.opener_force
+    return StartTrial, rc.SERVICE_START_TRIAL, req
+
+
 def main(args=None):
     argv, ros_args = mm.split_ros_args(sys.argv[1:] if args is None else args)
     try:
         opts = _parser().parse_args(argv)
     except SystemExit as exc:
         return 2 if exc.code else 0
-    if opts.command == 'arm':
-        srv, name, req = ArmSolenoid, rc.SERVICE_ARM, ArmSolenoid.Request(
-            threshold_n=opts.threshold)
-    elif opts.command == 'release':
-        srv, name, req = ReleaseSolenoid, rc.SERVICE_RELEASE, ReleaseSolenoid.Request()
-    else:
-        req = StartTrial.Request()
-        c = req.condition
-        c.initial_force_n = opts.initial_force
-        c.mouth_opening_m = opts.mouth_opening * 1e-3
-        c.travel_distance_m = opts.travel_distance * 1e-3
-        c.opener_force_n = opts.opener_force
-        srv, name = StartTrial, rc.SERVICE_START_TRIAL
+    srv, service, req = _request(opts)
+    wanted = None if opts.rig is None else _namespace(opts.rig)
     rclpy.init(args=['trigger'] + ros_args)
     node = rclpy.create_node('trigger')
     try:
+        ns, why, code = find_rig(node, wanted, opts.timeout)
+        if ns is None:
+            print(f'trigger: {why}', file=sys.stderr)
+            return code
+        name = ns.rstrip('/') + '/' + service
         response = call(node, srv, name, req, opts.timeout)
     except (KeyboardInterrupt, ExternalShutdownException):
         return 130
@@ -87,6 +163,9 @@ def main(args=None):
         print(f'trigger: service {name} did not answer within {opts.timeout:g} s '
               '(is the rig running, with the same ROS_DOMAIN_ID?)', file=sys.stderr)
         return 3
+    if not response.accepted and getattr(response, 'out_of_range', False):
+        print(f'trigger: not accepted: {response.message}', file=sys.stderr)
+        return 2
     print(f'{"accepted" if response.accepted else "not accepted"}: {response.message}')
     return 0 if response.accepted else 1
 

@@ -11,12 +11,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import time
 
 from .. import model
 from ..model import conditions as model_conditions
 from ..model import equilibrium
 from ..model.parameters import INDEX as P_INDEX
+from ..recording import format as fmt
 
 DT_S = 1e-4                 # the model's output step (the paper's 0.1 ms)
 STEP_RATE_HZ = 10000        # 1 / DT_S; sensor rates are this divided by an integer
@@ -25,23 +25,21 @@ STEP_RATE_HZ = 10000        # 1 / DT_S; sensor rates are this divided by an inte
 # 0.1 ms), and the finer step keeps the rig within 0.1 um of the exact device model
 N_SUB = 2
 
-# Topics every node and the recorder agree on.
-TOPIC_CLOCK = '/clock'
-TOPIC_JAW_STATE = '/jaw/state'
-TOPIC_BAR_STATE_BLOCK = '/rig/bar_state_block'
-TOPIC_RESISTANCE_BLOCK = '/rig/resistance_block'
-TOPIC_RESISTANCE = '/device/resistance'
-TOPIC_STRAIN_GAUGE = '/sensors/strain_gauge'
-TOPIC_POSITION = '/sensors/lower_bar_position'
-TOPIC_EVENTS = '/rig/events'
-TOPIC_TRIAL_CONDITION = '/rig/trial_condition'
-SERVICE_ARM = '/device/arm_solenoid'
-SERVICE_RELEASE = '/device/release_solenoid'
-SERVICE_START_TRIAL = '/rig/start_trial'
-
-DEFAULT_TOPICS = (TOPIC_STRAIN_GAUGE, TOPIC_POSITION, TOPIC_RESISTANCE, TOPIC_JAW_STATE,
-                  TOPIC_EVENTS, TOPIC_TRIAL_CONDITION, TOPIC_CLOCK, TOPIC_BAR_STATE_BLOCK,
-                  TOPIC_RESISTANCE_BLOCK)
+# Topics and services: defined once in recording.format (re-exported under the old names).
+TOPIC_CLOCK = fmt.CLOCK.topic
+TOPIC_JAW_STATE = fmt.JAW_STATE.topic
+TOPIC_BAR_STATE_BLOCK = fmt.BAR_STATE_BLOCK.topic
+TOPIC_RESISTANCE_BLOCK = fmt.RESISTANCE_BLOCK.topic
+TOPIC_RESISTANCE = fmt.RESISTANCE.topic
+TOPIC_STRAIN_GAUGE = fmt.STRAIN_GAUGE.topic
+TOPIC_POSITION = fmt.POSITION.topic
+TOPIC_EVENTS = fmt.EVENTS.topic
+TOPIC_TRIAL_CONDITION = fmt.TRIAL_CONDITION.topic
+SERVICE_ARM = fmt.SERVICE_ARM
+SERVICE_RELEASE = fmt.SERVICE_RELEASE
+SERVICE_START_TRIAL = fmt.SERVICE_START_TRIAL
+DEFAULT_TOPICS = fmt.DEFAULT_TOPICS
+default_bag_path = fmt.default_bag_path
 
 
 class ConfigError(ValueError):
@@ -95,6 +93,8 @@ SPECS = (
     Spec('bag_path', '', 'str', '',
          description='MCAP file to write ("" = bags/<timestamp>_<condition>.mcap, '
                      '"none" = no recording)'),
+    Spec('overwrite', False, 'bool', '',
+         description='replace an existing file at bag_path (false: refuse to start)'),
     Spec('topics', list(DEFAULT_TOPICS), 'str_list', '',
          description='topics the recorder writes'),
     Spec('block_steps', 10, 'int', 'steps', 1, 100, 1.0,
@@ -156,6 +156,7 @@ class RigConfig:
     autostart: bool = True
     realtime: bool = True
     bag_path: str = ''
+    overwrite: bool = False
     topics: tuple = DEFAULT_TOPICS
     block_steps: int = 10
     released_block_steps: int = 1
@@ -202,7 +203,7 @@ class RigConfig:
             'state_rate_hz': self.state_rate_hz,
             'noise': self.noise, 'seed': self.seed, 'auto_trigger': self.auto_trigger,
             'trials': self.trials, 'autostart': self.autostart, 'realtime': self.realtime,
-            'bag_path': self.bag_path, 'topics': list(self.topics),
+            'bag_path': self.bag_path, 'overwrite': self.overwrite, 'topics': list(self.topics),
             'block_steps': self.block_steps, 'released_block_steps': self.released_block_steps,
             'ramp_rate': self.ramp_rate_n_s, 'tremor': self.tremor_n,
             'after_impact': self.after_impact_s * 1e3, 'max_release': self.max_release_s * 1e3,
@@ -239,6 +240,7 @@ class RigConfig:
             state_rate_hz=STEP_RATE_HZ / k_state, noise=v['noise'],
             seed=v['seed'], auto_trigger=v['auto_trigger'], trials=v['trials'],
             autostart=v['autostart'], realtime=v['realtime'], bag_path=v['bag_path'],
+            overwrite=v['overwrite'],
             topics=tuple(v['topics']), block_steps=v['block_steps'],
             released_block_steps=v['released_block_steps'], ramp_rate_n_s=v['ramp_rate'],
             tremor_n=v['tremor'], after_impact_s=v['after_impact'] * 1e-3,
@@ -394,9 +396,3 @@ def check_condition(cond: model.Condition, params=None) -> None:
 
 def _opener(p, cond):
     return p[P_INDEX['opener_force']] if cond.opener_force_n is None else cond.opener_force_n
-
-
-def default_bag_path(cond: model.Condition, directory: str = 'bags', now: float | None = None):
-    """bags/<timestamp>_<condition label>.mcap (local time, second resolution)."""
-    stamp = time.strftime('%Y%m%dT%H%M%S', time.localtime(time.time() if now is None else now))
-    return f'{directory}/{stamp}_{cond.label}.mcap'

@@ -58,6 +58,10 @@ class CommandRejected(Exception):
     """A command that the solenoid's state does not allow; the message says why."""
 
 
+class ThresholdOutOfRange(CommandRejected):
+    """A release threshold that can never trigger (not positive, or above the bite)."""
+
+
 @dataclasses.dataclass(frozen=True)
 class DeviceParams:
     """The device's parameters (SI), taken from the model's parameter vector."""
@@ -185,7 +189,8 @@ class SolenoidMachine:
 
     def arm(self, threshold_n: float) -> str:
         if not (math.isfinite(threshold_n) and threshold_n > 0.0):
-            raise CommandRejected(f'threshold_n = {threshold_n:g} N must be a positive number')
+            raise ThresholdOutOfRange(f'threshold_n = {threshold_n:g} N must be a positive '
+                                      'number')
         if self.state in (Solenoid.RELEASED, Solenoid.ON_END_STOP):
             raise CommandRejected(f'the solenoid has already released the lower bar (state '
                                   f'{self.state.name}); arm again after TRIAL_DONE')

@@ -40,8 +40,9 @@ from ..model import layout as L
 from ..model.integrator import hermite_crossing
 from ..model.parameters import defaults
 from .config import DT_S, RigConfig
+from ..recording.format import EventKind
 from .device_model import (CommandRejected, DeviceParams, PositionSensor, ResistanceModel,
-                           Solenoid, SolenoidMachine, StrainGauge)
+                           Solenoid, SolenoidMachine, StrainGauge, ThresholdOutOfRange)
 from .jaw_simulator import JawSimulator, Linearization
 from .subject import Phase, Subject
 
@@ -61,16 +62,6 @@ class Command(enum.IntEnum):
     RELEASE = 2       # the solenoid releases the bar at rollback_sample
     RELAX = 3         # trial done at rollback_sample: bar re-latched, subject relaxes
     STOP = 4          # last trial done at rollback_sample: no further block
-
-
-class EventKind(enum.IntEnum):
-    """TrialEvent.event values."""
-
-    LOADING = 0
-    ARMED = 1
-    RELEASED = 2
-    IMPACT = 3
-    TRIAL_DONE = 4
 
 
 @dataclasses.dataclass
@@ -247,6 +238,28 @@ class DeviceEndpoint:
         self._last = None                  # (n, x, v, f, measured f, xm, vm, phase)
 
     # --- commands from the services (any thread) -------------------------------------------
+    def reachable_threshold_n(self, cond: model.Condition) -> float:
+        """
+        The highest measured force [N] the subject reaches under ``cond``.
+
+        The subject ramps to Fstart and holds it; tremor (3 x its RMS) and, with the sensor
+        models on, the gauge's gain, offset and 3 standard deviations of its noise lift the
+        measured peak.  A threshold above it would never release the bar.
+        """
+        f = cond.fstart_n + 3.0 * self.config.tremor_n
+        s = self.config.sensors
+        if s.enabled:
+            f = s.gauge_gain * f + s.gauge_offset_n + 3.0 * s.gauge_noise_n
+        return f
+
+    def _check_reachable(self, threshold_n: float, cond: model.Condition, trial: int) -> None:
+        top = self.reachable_threshold_n(cond)
+        if math.isfinite(threshold_n) and threshold_n > top:
+            raise ThresholdOutOfRange(
+                f'threshold {threshold_n:g} N cannot be reached: in trial {trial} '
+                f'({cond.label}) the subject bites {cond.fstart_n:g} N and the gauge reads at '
+                f'most about {top:.1f} N; reachable thresholds: 0-{top:.1f} N')
+
     def arm(self, threshold_n: float) -> str:
         threshold_n = float(threshold_n)
         with self.lock:
@@ -259,10 +272,14 @@ class DeviceEndpoint:
                     raise CommandRejected('no trial is running or about to start (state '
                                           'IDLE); start one with /rig/start_trial first')
                 SolenoidMachine(Solenoid.HOLDING).arm(threshold_n)   # the same checks
+                self._check_reachable(threshold_n, self._start_requested
+                                      or self.config.condition(), self.trial_index + 1)
                 self._next_threshold_n = threshold_n
                 self._pending.append(('arm', threshold_n))
                 return (f'armed for trial {self.trial_index + 1}: releases at the first force '
                         f'sample >= {threshold_n:g} N')
+            if math.isfinite(threshold_n) and threshold_n > 0.0:
+                self._check_reachable(threshold_n, self.condition, self.trial_index)
             msg = self.solenoid.arm(threshold_n)
             self._pending.append(('arm', threshold_n))
             return msg

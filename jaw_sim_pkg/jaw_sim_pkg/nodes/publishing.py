@@ -1,0 +1,97 @@
+"""
+Publishers of the rig: counted, and recorded in-process at the moment they publish.
+
+A ``RigPublisher`` hands each message first to the rig's ``BagSink`` (when the rig records
+that topic) and then to DDS.  The bag therefore holds exactly what this rig published, in
+the order it published it, whatever else runs on the same topics; nothing is in flight
+between publisher and bag when a signal or a SIGKILL arrives; and the recorder's counts
+are the publishers' counts.  External subscribers (a standalone ``recorder``, ``trigger``,
+monitoring tools) get every message over DDS as before.
+"""
+
+from __future__ import annotations
+
+from rclpy.serialization import serialize_message
+
+from ..recording import format as fmt
+from ..recording.mcap_writer import McapBagWriter
+from . import messages as mm
+
+_SECOND_NS = 1_000_000_000
+
+
+def stamp_ns(msg) -> int | None:
+    """Simulated time of a message [ns]: its header stamp, a Clock's time, or None."""
+    stamp = getattr(getattr(msg, 'header', None), 'stamp', None)
+    if stamp is None:
+        stamp = getattr(msg, 'clock', None)
+    if stamp is None:
+        return None
+    return stamp.sec * _SECOND_NS + stamp.nanosec
+
+
+class BagSink:
+    """
+    Write messages to one MCAP bag as the recorder does (log time = simulated time).
+
+    Unstamped messages (the trial condition, the lockstep replies) take the latest
+    simulated time seen, as ``rosbag2 record --use-sim-time`` gives.
+    """
+
+    def __init__(self, writer: McapBagWriter, topics):
+        self.writer = writer
+        self.topics = frozenset(topics)
+        self.counts = {}
+        self.sim_time_ns = 0
+        for topic in topics:
+            if topic in mm.TOPIC_TYPES:
+                ch = fmt.BY_TOPIC[topic]
+                writer.add_topic(topic, ch.type, latched=ch.latched)
+                self.counts[topic] = 0
+
+    def record(self, topic: str, msg) -> None:
+        """Serialize and write ``msg`` (the publishers call this)."""
+        if topic in self.counts:
+            self.write(topic, serialize_message(msg), stamp_ns(msg))
+            if topic == fmt.TRIAL_CONDITION.topic:
+                self.condition_metadata(msg)
+
+    def write(self, topic: str, data: bytes, t_ns: int | None) -> None:
+        """Write serialized ``data`` stamped ``t_ns`` (None: the latest simulated time)."""
+        if t_ns is None:
+            t_ns = self.sim_time_ns
+        elif t_ns > self.sim_time_ns:
+            self.sim_time_ns = t_ns
+        self.writer.write(topic, data, t_ns, t_ns)
+        self.counts[topic] += 1
+
+    def condition_metadata(self, c) -> None:
+        """The trial_condition_<i> metadata record of the i-th TrialCondition."""
+        i = self.counts[fmt.TRIAL_CONDITION.topic]
+        self.writer.add_metadata(fmt.METADATA_TRIAL_CONDITION.format(i), {
+            'label': c.label, 'initial_force_n': c.initial_force_n,
+            'mouth_opening_m': c.mouth_opening_m, 'travel_distance_m': c.travel_distance_m,
+            'opener_force_n': c.opener_force_n, 'free_jaw': c.free_jaw})
+
+
+class RigPublisher:
+    """A publisher on one rig channel that counts its messages and records them first."""
+
+    def __init__(self, node, channel: fmt.Channel, sink: BagSink | None = None):
+        self.channel = channel
+        self.topic = channel.topic
+        self.count = 0
+        self._sink = sink if sink is not None and channel.topic in sink.counts else None
+        self._pub = node.create_publisher(mm.TOPIC_TYPES[channel.topic], channel.ros_name,
+                                          mm.qos_of(channel))
+
+    def publish(self, msg) -> None:
+        """Record ``msg`` (so a crash right after cannot lose it), then send it."""
+        if self._sink is not None:
+            self._sink.record(self.topic, msg)
+        self._pub.publish(msg)
+        self.count += 1
+
+    def get_subscription_count(self) -> int:
+        """Matched subscriptions on the ROS graph."""
+        return self._pub.get_subscription_count()
