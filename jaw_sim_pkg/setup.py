@@ -21,6 +21,7 @@ EXECUTABLES = [
     ('diagnose', 'jaw_sim_pkg.diagnosis.cli:diagnose_main'),
     ('replay', 'jaw_sim_pkg.nodes.replay_node:main'),
     ('experiment', 'jaw_sim_pkg.tools.experiment:main'),
+    ('recover', 'jaw_sim_pkg.recording.recover:main'),
 ]
 
 setup(

@@ -268,7 +268,7 @@ def test_sigterm_closes_the_bag(tmp_path):
     try:
         deadline = time.monotonic() + RIG_TIMEOUT_S
         while time.monotonic() < deadline:
-            if os.path.exists(bag) and os.path.getsize(bag) > 100_000:
+            if os.path.exists(bag) and os.path.getsize(bag) > 400_000:
                 break
             assert rig.poll() is None, rig.communicate()[1]
             time.sleep(0.2)

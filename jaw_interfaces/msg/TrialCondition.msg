@@ -6,3 +6,5 @@ float64 travel_distance_m         # free travel of the lower bar after release u
 float64 opener_force_n            # jaw-opener (co-contraction) force during the static bite (N)
 bool free_jaw                     # true = jaw moves without the lower bar attached
 string label                      # free-text label of the condition, e.g. "100N_cocontraction"
+bool opener_force_pinned          # true = the condition sets opener_force_n; false = it is the
+                                  # subject's own co-contraction (the model's), given for reference

@@ -3,29 +3,36 @@ The `summary` executable: what one rig bag says about its trials, read from the 
 
     summary bags/20261213T101500_F100_MO33.5_TD3.7.mcap     (no argument: the newest bag)
 
-Reads the file with mcap_ros2.reader (so the bag is checked to be readable as rosbag2 writes
-it) and prints per trial: peak force, release time, time from release to zero force, travel
-of the lower bar at zero force, impact velocity; then the messages per topic.
+Prints per trial: the peak force of the hold, the release time, the time from release to
+zero force and the lower bar's travel then (searched up to the impact only: after it the
+force rebounds from the end stop), the impact velocity and the end-stop peak; then the
+messages per topic.  The bag is read with ``recording.mcap_scan``: a file that is not a
+usable bag gives one line and exit 2, a killed bag is read with a one-line warning.
 """
 
 from __future__ import annotations
 
 import argparse
-import collections
 import dataclasses
 import glob
 import math
 import os
 import sys
+import warnings
 
 import numpy as np
 
-NS_PER_SAMPLE = 100_000
+from .recording import format as fmt
+from .recording.decode import decode
+from .recording.mcap_scan import BagError, TruncatedBagWarning, scan
+
+NS_PER_SAMPLE = fmt.NS_PER_SAMPLE
 ZERO_FORCE_FRACTION = 0.01   # "zero force": the bite fell below 1 % of its value at release
-TOPIC_GAUGE = '/sensors/strain_gauge'
-TOPIC_POSITION = '/sensors/lower_bar_position'
-TOPIC_EVENTS = '/rig/events'
-EVENT_NAMES = ('LOADING', 'ARMED', 'RELEASED', 'IMPACT', 'TRIAL_DONE')
+TOPIC_GAUGE = fmt.STRAIN_GAUGE.topic
+TOPIC_POSITION = fmt.POSITION.topic
+TOPIC_EVENTS = fmt.EVENTS.topic
+EVENT_NAMES = fmt.EVENT_NAMES
+_COUNTED = (fmt.STRAIN_GAUGE, fmt.POSITION, fmt.RESISTANCE, fmt.JAW_STATE, fmt.EVENTS)
 
 
 @dataclasses.dataclass
@@ -43,6 +50,8 @@ class BagData:
     metadata: dict
     sequences: dict              # topic -> per-message sample_index where the type has one
     profile: str
+    truncated: bool = False
+    lost: str = ''
 
 
 def _sample(stamp) -> int:
@@ -50,72 +59,65 @@ def _sample(stamp) -> int:
 
 
 def read_bag(path: str) -> BagData:
-    """Decode every message of a rig bag with mcap_ros2 (the reader of rosbag2 MCAP files)."""
-    from mcap.reader import make_reader
-    from mcap_ros2.reader import read_ros2_messages
-
-    counts = collections.Counter()
-    g_s, g_i, g_f, p_s, p_i, p_x, events = [], [], [], [], [], [], []
-    seqs = collections.defaultdict(list)
-    metadata = {}
-    with open(path, 'rb') as f:
-        reader = make_reader(f)
-        profile = reader.get_header().profile
-        for record in reader.iter_metadata():
-            metadata[record.name] = dict(record.metadata)
-    with open(path, 'rb') as f:
-        for item in read_ros2_messages(f, log_time_order=False):
-            topic, msg = item.channel.topic, item.ros_msg
-            counts[topic] += 1
-            if hasattr(msg, 'sample_index'):
-                seqs[topic].append(msg.sample_index)
-            if topic == TOPIC_GAUGE:
-                g_s.append(_sample(msg.header.stamp))
-                g_i.append(msg.sample_index)
-                g_f.append(msg.force_n)
-            elif topic == TOPIC_POSITION:
-                p_s.append(_sample(msg.header.stamp))
-                p_i.append(msg.sample_index)
-                p_x.append(msg.position_m)
-            elif topic == TOPIC_EVENTS:
-                events.append((EVENT_NAMES[msg.event], msg.trial_index, msg.sample_index,
-                               msg.value, msg.detail, msg.by_service))
-    order_g = np.argsort(np.array(g_i, dtype=np.int64), kind='stable')
-    order_p = np.argsort(np.array(p_i, dtype=np.int64), kind='stable')
-    events.sort(key=lambda e: (e[2], EVENT_NAMES.index(e[0])))
-    return BagData(dict(counts), np.array(g_s, np.int64)[order_g],
-                   np.array(g_i, np.int64)[order_g], np.array(g_f)[order_g],
-                   np.array(p_s, np.int64)[order_p], np.array(p_i, np.int64)[order_p],
-                   np.array(p_x)[order_p], events, metadata,
-                   {t: np.sort(np.array(v, np.int64)) for t, v in seqs.items()}, profile)
+    """Decode the sensor and event topics of a rig bag (raises BagError for a bad file)."""
+    sc = scan(path)
+    topics = decode(sc, [c.topic for c in _COUNTED])
+    g = topics.get(TOPIC_GAUGE, [])
+    x = topics.get(TOPIC_POSITION, [])
+    events = sorted(((EVENT_NAMES[m.event] if m.event < len(EVENT_NAMES) else str(m.event),
+                      m.trial_index, m.sample_index, m.value, m.detail, m.by_service)
+                     for _, m in topics.get(TOPIC_EVENTS, [])),
+                    key=lambda e: (e[2], EVENT_NAMES.index(e[0]) if e[0] in EVENT_NAMES else 9))
+    g_i = np.array([m.sample_index for _, m in g], np.int64)
+    p_i = np.array([m.sample_index for _, m in x], np.int64)
+    og, op = np.argsort(g_i, kind='stable'), np.argsort(p_i, kind='stable')
+    seqs = {t: np.sort(np.array([m.sample_index for _, m in v], np.int64))
+            for t, v in topics.items() if v and hasattr(v[0][1], 'sample_index')}
+    return BagData(sc.counts(), np.array([_sample(m.header.stamp) for _, m in g], np.int64)[og],
+                   g_i[og], np.array([m.force_n for _, m in g], float)[og],
+                   np.array([_sample(m.header.stamp) for _, m in x], np.int64)[op], p_i[op],
+                   np.array([m.position_m for _, m in x], float)[op], events, sc.metadata,
+                   seqs, sc.profile, sc.truncated, sc.lost)
 
 
 @dataclasses.dataclass
 class TrialSummary:
+    """One released trial: forces [N], times [s], travel [m], velocity [m/s]."""
+
     trial: int
-    peak_force_n: float
+    peak_force_n: float              # the hold: LOADING to the release
     release_time_s: float
     force_at_release_n: float
-    release_to_zero_force_s: float
+    release_to_zero_force_s: float   # NaN when the force stays above zero until the impact
     travel_at_zero_force_m: float
     impact_velocity_m_s: float
+    end_stop_peak_n: float           # impact to TRIAL_DONE: the bar on its end stop
+
+
+def _first(bag: BagData, name: str, trial: int, default):
+    hits = [e for e in bag.events if e[0] == name and e[1] == trial]
+    return hits[0] if hits else default
+
+
+def _peak(bag: BagData, lo: int, hi: int) -> float:
+    m = (bag.gauge_sample >= lo) & (bag.gauge_sample <= hi)
+    return float(np.max(bag.force_n[m])) if m.any() else math.nan
 
 
 def summarize(bag: BagData) -> list[TrialSummary]:
     """One TrialSummary per released trial in the bag."""
     out = []
+    big = np.iinfo(np.int64).max
     for name, trial, n_rel, f_rel, _, _ in bag.events:
         if name != 'RELEASED':
             continue
-        done = [e[2] for e in bag.events if e[0] == 'TRIAL_DONE' and e[1] == trial]
-        n_end = done[0] if done else np.iinfo(np.int64).max
-        start = [e[2] for e in bag.events if e[0] == 'LOADING' and e[1] == trial]
-        n_start = start[0] if start else 0
-        in_trial = (bag.gauge_sample >= n_start) & (bag.gauge_sample <= n_end)
-        peak = float(np.max(bag.force_n[in_trial])) if in_trial.any() else math.nan
-        after = (bag.gauge_sample >= n_rel) & (bag.gauge_sample <= n_end)
-        level = ZERO_FORCE_FRACTION * f_rel
-        zero = np.nonzero(after & (bag.force_n <= level))[0]
+        n_end = _first(bag, 'TRIAL_DONE', trial, (0, 0, big))[2]
+        n_start = _first(bag, 'LOADING', trial, (0, 0, 0))[2]
+        impact = _first(bag, 'IMPACT', trial, None)
+        n_imp = impact[2] if impact is not None else n_end
+        # the zero-force search ends at the impact: after it the end stop pushes back
+        after = (bag.gauge_sample >= n_rel) & (bag.gauge_sample <= n_imp)
+        zero = np.nonzero(after & (bag.force_n <= ZERO_FORCE_FRACTION * f_rel))[0]
         t_zero = x_zero = math.nan
         if zero.size:
             n_zero = int(bag.gauge_sample[zero[0]])
@@ -123,16 +125,24 @@ def summarize(bag: BagData) -> list[TrialSummary]:
             k = np.searchsorted(bag.position_sample, n_zero)
             if k < bag.position_sample.size and bag.position_sample[k] == n_zero:
                 x_zero = float(bag.position_m[k])
-        impact = [e[3] for e in bag.events if e[0] == 'IMPACT' and e[1] == trial]
-        out.append(TrialSummary(trial, peak, n_rel * NS_PER_SAMPLE * 1e-9, f_rel, t_zero, x_zero,
-                                impact[0] if impact else math.nan))
+        out.append(TrialSummary(
+            trial, _peak(bag, n_start, n_rel), n_rel * NS_PER_SAMPLE * 1e-9, f_rel, t_zero,
+            x_zero, impact[3] if impact is not None else math.nan,
+            _peak(bag, n_imp, n_end) if impact is not None else math.nan))
     return out
 
 
-def report(path: str) -> str:
-    bag = read_bag(path)
+def _ms(value_s: float, note: str) -> str:
+    return f'{value_s * 1e3:9.3f} ms' if math.isfinite(value_s) else f'      n/a    ({note})'
+
+
+def report(path: str, bag: BagData | None = None) -> str:
+    """The summary text of one bag."""
+    bag = read_bag(path) if bag is None else bag
     lines = [f'bag: {path} (profile {bag.profile!r})']
-    rig = bag.metadata.get('jaw_rig', {})
+    if bag.truncated:
+        lines.append(f'  truncated (recorder killed): {bag.lost}; `recover {path}` completes it')
+    rig = bag.metadata.get(fmt.METADATA_RIG, {})
     if rig:
         lines.append(f'condition {rig.get("condition", "?")}, parameter hash '
                      f'{rig.get("parameter_hash", "?")}, {rig.get("software_version", "?")}')
@@ -142,13 +152,16 @@ def report(path: str) -> str:
     for s in trials:
         lines += [
             f'trial {s.trial}:',
-            f'  peak force                    {s.peak_force_n:9.3f} N',
+            f'  peak force of the hold        {s.peak_force_n:9.3f} N',
             f'  release time                  {s.release_time_s:9.4f} s '
             f'(force at release {s.force_at_release_n:.3f} N)',
-            f'  release to zero force         {s.release_to_zero_force_s * 1e3:9.3f} ms '
-            f'(zero force: < {ZERO_FORCE_FRACTION:.0%} of the force at release)',
+            f'  release to zero force         '
+            f'{_ms(s.release_to_zero_force_s, "not below 1 % before the impact")}'
+            + (f' (zero force: < {ZERO_FORCE_FRACTION:.0%} of the force at release)'
+               if math.isfinite(s.release_to_zero_force_s) else ''),
             f'  travel at zero force          {s.travel_at_zero_force_m * 1e3:9.4f} mm',
             f'  impact velocity               {s.impact_velocity_m_s:9.4f} m/s',
+            f'  end-stop peak (after impact)  {s.end_stop_peak_n:9.3f} N',
         ]
     lines.append('messages per topic:')
     for topic in sorted(bag.counts):
@@ -167,10 +180,21 @@ def main(args=None):
             print('summary: no bag given and none in bags/', file=sys.stderr)
             return 2
         path = bags[-1]
-    if not os.path.isfile(path):
-        print(f'summary: {path} is not a file', file=sys.stderr)
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter('always', TruncatedBagWarning)
+            text = report(path)
+    except BagError as error:
+        print(f'summary: {error}', file=sys.stderr)
         return 2
-    print(report(path))
+    for w in caught:
+        if issubclass(w.category, TruncatedBagWarning):
+            print(f'summary: warning: {w.message}', file=sys.stderr)
+    try:
+        print(text)
+        sys.stdout.flush()
+    except BrokenPipeError:       # `summary bag | head`: the reader has all it wanted
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
     return 0
 
 

@@ -21,13 +21,12 @@ import numpy as np
 import pandas as pd
 
 from ..model import Condition
-from ..model.parameters import INDEX, defaults
+from ..recording import format as fmt
 from . import bags as B
 from . import measures as M
 
-EXPERIMENT_METADATA = 'jaw_experiment'   # metadata record of the `experiment` executable
-NS_PER_SAMPLE = 100_000                  # sample n of the rig is at n * 0.1 ms
-_TUNED_OPENER_N = float(defaults()[INDEX['opener_force']])
+EXPERIMENT_METADATA = fmt.METADATA_EXPERIMENT   # record of the `experiment` executable
+NS_PER_SAMPLE = fmt.NS_PER_SAMPLE                # sample n of the rig is at n * 0.1 ms
 _RESISTANCE_FIELDS = ('f_resistance_n', 'f_offset_n', 'f_magnet_n', 'f_vibration_n', 'f_end_n')
 _JAW_SKIP = ('header', 'sample_index')
 TOPICS = B.NEEDED + (B.TOPIC_CONDITION, B.TOPIC_RESISTANCE, B.TOPIC_JAW_STATE)
@@ -95,25 +94,14 @@ def _sample(msg) -> int:
 def _condition(msg, meta: dict, trial: int) -> Condition:
     """Return the trial's condition: its TrialCondition message, else the bag's metadata."""
     if msg is not None:
-        opener = float(msg.opener_force_n)
-        # the rig writes the tuned Fopeners when the condition leaves it to the model
-        opener = None if opener <= 0.0 or opener == _TUNED_OPENER_N else opener
-        return Condition(float(msg.initial_force_n), float(msg.mouth_opening_m),
-                         float(msg.travel_distance_m), opener, bool(msg.free_jaw))
-    for name in (f'trial_condition_{trial}', 'jaw_rig'):
+        return fmt.condition_from_fields(msg)
+    for name in (fmt.METADATA_TRIAL_CONDITION.format(trial), fmt.METADATA_RIG):
         m = meta.get(name)
         if m is None:
             continue
         try:
-            opener = float(m.get('opener_force_n') or 0.0)
-        except ValueError:
-            opener = 0.0
-        opener = None if opener <= 0.0 or opener == _TUNED_OPENER_N else opener
-        try:
-            return Condition(float(m['initial_force_n']), float(m['mouth_opening_m']),
-                             float(m['travel_distance_m']), opener,
-                             str(m.get('free_jaw')).lower() == 'true')
-        except (KeyError, ValueError):
+            return fmt.condition_from_fields(m)
+        except (KeyError, TypeError, ValueError):
             continue
     raise B.BagError('no trial condition: neither a /rig/trial_condition message nor '
                      'metadata with the condition')

@@ -1,81 +1,120 @@
 """
-Write synthesized trials as rig bags: the recorder's MCAP layout, topics and metadata.
+Write synthesized trials as rig bags: the rig's bytes, topics and metadata.
 
 Each trial becomes one bag with the strain-gauge force, the lower-bar position, the trial
-events and the trial condition, stamped in simulated time exactly as the rig stamps them.
-The metadata carry what the rig writes (software version, condition, and the hash of the
-*registry's* parameter set, as a rig running the baseline model would): nothing about a
-hidden mechanism.
+events and the trial condition, written through the rig's own recording path
+(``nodes.publishing.BagSink``): the frame ids of ``recording.format``, a per-bag running
+``sample_index`` from 0 as the rig's sensors count, the IMPACT event's value as the bar's
+velocity at the travel distance (Hermite crossing, as the device times it), the true
+opener force with its ``opener_force_pinned`` flag, and a ``jaw_rig`` record with
+``config_json``.  The metadata carry the hash of the *registry's* parameter set, as a rig
+running the baseline model would: nothing about a hidden mechanism.
 """
 
 from __future__ import annotations
 
+import math
 import pathlib
 
 import numpy as np
+from jaw_interfaces.msg import LowerBarPosition, StrainGaugeForce, TrialEvent
+from rclpy.serialization import serialize_message
 
-from ..model.parameters import defaults, parameter_hash
-from .dataset import TrialRecord
+from ..model.integrator import hermite_crossing
+from ..nodes import messages as mm
+from ..nodes.publishing import BagSink
+from ..recording import format as fmt
+from ..recording.mcap_writer import McapBagWriter
+from ..recording.metadata import rig_metadata
+from ..rig.config import ConfigError, RigConfig
+from .dataset import TrialRecord, velocity
 
 RELEASE_SAMPLE_OFFSET = 1000      # the release at sample 1000 (0.1 s into the bag)
+TOPICS = (fmt.STRAIN_GAUGE.topic, fmt.POSITION.topic, fmt.EVENTS.topic,
+          fmt.TRIAL_CONDITION.topic)
+
+
+def _cli_values(trial: TrialRecord, dt_s: float) -> dict:
+    """The rig parameters of a rig that would record this trial (config_json)."""
+    c = trial.condition
+    values = {'initial_force': c.fstart_n, 'mouth_opening': c.mouth_opening_m * 1e3,
+              'travel_distance': c.travel_m * 1e3, 'free_jaw': bool(c.free_jaw),
+              'sample_rate_hz': round(1.0 / dt_s, 6), 'auto_trigger': True,
+              'realtime': False, 'topics': list(TOPICS)}
+    if c.opener_force_n is not None:
+        values['opener_force'] = c.opener_force_n
+    try:
+        return RigConfig.from_values(values).cli_values()
+    except ConfigError:      # a condition outside the rig's ranges: the values as given
+        return values
+
+
+def impact(trial: TrialRecord, dt_s: float):
+    """(index of the first sample at the travel distance, bar velocity there [m/s]) or None."""
+    t, x, travel = trial.t_s, trial.position_m, trial.condition.travel_m
+    hit = np.nonzero((t > 0) & (x >= travel))[0]
+    if not hit.size or hit[0] == 0:
+        return None
+    k = int(hit[0])
+    v = velocity(x, dt_s)
+    s = hermite_crossing(x[k - 1], x[k], v[k - 1], v[k], dt_s, travel)
+    return k, float(v[k - 1] + s * (v[k] - v[k - 1]))
+
+
+def _event(kind: fmt.EventKind, n: int, trial_index: int, value: float, detail: str):
+    e = TrialEvent(event=int(kind), trial_index=trial_index,
+                   value=value if math.isfinite(value) else float('nan'), detail=detail,
+                   sample_index=int(n), by_service=False)
+    e.header.stamp = mm.stamp_of_sample(n)
+    e.header.frame_id = fmt.EVENTS.frame_id
+    return e
 
 
 def write_trial_bag(path, trial: TrialRecord, trial_index: int = 1) -> None:
-    """Write one synthesized trial as a rig bag at ``path``."""
-    from jaw_interfaces.msg import LowerBarPosition, StrainGaugeForce, TrialCondition, TrialEvent
-    from rclpy.serialization import serialize_message
-
-    from ..nodes import messages as mm
-    from ..nodes.mcap_bag import McapBagWriter, type_name
-    from ..nodes.recorder_node import software_version
-    from ..rig import config as rc
-
+    """Write one synthesized trial as a rig bag at ``path`` (replacing one there)."""
     c = trial.condition
-    w = McapBagWriter(str(path))
-    w.add_metadata('jaw_rig', {
-        'software_version': software_version(), 'parameter_hash': parameter_hash(defaults()),
-        'condition': c.label, 'initial_force_n': c.fstart_n, 'mouth_opening_m': c.mouth_opening_m,
-        'travel_distance_m': c.travel_m, 'opener_force_n': '', 'free_jaw': c.free_jaw})
-    topics = {rc.TOPIC_STRAIN_GAUGE: StrainGaugeForce, rc.TOPIC_POSITION: LowerBarPosition,
-              rc.TOPIC_EVENTS: TrialEvent, rc.TOPIC_TRIAL_CONDITION: TrialCondition}
-    for topic, t in topics.items():
-        w.add_topic(topic, type_name(t), latched=topic == rc.TOPIC_TRIAL_CONDITION)
     dt = float(np.median(np.diff(trial.t_s)))
     samples = np.round(trial.t_s / dt).astype(np.int64) + RELEASE_SAMPLE_OFFSET
-
-    def put(topic, msg, n):
-        ns = int(n) * mm.NS_PER_SAMPLE
-        w.write(topic, serialize_message(msg), ns, ns)
-
-    first = int(samples[0])
-    put(rc.TOPIC_TRIAL_CONDITION, TrialCondition(
-        initial_force_n=c.fstart_n, mouth_opening_m=c.mouth_opening_m,
-        travel_distance_m=c.travel_m, opener_force_n=0.0, free_jaw=c.free_jaw, label=c.label),
-        first)
-    events = [(first, 0, c.fstart_n), (first, 1, c.fstart_n),
-              (RELEASE_SAMPLE_OFFSET, 2, c.fstart_n)]
-    hit = np.nonzero((trial.t_s > 0) & (trial.position_m >= c.travel_m))[0]
-    if hit.size:
-        events.append((int(samples[hit[0]]), 3, float('nan')))
-    events.append((int(samples[-1]), 4, float(trial.force_n[trial.t_s > 0].max())))
-    ev = iter(sorted(events))
-    nxt = next(ev, None)
-    for k, n in enumerate(samples):
-        while nxt is not None and nxt[0] <= n:
-            e = TrialEvent(event=nxt[1], trial_index=trial_index, value=nxt[2], detail='',
-                           sample_index=int(nxt[0]), by_service=False)
-            e.header.stamp = mm.stamp_of_sample(nxt[0])
-            put(rc.TOPIC_EVENTS, e, nxt[0])
-            nxt = next(ev, None)
-        stamp = mm.stamp_of_sample(n)
-        f = StrainGaugeForce(sample_index=int(n), force_n=float(trial.force_n[k]),
-                             bridge_signal_mv_per_v=float(trial.force_n[k]) * 2e-3)
-        f.header.stamp = stamp
-        put(rc.TOPIC_STRAIN_GAUGE, f, n)
-        x = LowerBarPosition(sample_index=int(n), position_m=float(trial.position_m[k]))
-        x.header.stamp = stamp
-        put(rc.TOPIC_POSITION, x, n)
-    w.close()
+    w = McapBagWriter(str(path), overwrite=True, chunk_span_ns=None, library='synth')
+    try:
+        w.add_metadata(fmt.METADATA_RIG, rig_metadata(c, _cli_values(trial, dt)))
+        sink = BagSink(w, TOPICS)
+        first = int(samples[0])
+        events = [(first, fmt.EventKind.LOADING, float(trial.force_n[0]),
+                   f'trial {trial_index}: {c.label}'),
+                  (first, fmt.EventKind.ARMED, c.fstart_n, f'threshold {c.fstart_n:g} N'),
+                  (RELEASE_SAMPLE_OFFSET, fmt.EventKind.RELEASED, c.fstart_n,
+                   f'threshold {c.fstart_n:g} N reached')]
+        hit = impact(trial, dt)
+        if hit is not None:
+            events.append((int(samples[hit[0]]), fmt.EventKind.IMPACT, hit[1],
+                           f'lower bar reached the travel distance {c.travel_m * 1e3:g} mm'))
+        events.append((int(samples[-1]), fmt.EventKind.TRIAL_DONE,
+                       float(trial.force_n[trial.t_s > 0].max()), f'trial {trial_index} done'))
+        sink.sim_time_ns = first * fmt.NS_PER_SAMPLE
+        sink.record(fmt.TRIAL_CONDITION.topic, mm.condition_to_msg(c))
+        pending = iter(sorted(events, key=lambda e: (e[0], e[1])))
+        nxt = next(pending, None)
+        g, x = StrainGaugeForce(), LowerBarPosition()
+        g.header.frame_id, x.header.frame_id = fmt.STRAIN_GAUGE.frame_id, fmt.POSITION.frame_id
+        for k, n in enumerate(samples.tolist()):
+            while nxt is not None and nxt[0] <= n:
+                sink.record(fmt.EVENTS.topic, _event(nxt[1], nxt[0], trial_index, nxt[2],
+                                                     nxt[3]))
+                nxt = next(pending, None)
+            t_ns = n * fmt.NS_PER_SAMPLE
+            g.header.stamp = x.header.stamp = mm.stamp_of_sample(n)
+            g.sample_index = x.sample_index = k          # the sensors' running counter
+            g.force_n = float(trial.force_n[k])
+            g.bridge_signal_mv_per_v = float(trial.force_n[k]) * 2e-3
+            sink.write(fmt.STRAIN_GAUGE.topic, serialize_message(g), t_ns)
+            x.position_m = float(trial.position_m[k])
+            sink.write(fmt.POSITION.topic, serialize_message(x), t_ns)
+        while nxt is not None:
+            sink.record(fmt.EVENTS.topic, _event(nxt[1], nxt[0], trial_index, nxt[2], nxt[3]))
+            nxt = next(pending, None)
+    finally:
+        w.close()
 
 
 def write_set(folder, trials) -> list[pathlib.Path]:

@@ -71,7 +71,8 @@ class BagSink:
         self.writer.add_metadata(fmt.METADATA_TRIAL_CONDITION.format(i), {
             'label': c.label, 'initial_force_n': c.initial_force_n,
             'mouth_opening_m': c.mouth_opening_m, 'travel_distance_m': c.travel_distance_m,
-            'opener_force_n': c.opener_force_n, 'free_jaw': c.free_jaw})
+            'opener_force_n': c.opener_force_n, 'opener_force_pinned': c.opener_force_pinned,
+            'free_jaw': c.free_jaw})
 
 
 class RigPublisher:

@@ -12,7 +12,12 @@ latched).  ``--start-offset`` skips the
 first seconds of the bag.  ``--wait-for-subscribers`` holds the start until every played
 topic has a subscriber (reliable, volatile publishers deliver nothing to a subscriber that
 is not there yet).  Before it exits the replay waits until reliable subscribers acknowledged
-every message.
+every message.  A subscriber too slow for a keep-all publisher makes the replay wait (it
+retries the publish) rather than drop; a message it still cannot send within
+``ACK_TIMEOUT_S`` is counted and reported as dropped.  When the replay falls behind the
+recorded pace by more than ``BEHIND_S`` it says so once, and the final line gives the
+largest lag.  Topics are published by their node-relative names, so ``-r __ns:=/rig2``
+plays into that namespace.
 
 A bag that cannot be played (missing, empty, corrupt, or without the asked topics) gives one
 line on stderr and exit code 2; a truncated bag is played up to its last complete message
@@ -28,6 +33,7 @@ import time
 import warnings
 
 ACK_TIMEOUT_S = 10.0
+BEHIND_S = 0.1         # lag behind the recorded pace that is worth a warning
 
 
 def schedule(messages, rate: float = 1.0, start_offset_s: float = 0.0):
@@ -129,6 +135,12 @@ def main(args=None):
         return _fail(str(error))
     topics = list(sc.channels) if opts.topics is None else opts.topics
     unknown = [t for t in topics if t not in sc.channels]
+    foreign = [t for t in topics if t in sc.channels
+               and sc.channels[t].message_encoding != 'cdr']
+    if foreign:
+        ch = sc.channels[foreign[0]]
+        return _fail(f'{opts.bag}: topic {foreign[0]} holds {ch.message_encoding!r} messages; '
+                     'replay plays ROS 2 bags (cdr messages), such as the rig records')
     if unknown:
         return _fail(f'{opts.bag}: no topic {", ".join(unknown)} in the bag; it holds '
                      f'{", ".join(sc.channels)}')
@@ -156,10 +168,12 @@ def _play(opts, sc, topics, types, plan, ros_args) -> int:
     except Exception as error:  # noqa: BLE001  a malformed --ros-args line
         return _fail(f'the command line is not valid ROS arguments ({error})'.replace('\n', ' '))
     node = rclpy.create_node('replay')
-    played = 0
+    played = dropped = 0
     rounds = 0
+    lag = _Lag()
     try:
-        pubs = {t: node.create_publisher(types[t], t, qos_of(sc.channels[t].metadata))
+        pubs = {t: node.create_publisher(types[t], t.lstrip('/'),
+                                         qos_of(sc.channels[t].metadata))
                 for t in topics}
         deadline = time.monotonic() + opts.wait_for_subscribers
         while (opts.wait_for_subscribers > 0 and time.monotonic() < deadline
@@ -174,8 +188,12 @@ def _play(opts, sc, topics, types, plan, ros_args) -> int:
                 wait = start + t_rel - time.monotonic()
                 if wait > 0:
                     time.sleep(wait)
-                pubs[m.topic].publish(m.data)
-                played += 1
+                elif -wait > lag.worst_s:
+                    lag.behind(-wait, t_rel)
+                if _publish(pubs[m.topic], m.data):
+                    played += 1
+                else:
+                    dropped += 1
             if not opts.loop:
                 break
         for p in pubs.values():
@@ -185,11 +203,44 @@ def _play(opts, sc, topics, types, plan, ros_args) -> int:
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
-    if not opts.quiet:
+    if not opts.quiet or dropped:
+        lost = f', {dropped} DROPPED (a subscriber too slow)' if dropped else ''
         print(f'replay: {played} messages on {len(topics)} topics from {opts.bag} '
-              f'({rounds} pass{"es" if rounds != 1 else ""}, rate {opts.rate:g})',
-              file=sys.stderr)
-    return 0
+              f'({rounds} pass{"es" if rounds != 1 else ""}, rate {opts.rate:g}, largest lag '
+              f'{lag.worst_s * 1e3:.0f} ms{lost})', file=sys.stderr)
+    return 1 if dropped else 0
+
+
+class _Lag:
+    """The largest lag behind the recorded pace; says so once when it passes BEHIND_S."""
+
+    def __init__(self):
+        self.worst_s = 0.0
+        self._told = False
+
+    def behind(self, lag_s: float, t_rel: float) -> None:
+        self.worst_s = lag_s
+        if lag_s > BEHIND_S and not self._told:
+            self._told = True
+            print(f'replay: warning: falling behind the recorded pace: {lag_s * 1e3:.0f} ms '
+                  f'late at {t_rel:.3f} s of the bag (try a lower --rate)', file=sys.stderr)
+
+
+def _publish(pub, data: bytes) -> bool:
+    """Publish, waiting while a slow reliable subscriber keeps the history full."""
+    deadline = time.monotonic() + ACK_TIMEOUT_S
+    while True:
+        try:
+            pub.publish(data)
+            return True
+        except Exception:  # noqa: BLE001  rclpy's RCLError "cannot publish data": history full
+            import rclpy
+            from rclpy.executors import ExternalShutdownException
+            if not rclpy.ok():
+                raise ExternalShutdownException() from None
+            if time.monotonic() > deadline:
+                return False
+            time.sleep(0.001)
 
 
 if __name__ == '__main__':

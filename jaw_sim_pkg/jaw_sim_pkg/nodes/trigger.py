@@ -45,8 +45,15 @@ def _positive(text: str) -> float:
     return value
 
 
+class _OneLineParser(argparse.ArgumentParser):
+    """argparse, but a bad command line is one line on stderr (exit 2), not usage + error."""
+
+    def error(self, message):
+        self.exit(2, f'{self.prog}: {message} (see {self.prog.split()[0]} --help)\n')
+
+
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog='trigger', description=__doc__.split('\n\n')[0])
+    p = _OneLineParser(prog='trigger', description=__doc__.split('\n\n')[0])
     p.add_argument('--timeout', type=_positive, default=WAIT_S,
                    help='seconds to wait for the rig (> 0; default %(default)s)')
     p.add_argument('--rig', metavar='NS', default=None,

@@ -101,32 +101,46 @@ def opener_force_n(cond: model.Condition, params=None) -> float:
 
 
 def condition_fields(cond: model.Condition, params=None) -> dict:
-    """The TrialCondition fields (SI) of ``cond``, with the true opener force."""
+    """
+    The TrialCondition fields (SI) of ``cond``: the true opener force, and whether it is set.
+
+    ``opener_force_pinned`` tells a condition that sets the opener force from one that
+    leaves it to the subject (the model's Fopeners under ``params``, given for reference).
+    """
     return {'initial_force_n': float(cond.fstart_n),
             'mouth_opening_m': float(cond.mouth_opening_m),
             'travel_distance_m': float(cond.travel_m),
             'opener_force_n': opener_force_n(cond, params),
+            'opener_force_pinned': cond.opener_force_n is not None,
             'free_jaw': bool(cond.free_jaw), 'label': cond.label}
+
+
+def _flag(value) -> bool:
+    return value.lower() == 'true' if isinstance(value, str) else bool(value)
 
 
 def condition_from_fields(f) -> model.Condition:
     """
     Return the Condition of TrialCondition fields (a message, or a metadata dict of strings).
 
-    The one rule for the opener force: the registry's tuned value, 0 or an empty field mean
-    "the model's own Fopeners" (None), so that a refit of ``opener_force`` moves it.
+    The one rule for the opener force: it belongs to the condition only when pinned;
+    otherwise it is the subject's own (None), so that a refit of ``opener_force`` moves it.
+    Bags written before the ``opener_force_pinned`` field count the registry's tuned value,
+    0 or an empty field as not pinned.
     """
     get = (f.get if isinstance(f, dict) else lambda k, d=None: getattr(f, k, d))
     try:
         opener = float(get('opener_force_n') or 0.0)
     except ValueError:
         opener = 0.0
-    if not math.isfinite(opener) or opener <= 0.0 or opener == tuned_opener_force_n():
+    pinned = get('opener_force_pinned', None)
+    if pinned is None:
+        pinned = opener != tuned_opener_force_n()
+    if not _flag(pinned) or not math.isfinite(opener) or opener <= 0.0:
         opener = None
-    free = get('free_jaw', False)
-    free = free.lower() == 'true' if isinstance(free, str) else bool(free)
     return model.Condition(float(get('initial_force_n')), float(get('mouth_opening_m')),
-                           float(get('travel_distance_m')), opener, free)
+                           float(get('travel_distance_m')), opener,
+                           _flag(get('free_jaw', False)))
 
 
 def default_bag_path(cond: model.Condition, directory: str = 'bags', now: float | None = None):

@@ -75,6 +75,7 @@ class Scan:
     metadata: dict            # name -> {key: value}
     truncated: bool = False
     lost: str = ''            # what a truncation lost, in words ('' when nothing)
+    profile: str = ''         # the Header record's profile ('ros2' for a rig bag)
 
     def counts(self) -> dict:
         """Messages per topic (topics without messages included, with 0)."""
@@ -184,7 +185,9 @@ def scan(path) -> Scan:
                 break
             body = data[pos + 9:end]
             try:
-                if opcode == _OP_SCHEMA:
+                if opcode == _OP_HEADER:
+                    out.profile = _record(R.Header, body).profile
+                elif opcode == _OP_SCHEMA:
                     add_schema(_record(R.Schema, body))
                 elif opcode == _OP_CHANNEL:
                     add_channel(_record(R.Channel, body))

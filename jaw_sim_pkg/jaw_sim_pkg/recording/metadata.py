@@ -40,6 +40,7 @@ def rig_metadata(cond: model.Condition, cli_values: dict, params=None, run_id: i
         'initial_force_n': cond.fstart_n, 'mouth_opening_m': cond.mouth_opening_m,
         'travel_distance_m': cond.travel_m,
         'opener_force_n': fmt.opener_force_n(cond, p),
+        'opener_force_pinned': cond.opener_force_n is not None,
         'free_jaw': cond.free_jaw,
         'config_json': json.dumps(cli_values, sort_keys=True),
     }

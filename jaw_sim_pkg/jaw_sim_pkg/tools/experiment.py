@@ -194,49 +194,29 @@ class RigSession:
 
     def record(self, config, params, path: str, metadata: dict,
                timeout_s: float = RIG_TIMEOUT_S) -> dict:
-        """Run one trial on the simulator, device and recorder nodes; messages per topic."""
+        """Run one trial on the rig's simulator and device nodes; messages per topic."""
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.logging import LoggingSeverity
 
-        from ..nodes.device_node import DeviceNode
-        from ..nodes.recorder_node import RecorderNode
-        from ..nodes.simulator_node import SimulatorNode
+        from ..nodes.recorder_node import open_bag
+        from ..nodes.rig import RigNodes
         ctx = self.context
         executor = SingleThreadedExecutor(context=ctx)
-        nodes = []
-        recorder = None
+        writer = open_bag(config, params, path, chunk_span_ns=None, overwrite=True)
+        rig = RigNodes(config, params, writer, context=ctx)
         try:
-            recorder = RecorderNode(config, params, path=path, context=ctx)
-            nodes.append(recorder)
-            device = DeviceNode(config, params, context=ctx)
-            simulator = SimulatorNode(config, params, ready=recorder.subscribed, context=ctx)
-            nodes += [device, simulator]
-            for node in nodes:
+            for node in rig.nodes:
                 # the nodes' INFO lines (one per event) would break up the progress bar
                 node.get_logger().set_level(LoggingSeverity.WARN)
                 executor.add_node(node)
-            deadline = time.monotonic() + timeout_s
-            while ctx.ok() and not simulator.finished:
-                if time.monotonic() > deadline:
-                    raise RuntimeError(f'the rig did not finish the trial in {timeout_s:g} s')
-                executor.spin_once(timeout_sec=0.1)
-            # every message the nodes published must be in the bag before it is closed
-            expected = {t: n for node in (simulator, device)
-                        for t, n in node.published.items() if t in recorder.received}
-            deadline = time.monotonic() + 10.0
-            while any(recorder.received[t] < n for t, n in expected.items()):
-                if time.monotonic() > deadline:
-                    lost = {t: n - recorder.received[t] for t, n in expected.items()}
-                    raise RuntimeError(f'messages not recorded: {lost}')
-                executor.spin_once(timeout_sec=0.05)
-            recorder.writer.add_metadata('jaw_experiment', metadata)
-            return dict(recorder.writer.counts)
+            # the nodes record what they publish as they publish it: done = all in the bag
+            rig.run_until_recorded(executor, timeout_s=timeout_s)
+            writer.add_metadata('jaw_experiment', metadata)
+            return dict(writer.counts)
         finally:
-            if recorder is not None:
-                recorder.close()
-            for node in nodes:
+            for node in rig.nodes:
                 executor.remove_node(node)
-                node.destroy_node()
+            rig.close()
             executor.shutdown()
 
     def close(self):

@@ -12,13 +12,14 @@ topics can be written: the lockstep's own traffic (/clock, /rig/bar_state_block,
 
 from __future__ import annotations
 
+from ..recording import format as fmt
 from ..rig import config as rc
 
 MEASUREMENT_TOPICS = (rc.TOPIC_STRAIN_GAUGE, rc.TOPIC_POSITION, rc.TOPIC_RESISTANCE,
                       rc.TOPIC_JAW_STATE, rc.TOPIC_EVENTS, rc.TOPIC_TRIAL_CONDITION)
 
 
-def messages(run, config: rc.RigConfig) -> list:
+def messages(run, config: rc.RigConfig, params=None) -> list:
     """
     Return (log_time_ns, topic, message) of everything the rig publishes on recorded topics.
 
@@ -41,7 +42,7 @@ def messages(run, config: rc.RigConfig) -> list:
         if rc.TOPIC_STRAIN_GAUGE in topics:
             g = StrainGaugeForce()
             g.header.stamp = stamp
-            g.header.frame_id = 'strain_gauge'
+            g.header.frame_id = fmt.STRAIN_GAUGE.frame_id
             g.sample_index = counter
             g.force_n = float(run.force_n[j])
             g.bridge_signal_mv_per_v = float(run.bridge_mv_v[j])
@@ -49,14 +50,14 @@ def messages(run, config: rc.RigConfig) -> list:
         if rc.TOPIC_POSITION in topics:
             x = LowerBarPosition()
             x.header.stamp = stamp
-            x.header.frame_id = 'lower_bar_position_sensor'
+            x.header.frame_id = fmt.POSITION.frame_id
             x.sample_index = counter
             x.position_m = float(run.position_m[j])
             out.append((t, t, rc.TOPIC_POSITION, x))
         if rc.TOPIC_RESISTANCE in topics:
             r = DeviceResistance()
             r.header.stamp = stamp
-            r.header.frame_id = 'unloading_device'
+            r.header.frame_id = fmt.RESISTANCE.frame_id
             r.sample_index = counter
             r.solenoid_holding = bool(run.holding[j])
             (r.f_resistance_n, r.f_offset_n, r.f_magnet_n, r.f_vibration_n,
@@ -71,7 +72,7 @@ def messages(run, config: rc.RigConfig) -> list:
             # the device publishes the trial's condition right after its LOADING event; the
             # recorder stamps an unstamped message with the latest simulated time it saw
             out.append((latest, latest, rc.TOPIC_TRIAL_CONDITION,
-                        mm.condition_to_msg(config.condition())))
+                        mm.condition_to_msg(config.condition(), params)))
     if rc.TOPIC_JAW_STATE in topics:
         dec = config.state_decimation
         recruit = run.jaw[:, [L.CH['closer_recruitment'], L.CH['opener_recruitment']]]
@@ -96,33 +97,25 @@ def write(path, run, config: rc.RigConfig, params=None, extra_metadata=None,
     ``chunk_size`` (bytes) overrides the recorder's chunk size (smaller chunks lose less
     when a writer is killed; the tests use it to cut bags between chunks).
     """
-    from rclpy.serialization import deserialize_message, serialize_message
+    from rclpy.serialization import serialize_message
 
-    from ..nodes import messages as mm
-    from ..nodes.mcap_bag import McapBagWriter, type_name
+    from ..nodes.publishing import BagSink
+    from ..nodes.recorder_node import recorder_metadata
+    from ..recording.mcap_writer import McapBagWriter
     missing = [t for t in config.topics if t not in MEASUREMENT_TOPICS]
     if missing:
         raise ValueError(f'the offline path cannot record {", ".join(missing)} (lockstep '
                          f'traffic); record only {", ".join(MEASUREMENT_TOPICS)}')
-    w = McapBagWriter(str(path), **({} if chunk_size is None else {'chunk_size': chunk_size}))
+    # written from memory in one go (experiment: to a .part file): no time-bounded chunks
+    w = McapBagWriter(str(path), chunk_span_ns=None, overwrite=True,
+                      **({} if chunk_size is None else {'chunk_size': chunk_size}))
     try:
-        from ..nodes.recorder_node import recorder_metadata
-        w.add_metadata('jaw_rig', recorder_metadata(config, params))
-        for topic in config.topics:
-            w.add_topic(topic, type_name(mm.TOPIC_TYPES[topic]),
-                        latched=topic == rc.TOPIC_TRIAL_CONDITION)
-        conditions = 0
-        for t, topic, msg in messages(run, config):
-            data = serialize_message(msg)
-            w.write(topic, data, t, t)
+        w.add_metadata(fmt.METADATA_RIG, recorder_metadata(config, params))
+        sink = BagSink(w, config.topics)        # the rig's own recording path
+        for t, topic, msg in messages(run, config, params):
+            sink.write(topic, serialize_message(msg), t)
             if topic == rc.TOPIC_TRIAL_CONDITION:
-                conditions += 1
-                c = deserialize_message(data, mm.TOPIC_TYPES[topic])
-                w.add_metadata(f'trial_condition_{conditions}', {
-                    'label': c.label, 'initial_force_n': c.initial_force_n,
-                    'mouth_opening_m': c.mouth_opening_m,
-                    'travel_distance_m': c.travel_distance_m,
-                    'opener_force_n': c.opener_force_n, 'free_jaw': c.free_jaw})
+                sink.condition_metadata(msg)
         if extra_metadata:
             for name, record in extra_metadata.items():
                 w.add_metadata(name, record)
