@@ -220,3 +220,85 @@ def test_replay_executable_on_a_corrupt_bag(good, tmp_path):
     assert r.returncode == 2
     assert r.stderr.strip().count('\n') == 0 and 'Traceback' not in r.stderr
     assert 'bad.mcap: corrupt bag' in r.stderr
+
+
+# --- summary: one line for every bad file; a killed bag with a warning ------------------------
+def _json_mcap(path, topic):
+    from mcap.writer import Writer
+    with open(path, 'wb') as f:
+        w = Writer(f)
+        w.start(profile='', library='test')
+        sid = w.register_schema(name='Foo', encoding='jsonschema', data=b'{}')
+        cid = w.register_channel(topic=topic, message_encoding='json', schema_id=sid)
+        w.add_message(cid, log_time=1, data=b'{"force_n": 1.0}', publish_time=1)
+        w.finish()
+    return path
+
+
+@pytest.mark.parametrize('kind', ['empty', 'random', 'early', 'corrupt', 'json_rig_topic',
+                                  'json_other_topic', 'folder'])
+def test_summary_gives_one_line_and_exit_2(kind, good, tmp_path, capsys):
+    from jaw_sim_pkg import summary
+    p = tmp_path / f'{kind}.mcap'
+    if kind == 'empty':
+        p.write_bytes(b'')
+    elif kind == 'random':
+        p.write_bytes(bytes(range(256)) * 40)
+    elif kind == 'early':
+        _cut(good, p, 200)
+    elif kind == 'corrupt':
+        data = bytearray(good.read_bytes())
+        start, end = _chunks(good)[0]
+        data[(start + end) // 2] ^= 0xFF
+        p.write_bytes(bytes(data))
+    elif kind == 'json_rig_topic':
+        _json_mcap(p, '/sensors/strain_gauge')
+    elif kind == 'json_other_topic':
+        _json_mcap(p, '/camera/info')
+    else:
+        p = tmp_path
+    assert summary.main([str(p)]) == 2
+    out, err = capsys.readouterr()
+    assert err.count('\n') == 1 and 'Traceback' not in err, err
+    assert err.startswith(f'summary: {p}') and out == ''
+
+
+def test_summary_reads_a_killed_bag_with_a_warning(good, tmp_path, capsys):
+    from jaw_sim_pkg import summary
+    start, end = _chunks(good)[-1]
+    p = _cut(good, tmp_path / 'killed.mcap', (start + end) // 2)
+    assert summary.main([str(p)]) == 0
+    out, err = capsys.readouterr()
+    assert err.count('\n') == 1 and err.startswith('summary: warning:') and 'truncated' in err
+    assert 'truncated (recorder killed)' in out and 'recover' in out
+
+
+def test_summary_into_a_closed_pipe_says_nothing(good):
+    r = subprocess.run(f'summary {good} | head -1', shell=True, capture_output=True, text=True,
+                       timeout=60)
+    assert r.stdout.startswith('bag: ') and r.stderr == ''
+
+
+def test_replay_refuses_a_json_mcap_naming_the_encoding(tmp_path, capsys):
+    p = _json_mcap(tmp_path / 'json.mcap', '/sensors/strain_gauge')
+    assert replay_node.main([str(p)]) == 2
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1 and "'json' messages" in err
+
+
+def test_folder_of_two_parameter_sets_is_refused(good, tmp_path):
+    from jaw_sim_pkg.model.parameters import INDEX, defaults
+    cfg = RigConfig.from_values({'initial_force': 60, 'mouth_opening': 27.5,
+                                 'travel_distance': 2.4, 'auto_trigger': True,
+                                 'realtime': False, 'ramp_rate': 5000, 'noise': True,
+                                 'seed': 3, 'topics': list(offline_bag.MEASUREMENT_TOPICS)})
+    p = defaults().copy()
+    p[INDEX['opener_force']] *= 1.1
+    (tmp_path / 'a.mcap').write_bytes(good.read_bytes())
+    offline_bag.write(str(tmp_path / 'b.mcap'), run_offline(cfg, params=p), cfg, p)
+    with pytest.raises(bags.BagError, match='the bags mix parameter sets: .*a.mcap has '
+                                            'parameter hash'):
+        bags.read_trials(tmp_path)
+    r = subprocess.run(['diagnose', str(tmp_path)], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and 'mix parameter sets' in r.stderr
+    assert r.stderr.strip().count('\n') == 0

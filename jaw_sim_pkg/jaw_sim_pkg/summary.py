@@ -61,6 +61,9 @@ def _sample(stamp) -> int:
 def read_bag(path: str) -> BagData:
     """Decode the sensor and event topics of a rig bag (raises BagError for a bad file)."""
     sc = scan(path)
+    if not set(sc.channels) & set(fmt.BY_TOPIC):
+        raise BagError(f'{path}: not a rig bag: none of its topics '
+                       f'({", ".join(sorted(sc.channels)[:4])}) is a rig topic')
     topics = decode(sc, [c.topic for c in _COUNTED])
     g = topics.get(TOPIC_GAUGE, [])
     x = topics.get(TOPIC_POSITION, [])
@@ -137,7 +140,7 @@ def _ms(value_s: float, note: str) -> str:
 
 
 def report(path: str, bag: BagData | None = None) -> str:
-    """The summary text of one bag."""
+    """Return the summary text of one bag."""
     bag = read_bag(path) if bag is None else bag
     lines = [f'bag: {path} (profile {bag.profile!r})']
     if bag.truncated:

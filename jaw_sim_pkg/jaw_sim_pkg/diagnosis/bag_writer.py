@@ -35,7 +35,7 @@ TOPICS = (fmt.STRAIN_GAUGE.topic, fmt.POSITION.topic, fmt.EVENTS.topic,
 
 
 def _cli_values(trial: TrialRecord, dt_s: float) -> dict:
-    """The rig parameters of a rig that would record this trial (config_json)."""
+    """Return the rig parameters of a rig that would record this trial (config_json)."""
     c = trial.condition
     values = {'initial_force': c.fstart_n, 'mouth_opening': c.mouth_opening_m * 1e3,
               'travel_distance': c.travel_m * 1e3, 'free_jaw': bool(c.free_jaw),

@@ -42,9 +42,8 @@ LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
-
 def qos_of(channel: fmt.Channel) -> QoSProfile:
-    """The QoS every node uses for ``channel``."""
+    """Return the QoS every node uses for ``channel``."""
     return LATCHED if channel.latched else RELIABLE_ALL
 
 
@@ -179,7 +178,7 @@ def bar_block_from_msg(m: BarStateBlock) -> BarBlock:
 
 
 def condition_to_msg(c: model.Condition | None, p=None) -> TrialCondition:
-    """The TrialCondition of ``c`` with the true opener force under parameters ``p``."""
+    """Return the TrialCondition of ``c``, true opener force under parameters ``p``."""
     if c is None:
         return TrialCondition()
     return TrialCondition(**fmt.condition_fields(c, p))

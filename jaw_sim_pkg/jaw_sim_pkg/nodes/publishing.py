@@ -21,7 +21,7 @@ _SECOND_NS = 1_000_000_000
 
 
 def stamp_ns(msg) -> int | None:
-    """Simulated time of a message [ns]: its header stamp, a Clock's time, or None."""
+    """Return the simulated time of a message [ns]: header stamp, Clock time, or None."""
     stamp = getattr(getattr(msg, 'header', None), 'stamp', None)
     if stamp is None:
         stamp = getattr(msg, 'clock', None)
@@ -66,7 +66,7 @@ class BagSink:
         self.counts[topic] += 1
 
     def condition_metadata(self, c) -> None:
-        """The trial_condition_<i> metadata record of the i-th TrialCondition."""
+        """Write the trial_condition_<i> metadata record of the i-th TrialCondition."""
         i = self.counts[fmt.TRIAL_CONDITION.topic]
         self.writer.add_metadata(fmt.METADATA_TRIAL_CONDITION.format(i), {
             'label': c.label, 'initial_force_n': c.initial_force_n,
@@ -94,5 +94,5 @@ class RigPublisher:
         self.count += 1
 
     def get_subscription_count(self) -> int:
-        """Matched subscriptions on the ROS graph."""
+        """Count the matched subscriptions on the ROS graph."""
         return self._pub.get_subscription_count()

@@ -39,7 +39,7 @@ class Channel:
 
     @property
     def ros_name(self) -> str:
-        """The node-relative name on the ROS graph (a namespace applies to it)."""
+        """Return the node-relative name on the ROS graph (a namespace applies to it)."""
         return self.topic.lstrip('/')
 
 
@@ -88,12 +88,12 @@ FLUSH_TOPICS = frozenset((EVENTS.topic, TRIAL_CONDITION.topic))
 
 
 def tuned_opener_force_n() -> float:
-    """The registry's Fopeners [N]: what a condition without its own opener force uses."""
+    """Return the registry's Fopeners [N], used by a condition without its own."""
     return float(defaults()[P_INDEX['opener_force']])
 
 
 def opener_force_n(cond: model.Condition, params=None) -> float:
-    """The opener force [N] a trial of ``cond`` runs with under ``params`` (the true one)."""
+    """Return the opener force [N] a trial of ``cond`` runs with under ``params``."""
     if cond.opener_force_n is not None:
         return float(cond.opener_force_n)
     p = defaults() if params is None else params
@@ -102,7 +102,7 @@ def opener_force_n(cond: model.Condition, params=None) -> float:
 
 def condition_fields(cond: model.Condition, params=None) -> dict:
     """
-    The TrialCondition fields (SI) of ``cond``: the true opener force, and whether it is set.
+    Return the TrialCondition fields (SI) of ``cond``: true opener force, and if it is set.
 
     ``opener_force_pinned`` tells a condition that sets the opener force from one that
     leaves it to the subject (the model's Fopeners under ``params``, given for reference).

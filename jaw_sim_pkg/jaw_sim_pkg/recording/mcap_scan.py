@@ -274,5 +274,3 @@ def _lost_text(out: Scan, size: int, pos: int, partial, data_end: bool) -> str:
     if length is not None:
         what += f' ({size - at - 9} of {length} bytes written)'
     return f'the {what} and everything after it{upto}'
-
-

@@ -240,7 +240,7 @@ class DeviceEndpoint:
     # --- commands from the services (any thread) -------------------------------------------
     def reachable_threshold_n(self, cond: model.Condition) -> float:
         """
-        The highest measured force [N] the subject reaches under ``cond``.
+        Return the highest measured force [N] the subject reaches under ``cond``.
 
         The subject ramps to Fstart and holds it; tremor (3 x its RMS) and, with the sensor
         models on, the gauge's gain, offset and 3 standard deviations of its noise lift the

@@ -36,7 +36,6 @@ import math
 import os
 import pathlib
 import sys
-import time
 
 import numpy as np
 

@@ -1,0 +1,80 @@
+"""
+One recording format: synth, offline (experiment) and rig bags agree byte for byte in kind.
+
+A synthesized bag of a trial read from a rig bag carries the rig's frame ids, a running
+sample counter from 0, the same condition (opener force and whether it is pinned), the same
+``jaw_rig`` metadata keys, and an IMPACT value that is the bar's velocity at the travel
+distance (the rig's value within the velocity filter's error).  The summary's zero-force
+search ends at the impact (a short travel rebounds before the force reaches zero).
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from jaw_sim_pkg import summary
+from jaw_sim_pkg.analysis import bags
+from jaw_sim_pkg.diagnosis.bag_writer import write_trial_bag
+from jaw_sim_pkg.recording import format as fmt
+from jaw_sim_pkg.rig.config import RigConfig
+from jaw_sim_pkg.rig.lockstep import EventKind, run_offline
+from jaw_sim_pkg.tools import offline_bag
+
+
+def _rig_bag(path, **values):
+    cfg = RigConfig.from_values({'auto_trigger': True, 'realtime': False, 'ramp_rate': 5000,
+                                 'topics': list(offline_bag.MEASUREMENT_TOPICS), **values})
+    run = run_offline(cfg)
+    offline_bag.write(str(path), run, cfg)
+    return run
+
+
+def _first(path, topic):
+    return bags.decode(bags.scan(path), [topic])[topic]
+
+
+@pytest.mark.parametrize('opener', [None, 6.5])
+def test_synth_bag_has_the_rig_bag_format(opener, tmp_path):
+    values = {} if opener is None else {'opener_force': opener}
+    run = _rig_bag(tmp_path / 'rig.mcap', **values)
+    (trial,) = bags.read_trials(tmp_path / 'rig.mcap')
+    write_trial_bag(tmp_path / 'synth.mcap', trial)
+    rig, syn = tmp_path / 'rig.mcap', tmp_path / 'synth.mcap'
+    for ch in (fmt.STRAIN_GAUGE, fmt.POSITION, fmt.EVENTS):
+        a, b = _first(rig, ch.topic), _first(syn, ch.topic)
+        assert {m.header.frame_id for _, m in a} == {m.header.frame_id for _, m in b} \
+            == {ch.frame_id}
+    for ch in (fmt.STRAIN_GAUGE, fmt.POSITION):
+        idx = [m.sample_index for _, m in _first(syn, ch.topic)]
+        assert idx == list(range(len(idx)))
+    (_, c_rig), = _first(rig, fmt.TRIAL_CONDITION.topic)
+    (_, c_syn), = _first(syn, fmt.TRIAL_CONDITION.topic)
+    assert fmt.condition_from_fields(c_syn) == fmt.condition_from_fields(c_rig) \
+        == trial.condition
+    assert c_syn.opener_force_n == c_rig.opener_force_n > 0
+    assert c_syn.opener_force_pinned == c_rig.opener_force_pinned == (opener is not None)
+    m_rig, m_syn = (bags.scan(p).metadata[fmt.METADATA_RIG] for p in (rig, syn))
+    assert set(m_rig) == set(m_syn)
+    assert m_syn['opener_force_n'] == m_rig['opener_force_n']
+    imp_rig = run.events_of(EventKind.IMPACT)[0].value
+    imp_syn = [m.value for _, m in _first(syn, fmt.EVENTS.topic) if m.event == EventKind.IMPACT]
+    assert math.isfinite(imp_syn[0])
+    assert imp_syn[0] == pytest.approx(imp_rig, rel=0.02)
+
+
+def test_zero_force_search_ends_at_the_impact(tmp_path):
+    _rig_bag(tmp_path / 'short.mcap', initial_force=100, mouth_opening=33.5,
+             travel_distance=1.1)
+    bag = summary.read_bag(str(tmp_path / 'short.mcap'))
+    (s,) = summary.summarize(bag)
+    n_imp = [e[2] for e in bag.events if e[0] == 'IMPACT'][0]
+    t_imp = (n_imp - [e[2] for e in bag.events if e[0] == 'RELEASED'][0]) * 1e-4
+    # on a 1.1 mm travel the bar hits its stop before the bite force falls below 1 %: no
+    # zero-force time (the analysis says NaN too), not the rebound after the impact
+    assert t_imp > 0 and math.isnan(s.release_to_zero_force_s)
+    assert math.isnan(s.travel_at_zero_force_m)
+    # the end-stop peak is labelled apart from the hold's peak
+    assert s.end_stop_peak_n > 0 and np.isfinite(s.peak_force_n)
+    text = summary.report(str(tmp_path / 'short.mcap'), bag)
+    assert 'end-stop peak (after impact)' in text and 'peak force of the hold' in text
