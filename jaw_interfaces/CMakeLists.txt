@@ -16,6 +16,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/ResistanceBlock.msg"
   "msg/BarStateBlock.msg"
   "msg/RigRun.msg"
+  "msg/SensorBlock.msg"
   "srv/ArmSolenoid.srv"
   "srv/ReleaseSolenoid.srv"
   "srv/StartTrial.srv"

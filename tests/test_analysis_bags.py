@@ -25,7 +25,7 @@ def _write(path, topics=offline_bag.MEASUREMENT_TOPICS, chunk_size=CHUNK):
     cfg = RigConfig.from_values({'initial_force': 60, 'mouth_opening': 27.5,
                                  'travel_distance': 2.4, 'noise': True, 'auto_trigger': True,
                                  'realtime': False, 'ramp_rate': 5000, 'seed': 3,
-                                 'topics': list(topics)})
+                                 'display_rate_hz': 10000, 'topics': list(topics)})
     offline_bag.write(str(path), _run(cfg), cfg, chunk_size=chunk_size)
     return path
 
@@ -174,8 +174,10 @@ def test_truncated_bag_still_gives_its_trial(good, tmp_path):
 
 
 def test_missing_topic(tmp_path):
+    # a bag of per-sample topics only (as before the sensor blocks), without the position
     p = _write(tmp_path / 'noposition.mcap',
-               topics=[t for t in offline_bag.MEASUREMENT_TOPICS if t != bags.TOPIC_POSITION])
+               topics=[t for t in offline_bag.MEASUREMENT_TOPICS
+                       if t not in (bags.TOPIC_POSITION, bags.TOPIC_SENSOR_BLOCK)])
     with pytest.raises(bags.BagError, match=r'noposition\.mcap: missing topic\(s\) '
                                             r'/sensors/lower_bar_position; a trial needs'):
         trials.load(p)

@@ -59,7 +59,9 @@ def _run_rig(*params, **popen):
 @pytest.fixture(scope='module')
 def triggered_bag(tmp_path_factory):
     bag = str(tmp_path_factory.mktemp('bags') / 'trial.mcap')
-    rig = _run_rig('initial_force:=100', 'realtime:=false', f'bag_path:={bag}')
+    # per-sample topics at the full rate too, so that they can be checked against the blocks
+    rig = _run_rig('initial_force:=100', 'realtime:=false', f'bag_path:={bag}',
+                   'display_rate_hz:=10000')
     try:
         arm = subprocess.run(TRIGGER + ['--timeout', str(SERVICE_TIMEOUT_S), 'arm',
                                         '--threshold', '100'],
@@ -106,6 +108,22 @@ def test_bag_topics_counts_and_contiguous_samples(triggered_bag):
         assert np.array_equal(seq, np.arange(len(seq))), topic
     assert np.array_equal(bag.gauge_sample, np.arange(n))
     assert np.array_equal(bag.position_sample, np.arange(n))
+
+
+def test_block_and_per_sample_topics_hold_the_same_samples(triggered_bag):
+    from jaw_sim_pkg.analysis import bags
+    from jaw_sim_pkg.recording import samples
+    topics = bags.decode(bags.scan(triggered_bag[0]))
+    blocks = samples.from_blocks([m for _, m in topics['/rig/sensor_block']])
+    single = samples.from_per_sample([m for _, m in topics[rc.TOPIC_STRAIN_GAUGE]],
+                                     [m for _, m in topics[rc.TOPIC_POSITION]],
+                                     [m for _, m in topics[rc.TOPIC_RESISTANCE]])
+    assert len(blocks) == len(single) > 1000
+    for name in ('step', 'counter', 'force_n', 'bridge_mv_v', 'position_m', 'holding',
+                 'resistance'):
+        assert np.array_equal(getattr(blocks, name), getattr(single, name)), name
+    # one block message per lockstep block that holds a sample
+    assert len(topics['/rig/sensor_block']) == len(topics[rc.TOPIC_BAR_STATE_BLOCK])
 
 
 def test_release_on_first_sample_at_threshold(triggered_bag):
@@ -264,7 +282,8 @@ def test_trigger_release_without_a_rig_says_so():
 # --- signals -----------------------------------------------------------------------------------
 def test_sigterm_closes_the_bag(tmp_path):
     bag = str(tmp_path / 'interrupted.mcap')
-    rig = _run_rig('initial_force:=100', f'bag_path:={bag}')   # realtime: holds for ever
+    rig = _run_rig('initial_force:=100', f'bag_path:={bag}',    # realtime: holds for ever
+                   'display_rate_hz:=10000')
     try:
         deadline = time.monotonic() + RIG_TIMEOUT_S
         while time.monotonic() < deadline:

@@ -25,6 +25,7 @@ import numpy as np
 from .recording import format as fmt
 from .recording.decode import decode
 from .recording.mcap_scan import BagError, TruncatedBagWarning, scan
+from .recording.samples import sensor_samples
 
 NS_PER_SAMPLE = fmt.NS_PER_SAMPLE
 ZERO_FORCE_FRACTION = 0.01   # "zero force": the bite fell below 1 % of its value at release
@@ -32,7 +33,7 @@ TOPIC_GAUGE = fmt.STRAIN_GAUGE.topic
 TOPIC_POSITION = fmt.POSITION.topic
 TOPIC_EVENTS = fmt.EVENTS.topic
 EVENT_NAMES = fmt.EVENT_NAMES
-_COUNTED = (fmt.STRAIN_GAUGE, fmt.POSITION, fmt.RESISTANCE, fmt.JAW_STATE, fmt.EVENTS)
+_COUNTED = (fmt.SENSOR_BLOCK, fmt.STRAIN_GAUGE, fmt.POSITION, fmt.RESISTANCE, fmt.JAW_STATE, fmt.EVENTS)
 
 
 @dataclasses.dataclass
@@ -40,8 +41,9 @@ class BagData:
     """The rig topics of one bag as arrays (SI; sample = simulated time / 0.1 ms)."""
 
     counts: dict
-    gauge_sample: np.ndarray     # simulated sample of each strain-gauge message (from stamp)
-    gauge_index: np.ndarray      # its sample_index field (running counter)
+    gauge_sample: np.ndarray     # simulated sample (0.1 ms step) of each strain-gauge sample
+    gauge_index: np.ndarray      # its sample_index (running counter); all samples, from the
+    #                              sensor blocks where the bag has them
     force_n: np.ndarray
     position_sample: np.ndarray
     position_index: np.ndarray
@@ -65,22 +67,23 @@ def read_bag(path: str) -> BagData:
         raise BagError(f'{path}: not a rig bag: none of its topics '
                        f'({", ".join(sorted(sc.channels)[:4])}) is a rig topic')
     topics = decode(sc, [c.topic for c in _COUNTED])
-    g = topics.get(TOPIC_GAUGE, [])
-    x = topics.get(TOPIC_POSITION, [])
     events = sorted(((EVENT_NAMES[m.event] if m.event < len(EVENT_NAMES) else str(m.event),
                       m.trial_index, m.sample_index, m.value, m.detail, m.by_service)
                      for _, m in topics.get(TOPIC_EVENTS, [])),
                     key=lambda e: (e[2], EVENT_NAMES.index(e[0]) if e[0] in EVENT_NAMES else 9))
-    g_i = np.array([m.sample_index for _, m in g], np.int64)
-    p_i = np.array([m.sample_index for _, m in x], np.int64)
-    og, op = np.argsort(g_i, kind='stable'), np.argsort(p_i, kind='stable')
     seqs = {t: np.sort(np.array([m.sample_index for _, m in v], np.int64))
             for t, v in topics.items() if v and hasattr(v[0][1], 'sample_index')}
-    return BagData(sc.counts(), np.array([_sample(m.header.stamp) for _, m in g], np.int64)[og],
-                   g_i[og], np.array([m.force_n for _, m in g], float)[og],
-                   np.array([_sample(m.header.stamp) for _, m in x], np.int64)[op], p_i[op],
-                   np.array([m.position_m for _, m in x], float)[op], events, sc.metadata,
-                   seqs, sc.profile, sc.truncated, sc.lost)
+    s = sensor_samples(topics)
+    if s is None:
+        e = np.zeros(0, np.int64)
+        return BagData(sc.counts(), e, e, e * 1.0, e, e, e * 1.0, events, sc.metadata, seqs,
+                       sc.profile, sc.truncated, sc.lost)
+    if s.source == fmt.SENSOR_BLOCK.topic:
+        seqs[s.source] = np.sort(s.counter)
+    o = np.argsort(s.counter, kind='stable')
+    return BagData(sc.counts(), s.step[o], s.counter[o], s.force_n[o], s.step[o], s.counter[o],
+                   s.position_m[o], events, sc.metadata, seqs, sc.profile, sc.truncated,
+                   sc.lost)
 
 
 @dataclasses.dataclass

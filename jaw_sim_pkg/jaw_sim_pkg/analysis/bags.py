@@ -23,6 +23,7 @@ from ..recording import format as fmt
 from ..recording.decode import canonical, decode, payloads  # noqa: F401  (re-exported)
 from ..recording.mcap_scan import (BagError, ChannelInfo, RawMessage, Scan,  # noqa: F401
                                    TruncatedBagWarning, bag_files, scan)
+from ..recording.samples import sensor_samples
 
 TOPIC_FORCE = fmt.STRAIN_GAUGE.topic
 TOPIC_POSITION = fmt.POSITION.topic
@@ -30,6 +31,7 @@ TOPIC_EVENTS = fmt.EVENTS.topic
 TOPIC_CONDITION = fmt.TRIAL_CONDITION.topic
 TOPIC_RESISTANCE = fmt.RESISTANCE.topic
 TOPIC_JAW_STATE = fmt.JAW_STATE.topic
+TOPIC_SENSOR_BLOCK = fmt.SENSOR_BLOCK.topic
 NEEDED = tuple(c.topic for c in fmt.MEASUREMENT)
 LOADING, ARMED, RELEASED, IMPACT, TRIAL_DONE = (int(k) for k in fmt.EventKind)
 EVENT_NAMES = fmt.EVENT_NAMES
@@ -70,7 +72,9 @@ def _condition_from(meta: dict, msg=None):
 
 
 def missing_topics(path, raw: dict, needed=NEEDED) -> None:
-    """Raise BagError naming the needed topics a decoded bag lacks."""
+    """Raise BagError naming the needed topics a decoded bag lacks (blocks replace sensors)."""
+    if raw['topics'].get(TOPIC_SENSOR_BLOCK):
+        needed = tuple(c.topic for c in fmt.MEASUREMENT_BLOCKS)
     missing = [t for t in needed if t not in raw['topics']]
     if missing:
         where = ' (the bag is truncated)' if raw['truncated'] else ''
@@ -109,14 +113,13 @@ def read_trials(path):
     from ..diagnosis.dataset import TrialRecord   # diagnosis builds on analysis, not back
     trials, origins = [], []
     for f in bag_files(path):
-        raw = read_raw(f, topics=NEEDED + (TOPIC_CONDITION,))
+        raw = read_raw(f, topics=NEEDED + (TOPIC_CONDITION, TOPIC_SENSOR_BLOCK))
         missing_topics(f, raw)
         meta = raw['metadata']
         origins.append((f, meta.get(fmt.METADATA_RIG, {}), fmt.METADATA_EXPERIMENT in meta))
-        ft = np.array([_stamp_s(m) for _, m in raw['topics'][TOPIC_FORCE]])
-        fv = np.array([m.force_n for _, m in raw['topics'][TOPIC_FORCE]])
-        xt = np.array([_stamp_s(m) for _, m in raw['topics'][TOPIC_POSITION]])
-        xv = np.array([m.position_m for _, m in raw['topics'][TOPIC_POSITION]])
+        s = sensor_samples(raw['topics'])      # full rate: the blocks, else per sample
+        ft = xt = s.step * (fmt.NS_PER_SAMPLE * 1e-9)
+        fv, xv = s.force_n, s.position_m
         conds = [(t, m) for t, m in raw['topics'].get(TOPIC_CONDITION, [])]  # log time
         events = [(_stamp_s(m), m) for _, m in raw['topics'][TOPIC_EVENTS]]
         releases = [t for t, m in events if m.event == RELEASED]

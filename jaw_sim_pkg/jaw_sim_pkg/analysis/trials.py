@@ -22,14 +22,16 @@ import pandas as pd
 
 from ..model import Condition
 from ..recording import format as fmt
+from ..recording.samples import sensor_samples
 from . import bags as B
 from . import measures as M
 
 EXPERIMENT_METADATA = fmt.METADATA_EXPERIMENT   # record of the `experiment` executable
 NS_PER_SAMPLE = fmt.NS_PER_SAMPLE                # sample n of the rig is at n * 0.1 ms
-_RESISTANCE_FIELDS = ('f_resistance_n', 'f_offset_n', 'f_magnet_n', 'f_vibration_n', 'f_end_n')
+_RESISTANCE_FIELDS = fmt.RESISTANCE_FIELDS
 _JAW_SKIP = ('header', 'sample_index')
-TOPICS = B.NEEDED + (B.TOPIC_CONDITION, B.TOPIC_RESISTANCE, B.TOPIC_JAW_STATE)
+TOPICS = B.NEEDED + (B.TOPIC_SENSOR_BLOCK, B.TOPIC_CONDITION, B.TOPIC_RESISTANCE,
+                     B.TOPIC_JAW_STATE)
 CONDITION_COLUMNS = ('label', 'fstart_n', 'mouth_opening_m', 'travel_m', 'opener_force_n',
                      'free_jaw')
 KEY_COLUMNS = ('file', 'trial', 'subject', 'repeat')
@@ -108,24 +110,13 @@ def _condition(msg, meta: dict, trial: int) -> Condition:
 
 
 def _sensor_frame(raw: dict) -> pd.DataFrame:
-    g = raw['topics'][B.TOPIC_FORCE]
-    x = raw['topics'][B.TOPIC_POSITION]
-    gauge = pd.DataFrame({
-        'sample': np.fromiter((_sample(m) for _, m in g), np.int64, len(g)),
-        'force_n': np.fromiter((m.force_n for _, m in g), float, len(g)),
-        'bridge_signal_mv_per_v': np.fromiter((m.bridge_signal_mv_per_v for _, m in g),
-                                              float, len(g))})
-    pos = pd.DataFrame({
-        'sample': np.fromiter((_sample(m) for _, m in x), np.int64, len(x)),
-        'position_m': np.fromiter((m.position_m for _, m in x), float, len(x))})
-    # both sensors sample together; a truncated bag may hold one more of either
-    df = gauge.merge(pos, on='sample', how='inner')
-    r = raw['topics'].get(B.TOPIC_RESISTANCE)
-    if r:
-        res = pd.DataFrame({'sample': [_sample(m) for _, m in r],
-                            'solenoid_holding': [bool(m.solenoid_holding) for _, m in r],
-                            **{f: [getattr(m, f) for _, m in r] for f in _RESISTANCE_FIELDS}})
-        df = df.merge(res, on='sample', how='left')
+    s = sensor_samples(raw['topics'])      # full rate: the blocks, else per sample
+    df = pd.DataFrame({'sample': s.step, 'force_n': s.force_n,
+                       'bridge_signal_mv_per_v': s.bridge_mv_v, 'position_m': s.position_m})
+    if s.resistance is not None:
+        df['solenoid_holding'] = s.holding
+        for k, f in enumerate(fmt.RESISTANCE_FIELDS):
+            df[f] = s.resistance[:, k]
     return df.sort_values('sample', kind='stable').reset_index(drop=True)
 
 

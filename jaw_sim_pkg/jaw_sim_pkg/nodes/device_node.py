@@ -1,9 +1,10 @@
 """
 ROS 2 node of the unloading device: a thin adapter over rig.lockstep.DeviceEndpoint.
 
-Takes the simulator's BarStateBlock, publishes the sensors at sample_rate_hz
-(/sensors/strain_gauge, /sensors/lower_bar_position), /device/resistance, /rig/events and
-/rig/trial_condition, and answers with the next ResistanceBlock.  Its services change the
+Takes the simulator's BarStateBlock, publishes every sensor sample of the block in one
+/rig/sensor_block (SensorBlock, sample_rate_hz) and, at display_rate_hz, on the per-sample
+topics (/sensors/strain_gauge, /sensors/lower_bar_position, /device/resistance), then
+/rig/events and /rig/trial_condition, and answers with the next ResistanceBlock.  Its services change the
 solenoid's state at once and take effect at the next block boundary; a call the state does
 not allow is answered accepted=false with the reason, never with an exception.
 
@@ -22,7 +23,7 @@ import time
 from rclpy.node import Node
 
 from jaw_interfaces.msg import (BarStateBlock, DeviceResistance, LowerBarPosition,
-                                StrainGaugeForce)
+                                SensorBlock, StrainGaugeForce)
 from jaw_interfaces.srv import ArmSolenoid, ReleaseSolenoid, StartTrial
 
 from ..recording import format as fmt
@@ -44,13 +45,14 @@ class DeviceNode(Node):
         self.endpoint = DeviceEndpoint(self.config, params)
         self.run_id = run_id          # None: adopt the run of the first block 0
         self.foreign_dropped = 0
+        self.pub_block = RigPublisher(self, fmt.SENSOR_BLOCK, sink)
         self.pub_gauge = RigPublisher(self, fmt.STRAIN_GAUGE, sink)
         self.pub_position = RigPublisher(self, fmt.POSITION, sink)
         self.pub_resistance = RigPublisher(self, fmt.RESISTANCE, sink)
         self.pub_events = RigPublisher(self, fmt.EVENTS, sink)
         self.pub_condition = RigPublisher(self, fmt.TRIAL_CONDITION, sink)
         self.pub_reply = RigPublisher(self, fmt.RESISTANCE_BLOCK, sink)
-        self._pubs = (self.pub_gauge, self.pub_position, self.pub_resistance, self.pub_events,
+        self._pubs = (self.pub_block, self.pub_gauge, self.pub_position, self.pub_resistance, self.pub_events,
                       self.pub_condition, self.pub_reply)
         self.create_subscription(BarStateBlock, fmt.BAR_STATE_BLOCK.ros_name, self._on_block,
                                  mm.RELIABLE_ALL)
@@ -59,6 +61,7 @@ class DeviceNode(Node):
         self.create_service(StartTrial, rc.SERVICE_START_TRIAL, self._start_trial)
         self.finished = False
         self._trial_began_unix_ns = 0     # wall clock of the current trial's LOADING
+        self._msg_block = SensorBlock()
         self._msg_gauge = StrainGaugeForce()
         self._msg_gauge.header.frame_id = fmt.STRAIN_GAUGE.frame_id
         self._msg_position = LowerBarPosition()
@@ -103,12 +106,20 @@ class DeviceNode(Node):
     def _publish_samples(self, out) -> None:
         # one message object per topic, refilled per sample: publish() serializes it at once,
         # and building three messages with headers 10 000 times a second is a real cost
-        g, x, r = self._msg_gauge, self._msg_position, self._msg_resistance
         ns = out.sample
+        if not ns:
+            return
+        self.pub_block.publish(mm.sensor_block_msg(
+            ns, out.counter, out.force_n, out.bridge_mv_v, out.position_m, out.holding,
+            out.resistance, self.config.decimation, self._msg_block))
+        g, x, r = self._msg_gauge, self._msg_position, self._msg_resistance
+        every = self.config.display_every
         for j in range(len(ns)):
+            counter = out.counter[j]
+            if counter % every:
+                continue
             t = ns[j] * mm.NS_PER_SAMPLE
             sec, nsec = t // 1_000_000_000, t % 1_000_000_000
-            counter = out.counter[j]
             g.header.stamp.sec = x.header.stamp.sec = r.header.stamp.sec = sec
             g.header.stamp.nanosec = x.header.stamp.nanosec = r.header.stamp.nanosec = nsec
             g.sample_index = x.sample_index = r.sample_index = counter

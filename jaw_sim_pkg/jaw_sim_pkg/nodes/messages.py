@@ -8,6 +8,7 @@ condition's rule for the opener force come from ``recording.format``.
 
 from __future__ import annotations
 
+import array
 import math
 import signal
 import sys
@@ -17,7 +18,8 @@ import rclpy
 import yaml
 from builtin_interfaces.msg import Time
 from jaw_interfaces.msg import (BarStateBlock, DeviceResistance, JawState, LowerBarPosition,
-                                ResistanceBlock, StrainGaugeForce, TrialCondition, TrialEvent)
+                                ResistanceBlock, SensorBlock, StrainGaugeForce, TrialCondition,
+                                TrialEvent)
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.executors import ExternalShutdownException
 from rclpy.signals import SignalHandlerOptions
@@ -48,6 +50,7 @@ def qos_of(channel: fmt.Channel) -> QoSProfile:
 
 
 TOPIC_TYPES = {
+    fmt.SENSOR_BLOCK.topic: SensorBlock,
     rc.TOPIC_CLOCK: Clock,
     rc.TOPIC_JAW_STATE: JawState,
     rc.TOPIC_BAR_STATE_BLOCK: BarStateBlock,
@@ -248,6 +251,29 @@ def event_to_msg(e: Event) -> TrialEvent:
 def event_from_msg(m: TrialEvent) -> Event:
     return Event(EventKind(m.event), int(m.trial_index), int(m.sample_index), float(m.value),
                  m.detail, bool(m.by_service))
+
+
+def sensor_block_msg(steps, counters, force_n, bridge_mv_v, position_m, holding,
+                     resistance, stride: int, msg: SensorBlock | None = None) -> SensorBlock:
+    """
+    Return the SensorBlock of one block's samples (``msg`` refilled when given).
+
+    ``steps``: global step of each sample (evenly ``stride`` apart); ``resistance``: n x 5.
+    """
+    m = SensorBlock() if msg is None else msg
+    m.header.stamp = stamp_of_sample(steps[0])
+    m.header.frame_id = fmt.SENSOR_BLOCK.frame_id
+    m.first_sample_index = int(counters[0])
+    m.first_step = int(steps[0])
+    m.step_stride = int(stride)
+    m.force_n = array.array('d', force_n)
+    m.bridge_signal_mv_per_v = array.array('d', bridge_mv_v)
+    m.position_m = array.array('d', position_m)
+    m.solenoid_holding = [bool(h) for h in holding]
+    cols = np.asarray(resistance, dtype=np.float64).reshape(-1, 5).T
+    (m.f_resistance_n, m.f_offset_n, m.f_magnet_n, m.f_vibration_n,
+     m.f_end_n) = (array.array('d', c.tobytes()) for c in cols)
+    return m
 
 
 # --- JawState from the model's channels ----------------------------------------------------

@@ -54,17 +54,22 @@ STRAIN_GAUGE = Channel('/sensors/strain_gauge', 'jaw_interfaces/msg/StrainGaugeF
 POSITION = Channel('/sensors/lower_bar_position', 'jaw_interfaces/msg/LowerBarPosition',
                    'lower_bar_position_sensor')
 EVENTS = Channel('/rig/events', 'jaw_interfaces/msg/TrialEvent', 'rig')
+# every sensor sample at the full rate, one message per lockstep block (SensorBlock)
+SENSOR_BLOCK = Channel('/rig/sensor_block', 'jaw_interfaces/msg/SensorBlock', 'unloading_device')
 TRIAL_CONDITION = Channel('/rig/trial_condition', 'jaw_interfaces/msg/TrialCondition',
                           latched=True)
 # each running rig announces itself here (latched): a second rig on the same names refuses
 RIG_RUN = Channel('/rig/run', 'jaw_interfaces/msg/RigRun', latched=True)
 
-CHANNELS = (STRAIN_GAUGE, POSITION, RESISTANCE, JAW_STATE, EVENTS, TRIAL_CONDITION, CLOCK,
-            BAR_STATE_BLOCK, RESISTANCE_BLOCK)
+CHANNELS = (SENSOR_BLOCK, STRAIN_GAUGE, POSITION, RESISTANCE, JAW_STATE, EVENTS,
+            TRIAL_CONDITION, CLOCK, BAR_STATE_BLOCK, RESISTANCE_BLOCK)
 BY_TOPIC = {c.topic: c for c in CHANNELS + (RIG_RUN,)}
 DEFAULT_TOPICS = tuple(c.topic for c in CHANNELS)
-# the samples and events an analysis needs in a bag
+# the samples and events an analysis needs in a bag: the per-sample sensor topics, or
+# (newer bags, full rate) the sensor blocks
 MEASUREMENT = (STRAIN_GAUGE, POSITION, EVENTS)
+MEASUREMENT_BLOCKS = (SENSOR_BLOCK, EVENTS)
+RESISTANCE_FIELDS = ('f_resistance_n', 'f_offset_n', 'f_magnet_n', 'f_vibration_n', 'f_end_n')
 
 # services, node-relative like the topics
 SERVICE_ARM = 'device/arm_solenoid'

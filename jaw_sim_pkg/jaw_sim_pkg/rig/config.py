@@ -80,6 +80,9 @@ SPECS = (
          'sensor sample rate; must be 10000/k Hz so samples fall on the 0.1 ms steps'),
     Spec('state_rate_hz', 1000, 'float', 'Hz', 1.0, STEP_RATE_HZ, 1.0,
          'rate of /jaw/state (10000/k Hz); the sensors run at sample_rate_hz'),
+    Spec('display_rate_hz', 1000, 'float', 'Hz', 1.0, STEP_RATE_HZ, 1.0,
+         'rate of the per-sample sensor topics (sample_rate_hz / k); every sample at the '
+         'full rate goes in /rig/sensor_block'),
     Spec('noise', False, 'bool', '',
          description='sensor imperfections on (noise, low-pass, quantization, calibration)'),
     Spec('seed', 0, 'int', '', 0, 2**32 - 1, description='seed of every random stream'),
@@ -149,6 +152,7 @@ class RigConfig:
     free_jaw: bool = False
     sample_rate_hz: float = 10000.0
     state_rate_hz: float = 1000.0
+    display_rate_hz: float = 1000.0
     noise: bool = False
     seed: int = 0
     auto_trigger: bool = False
@@ -176,6 +180,11 @@ class RigConfig:
         """Integration steps per /jaw/state message."""
         return int(round(STEP_RATE_HZ / self.state_rate_hz))
 
+    @property
+    def display_every(self) -> int:
+        """Sensor samples per message on the per-sample sensor topics."""
+        return max(1, int(round(self.sample_rate_hz / self.display_rate_hz)))
+
     def condition(self) -> model.Condition:
         """Return the model's trial condition for this configuration."""
         return model.Condition(fstart_n=self.initial_force_n, mouth_opening_m=self.mouth_opening_m,
@@ -200,7 +209,7 @@ class RigConfig:
             'opener_force': (_OPENER_TUNED_N if self.opener_force_n is None
                              else self.opener_force_n),
             'free_jaw': self.free_jaw, 'sample_rate_hz': self.sample_rate_hz,
-            'state_rate_hz': self.state_rate_hz,
+            'state_rate_hz': self.state_rate_hz, 'display_rate_hz': self.display_rate_hz,
             'noise': self.noise, 'seed': self.seed, 'auto_trigger': self.auto_trigger,
             'trials': self.trials, 'autostart': self.autostart, 'realtime': self.realtime,
             'bag_path': self.bag_path, 'overwrite': self.overwrite, 'topics': list(self.topics),
@@ -231,13 +240,23 @@ class RigConfig:
                 _check_range(s, v[s.name])
         k = _steps_per_sample('sample_rate_hz', v['sample_rate_hz'])
         k_state = _steps_per_sample('state_rate_hz', v['state_rate_hz'])
+        display = min(v['display_rate_hz'], STEP_RATE_HZ / k)    # at most every sample
+        if 'display_rate_hz' not in values:     # the default: the nearest rate that fits
+            display = STEP_RATE_HZ / k / max(1, round(STEP_RATE_HZ / k / display))
+        k_display = _steps_per_sample('display_rate_hz', display)
+        if k_display % k:
+            raise ConfigError(
+                f'display_rate_hz = {display:g} Hz does not fall on the sensor samples of '
+                f'sample_rate_hz = {STEP_RATE_HZ / k:g} Hz; allowed: sample_rate_hz / k for '
+                'an integer k >= 1.')
         opener = v['opener_force']
         cfg = RigConfig(
             initial_force_n=v['initial_force'], mouth_opening_m=v['mouth_opening'] * 1e-3,
             travel_m=v['travel_distance'] * 1e-3,
             opener_force_n=None if opener == _OPENER_TUNED_N else opener,
             free_jaw=v['free_jaw'], sample_rate_hz=STEP_RATE_HZ / k,
-            state_rate_hz=STEP_RATE_HZ / k_state, noise=v['noise'],
+            state_rate_hz=STEP_RATE_HZ / k_state, display_rate_hz=STEP_RATE_HZ / k_display,
+            noise=v['noise'],
             seed=v['seed'], auto_trigger=v['auto_trigger'], trials=v['trials'],
             autostart=v['autostart'], realtime=v['realtime'], bag_path=v['bag_path'],
             overwrite=v['overwrite'],

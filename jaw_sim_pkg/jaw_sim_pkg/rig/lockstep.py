@@ -492,6 +492,7 @@ class OfflineRun:
     jaw_trial: np.ndarray
     events: list
     blocks: int
+    block_samples: np.ndarray | None = None   # sensor samples per block (SensorBlock sizes)
 
     @property
     def t_s(self) -> np.ndarray:
@@ -533,6 +534,7 @@ def run_offline(config: RigConfig, commands=(), params=None, max_blocks=10_000_0
     jaw_s, jaw, jaw_ph, jaw_tr = [], [], [], []
     bar = sim.first_block()
     blocks = 0
+    block_n = []
     while bar is not None and blocks < max_blocks:
         while cmds and cmds[0][0] <= bar.first_sample - 1:
             _, kind, arg = cmds.pop(0)
@@ -543,6 +545,7 @@ def run_offline(config: RigConfig, commands=(), params=None, max_blocks=10_000_0
             elif kind == 'start':
                 dev.start_trial(arg)
         reply, out = dev.on_bar_state(bar)
+        block_n.append(len(out.sample))
         for name in ('sample', 'counter', 'force_n', 'bridge_mv_v', 'position_m', 'resistance',
                      'holding', 'events'):
             getattr(acc, name).extend(getattr(out, name))
@@ -558,4 +561,4 @@ def run_offline(config: RigConfig, commands=(), params=None, max_blocks=10_000_0
         np.array(acc.force_n), np.array(acc.bridge_mv_v), np.array(acc.position_m),
         np.array(acc.resistance).reshape(-1, 5), np.array(acc.holding, bool),
         np.concatenate(jaw_s), np.concatenate(jaw), np.concatenate(jaw_ph),
-        np.concatenate(jaw_tr), acc.events, blocks)
+        np.concatenate(jaw_tr), acc.events, blocks, np.array(block_n, np.int64))

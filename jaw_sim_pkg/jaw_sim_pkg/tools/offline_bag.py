@@ -15,8 +15,9 @@ from __future__ import annotations
 from ..recording import format as fmt
 from ..rig import config as rc
 
-MEASUREMENT_TOPICS = (rc.TOPIC_STRAIN_GAUGE, rc.TOPIC_POSITION, rc.TOPIC_RESISTANCE,
-                      rc.TOPIC_JAW_STATE, rc.TOPIC_EVENTS, rc.TOPIC_TRIAL_CONDITION)
+MEASUREMENT_TOPICS = (fmt.SENSOR_BLOCK.topic, rc.TOPIC_STRAIN_GAUGE, rc.TOPIC_POSITION,
+                      rc.TOPIC_RESISTANCE, rc.TOPIC_JAW_STATE, rc.TOPIC_EVENTS,
+                      rc.TOPIC_TRIAL_CONDITION)
 
 
 def messages(run, config: rc.RigConfig, params=None) -> list:
@@ -35,10 +36,25 @@ def messages(run, config: rc.RigConfig, params=None) -> list:
     topics = set(config.topics)
     out = []                      # (sort time, log time, topic, message)
     ns = mm.NS_PER_SAMPLE
+    if fmt.SENSOR_BLOCK.topic in topics and run.block_samples is not None:
+        k = 0
+        for size in run.block_samples.tolist():
+            if size:
+                sl = slice(k, k + size)
+                t = int(run.sample[k]) * ns
+                out.append((t, t, fmt.SENSOR_BLOCK.topic, mm.sensor_block_msg(
+                    run.sample[sl].tolist(), run.counter[sl].tolist(),
+                    run.force_n[sl].tolist(), run.bridge_mv_v[sl].tolist(),
+                    run.position_m[sl].tolist(), run.holding[sl].tolist(),
+                    run.resistance[sl], config.decimation)))
+            k += size
+    every = config.display_every
     for j, n in enumerate(run.sample.tolist()):
+        counter = int(run.counter[j])
+        if counter % every:
+            continue
         stamp = mm.stamp_of_sample(n)
         t = n * ns
-        counter = int(run.counter[j])
         if rc.TOPIC_STRAIN_GAUGE in topics:
             g = StrainGaugeForce()
             g.header.stamp = stamp
