@@ -4,9 +4,10 @@ ROS 2 node of the unloading device: a thin adapter over rig.lockstep.DeviceEndpo
 Takes the simulator's BarStateBlock, publishes every sensor sample of the block in one
 /rig/sensor_block (SensorBlock, sample_rate_hz) and, at display_rate_hz, on the per-sample
 topics (/sensors/strain_gauge, /sensors/lower_bar_position, /device/resistance), then
-/rig/events and /rig/trial_condition, and answers with the next ResistanceBlock.  Its services change the
-solenoid's state at once and take effect at the next block boundary; a call the state does
-not allow is answered accepted=false with the reason, never with an exception.
+/rig/events and /rig/trial_condition, and answers with the next ResistanceBlock.  Its
+services change the solenoid's state at once and take effect at the next block boundary; a
+call the state does not allow is answered accepted=false with the reason, never with an
+exception.
 
 Isolation: the device answers only blocks of its run (``run_id``; a standalone device
 adopts the run of the first block 0 it sees); blocks of another run are dropped and
@@ -17,6 +18,7 @@ is refused.
 
 from __future__ import annotations
 
+import collections
 import sys
 import time
 
@@ -39,7 +41,7 @@ class DeviceNode(Node):
 
     def __init__(self, config: rc.RigConfig | None = None, params=None,
                  name: str = 'unloading_device', sink=None, run_id: int | None = None,
-                 **kwargs):
+                 direct: bool = False, **kwargs):
         super().__init__(name, **kwargs)
         self.config = config if config is not None else mm.config_from_node(self, params)
         self.endpoint = DeviceEndpoint(self.config, params)
@@ -52,10 +54,14 @@ class DeviceNode(Node):
         self.pub_events = RigPublisher(self, fmt.EVENTS, sink)
         self.pub_condition = RigPublisher(self, fmt.TRIAL_CONDITION, sink)
         self.pub_reply = RigPublisher(self, fmt.RESISTANCE_BLOCK, sink)
-        self._pubs = (self.pub_block, self.pub_gauge, self.pub_position, self.pub_resistance, self.pub_events,
+        self._pubs = (self.pub_block, self.pub_gauge, self.pub_position, self.pub_resistance,
+                      self.pub_events,
                       self.pub_condition, self.pub_reply)
-        self.create_subscription(BarStateBlock, fmt.BAR_STATE_BLOCK.ros_name, self._on_block,
-                                 mm.RELIABLE_ALL)
+        self.direct = direct
+        self.outbox = collections.deque()     # direct: replies for the simulator in-process
+        if not direct:
+            self.create_subscription(BarStateBlock, fmt.BAR_STATE_BLOCK.ros_name,
+                                     self._on_block, mm.RELIABLE_ALL)
         self.create_service(ArmSolenoid, rc.SERVICE_ARM, self._arm)
         self.create_service(ReleaseSolenoid, rc.SERVICE_RELEASE, self._release)
         self.create_service(StartTrial, rc.SERVICE_START_TRIAL, self._start_trial)
@@ -75,6 +81,10 @@ class DeviceNode(Node):
         return {p.topic: p.count for p in self._pubs}
 
     # --- lockstep ------------------------------------------------------------------------------
+    def on_block(self, msg: BarStateBlock) -> None:
+        """Take one simulator block (from DDS, or handed over in-process when ``direct``)."""
+        self._on_block(msg)
+
     def _on_block(self, msg: BarStateBlock) -> None:
         if self.run_id is None and msg.block_index == 0:
             self.run_id = msg.run_id
@@ -99,7 +109,10 @@ class DeviceNode(Node):
             first = reply.rollback_sample + 1
         else:
             first = block.first_sample + block.steps
-        self.pub_reply.publish(mm.reply_to_msg(reply, first, self.run_id))
+        reply_msg = mm.reply_to_msg(reply, first, self.run_id)
+        self.pub_reply.publish(reply_msg)
+        if self.direct:
+            self.outbox.append(reply_msg)
         if reply.command == Command.STOP:
             self.finished = True
 

@@ -152,6 +152,10 @@ def sample_of_stamp(stamp) -> int:
 
 
 # --- lockstep records <-> messages ---------------------------------------------------------
+def _doubles(a) -> array.array:
+    return array.array('d', np.ascontiguousarray(a, dtype=np.float64).tobytes())
+
+
 def bar_block_to_msg(b: BarBlock, run_id: int = 0) -> BarStateBlock:
     m = BarStateBlock()
     m.run_id = run_id
@@ -159,13 +163,14 @@ def bar_block_to_msg(b: BarBlock, run_id: int = 0) -> BarStateBlock:
     m.t_start_s = (b.first_sample - 1) * DT_S
     m.dt_s = DT_S
     m.steps = b.steps
-    m.lower_bar_position_m = b.x_m.tolist()
-    m.lower_bar_velocity_m_s = b.v_m_s.tolist()
-    m.f_output_n = b.f_n.tolist()
+    # array.array: rclpy takes it without checking each element
+    m.lower_bar_position_m = _doubles(b.x_m)
+    m.lower_bar_velocity_m_s = _doubles(b.v_m_s)
+    m.f_output_n = _doubles(b.f_n)
     m.first_sample_index = b.first_sample
     m.trial_index = b.trial_index
-    m.mandible_position_m = b.xm_m.tolist()
-    m.mandible_velocity_m_s = b.vm_m_s.tolist()
+    m.mandible_position_m = _doubles(b.xm_m)
+    m.mandible_velocity_m_s = _doubles(b.vm_m_s)
     m.subject_phase = b.phase.tobytes()
     return m
 
@@ -268,11 +273,11 @@ def sensor_block_msg(steps, counters, force_n, bridge_mv_v, position_m, holding,
     m.step_stride = int(stride)
     m.force_n = array.array('d', force_n)
     m.bridge_signal_mv_per_v = array.array('d', bridge_mv_v)
-    m.position_m = array.array('d', position_m)
+    m.position_m = array.array('d', position_m)   # (lists of floats: no per-element check)
     m.solenoid_holding = [bool(h) for h in holding]
     cols = np.asarray(resistance, dtype=np.float64).reshape(-1, 5).T
     (m.f_resistance_n, m.f_offset_n, m.f_magnet_n, m.f_vibration_n,
-     m.f_end_n) = (array.array('d', c.tobytes()) for c in cols)
+     m.f_end_n) = (_doubles(c) for c in cols)
     return m
 
 

@@ -87,10 +87,18 @@ class RigPublisher:
                                           mm.qos_of(channel))
 
     def publish(self, msg) -> None:
-        """Record ``msg`` (so a crash right after cannot lose it), then send it."""
+        """
+        Record ``msg`` (so a crash right after cannot lose it), then send it.
+
+        A recorded message with no subscriber matched is not sent: DDS would only
+        serialize it again (latched ones always go out, for late joiners).
+        """
         if self._sink is not None:
             self._sink.record(self.topic, msg)
-        self._pub.publish(msg)
+            if self.channel.latched or self._pub.get_subscription_count():
+                self._pub.publish(msg)
+        else:
+            self._pub.publish(msg)
         self.count += 1
 
     def get_subscription_count(self) -> int:

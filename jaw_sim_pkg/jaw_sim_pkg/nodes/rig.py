@@ -123,14 +123,15 @@ class RigNodes:
     """The simulator and device of one run, recording into ``writer`` (None: no bag)."""
 
     def __init__(self, config, params=None, writer=None, run_id: int | None = None,
-                 context=None):
+                 context=None, direct: bool = True):
         self.run_id = run_id or random.getrandbits(63) | 1
         self.writer = writer
         self.sink = BagSink(writer, config.topics) if writer is not None else None
         kw = {} if context is None else {'context': context}
-        self.device = DeviceNode(config, params, sink=self.sink, run_id=self.run_id, **kw)
+        self.device = DeviceNode(config, params, sink=self.sink, run_id=self.run_id,
+                                 direct=direct, **kw)
         self.simulator = SimulatorNode(config, params, sink=self.sink, run_id=self.run_id,
-                                       **kw)
+                                       direct=direct, **kw)
         self.nodes = (self.device, self.simulator)
 
     def run_until_recorded(self, executor, stop=None, timeout_s: float | None = None,
@@ -151,8 +152,29 @@ class RigNodes:
                     return conflict
             if deadline is not None and time.monotonic() > deadline:
                 raise RuntimeError(f'the rig did not finish in {timeout_s:g} s')
-            executor.spin_once(timeout_sec=0.05)
+            moved = self._hand_over()
+            # services (trigger), pacing timers and DDS traffic between two blocks
+            executor.spin_once(timeout_sec=0.0 if moved else 0.01)
         return 'done'
+
+    def _hand_over(self, exchanges: int = 20) -> bool:
+        """
+        Pass lockstep messages between the nodes in-process; tell if any moved.
+
+        At most ``exchanges`` blocks at a time, so that services, timers and a stop signal
+        are looked at every few milliseconds of simulated time.
+        """
+        sim, dev = self.simulator, self.device
+        moved = False
+        for _ in range(exchanges):
+            if not (sim.outbox or dev.outbox):
+                break
+            moved = True
+            while sim.outbox:
+                dev.on_block(sim.outbox.popleft())
+            while dev.outbox:
+                sim.on_reply(dev.outbox.popleft())
+        return moved
 
     def close(self) -> None:
         """Close the bag (summary, statistics) and destroy the nodes."""

@@ -8,12 +8,16 @@ wall-clock race can change a result.  Pacing only decides *when* a block goes ou
 it can, except while it waits for the experimenter (subject holding or at rest), where it
 paces too, so that a human's trigger meets a bag of sensible size.
 
+``direct`` (the composed rig): the device is in this process, and the lockstep messages go
+to it through ``outbox`` (``RigNodes`` hands them over) instead of a DDS round trip per
+block, which was the rig's largest cost; they are still published for observers.
 Every lockstep message carries the rig's random ``run_id``; a reply of another run (a
 second rig on the same topics) is dropped and counted in ``foreign_dropped``, never applied.
 """
 
 from __future__ import annotations
 
+import collections
 import random
 import sys
 import time
@@ -21,6 +25,7 @@ import time
 from rclpy.node import Node
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Float64
 
 from jaw_interfaces.msg import ResistanceBlock
 
@@ -34,11 +39,51 @@ from .publishing import RigPublisher
 _WAITING_PHASES = (Phase.HOLDING, Phase.REST)
 
 
+class RealtimeMonitor:
+    """
+    With ``realtime``: the lag of simulated time behind the wall clock, published each second.
+
+    A rig that cannot keep pace says so at once, with the factor it runs at (simulated s
+    per wall s over the last second), and again every ``REPEAT_S`` while it stays behind.
+    """
+
+    WINDOW_S = 1.0
+    BEHIND_S = 0.05       # lag that counts as not keeping up
+    REPEAT_S = 10.0
+
+    def __init__(self, publisher, logger):
+        self._pub, self._log = publisher, logger
+        self._window = None          # (wall s, simulated s) at the window's start
+        self._told = -float('inf')
+        self.lag_s = 0.0
+        self.factor = float('nan')
+
+    def update(self, wall_s: float, sim_s: float) -> None:
+        """Take the pacing's elapsed wall and simulated time [s] since its anchor."""
+        self.lag_s = max(0.0, wall_s - sim_s)
+        if self._window is None:
+            self._window = (wall_s, sim_s)
+            return
+        w0, s0 = self._window
+        if wall_s - w0 < self.WINDOW_S:
+            return
+        self.factor = (sim_s - s0) / (wall_s - w0)
+        self._window = (wall_s, sim_s)
+        self._pub.publish(Float64(data=self.lag_s))
+        behind = self.lag_s > self.BEHIND_S and self.factor < 1.0
+        if behind and wall_s - self._told > self.REPEAT_S:
+            self._told = wall_s
+            self._log.warn(f'realtime: cannot keep up with the wall clock: running at '
+                           f'{self.factor:.2f}x (simulated {sim_s - s0:.2f} s in the last '
+                           f'{wall_s - w0:.2f} s), {self.lag_s:.2f} s behind')
+
+
 class SimulatorNode(Node):
     """The jaw, the subject in it, and the simulated clock."""
 
     def __init__(self, config: rc.RigConfig | None = None, params=None, ready=None,
-                 name: str = 'jaw_simulator', sink=None, run_id: int | None = None, **kwargs):
+                 name: str = 'jaw_simulator', sink=None, run_id: int | None = None,
+                 direct: bool = False, **kwargs):
         super().__init__(name, **kwargs)
         self.config = config if config is not None else mm.config_from_node(self, params)
         self.endpoint = SimulatorEndpoint(self.config, params)
@@ -47,8 +92,11 @@ class SimulatorNode(Node):
         self.pub_clock = RigPublisher(self, fmt.CLOCK, sink)
         self.pub_state = RigPublisher(self, fmt.JAW_STATE, sink)
         self.pub_block = RigPublisher(self, fmt.BAR_STATE_BLOCK, sink)
-        self.create_subscription(ResistanceBlock, fmt.RESISTANCE_BLOCK.ros_name, self._on_reply,
-                                 mm.RELIABLE_ALL)
+        self.direct = direct
+        self.outbox = collections.deque()     # direct: blocks for the device in-process
+        if not direct:
+            self.create_subscription(ResistanceBlock, fmt.RESISTANCE_BLOCK.ros_name,
+                                     self._on_reply, mm.RELIABLE_ALL)
         self.started = False
         self.finished = False
         self.foreign_dropped = 0      # replies of another rig run (another run_id)
@@ -57,15 +105,18 @@ class SimulatorNode(Node):
         self._next_block = None
         self._pace_timer = None
         self._anchor = None          # (wall s, simulated s) of the pacing
+        self._realtime = RealtimeMonitor(self.create_publisher(Float64, 'rig/realtime_lag',
+                                                               mm.RELIABLE_ALL),
+                                         self.get_logger())
         self._start_timer = self.create_timer(0.02, self._try_start)
 
     # --- start: once the device listens and answers (and the recorder, if any, listens) -----
     def _try_start(self) -> None:
         if self.started:
             return
-        if self.pub_block.get_subscription_count() < 1:
+        if not self.direct and self.pub_block.get_subscription_count() < 1:
             return
-        if self.count_publishers(fmt.RESISTANCE_BLOCK.ros_name) < 1:
+        if not self.direct and self.count_publishers(fmt.RESISTANCE_BLOCK.ros_name) < 1:
             return
         if self._ready is not None and not self._ready():
             return
@@ -82,6 +133,10 @@ class SimulatorNode(Node):
     def published(self) -> dict:
         """Messages published per topic."""
         return {p.topic: p.count for p in (self.pub_clock, self.pub_state, self.pub_block)}
+
+    def on_reply(self, msg: ResistanceBlock) -> None:
+        """Take the device's reply (from DDS, or handed over in-process when ``direct``)."""
+        self._on_reply(msg)
 
     def _on_reply(self, msg: ResistanceBlock) -> None:
         if msg.run_id != self.run_id:
@@ -113,7 +168,10 @@ class SimulatorNode(Node):
         self._send(block)
 
     def _send(self, block) -> None:
-        self.pub_block.publish(mm.bar_block_to_msg(block, self.run_id))
+        msg = mm.bar_block_to_msg(block, self.run_id)
+        self.pub_block.publish(msg)
+        if self.direct:
+            self.outbox.append(msg)
 
     def _pace(self, block) -> float:
         """Seconds to wait before ``block`` goes out (0 when simulated time is behind)."""
@@ -126,7 +184,10 @@ class SimulatorNode(Node):
             if self._anchor is None:
                 self._anchor = (time.monotonic(), block.first_sample * rc.DT_S)
         wall0, sim0 = self._anchor
-        return max(0.0, (t_end - sim0) - (time.monotonic() - wall0))
+        now = time.monotonic()
+        if self.config.realtime:
+            self._realtime.update(now - wall0, t_end - sim0)
+        return max(0.0, (t_end - sim0) - (now - wall0))
 
     def _publish_final(self, final) -> None:
         dec = self.config.state_decimation
