@@ -35,6 +35,7 @@ from jaw_sim_pkg.analysis import bags
 from jaw_sim_pkg.nodes import messages as mm
 from jaw_sim_pkg.recording import format as fmt
 from jaw_sim_pkg.recording.recover import recover
+from jaw_sim_pkg.recording.samples import sensor_samples
 from jaw_sim_pkg.rig import config as rc
 from jaw_sim_pkg.rig import lockstep as ls
 from jaw_sim_pkg.summary import read_bag
@@ -107,10 +108,11 @@ def _trigger(*args):
 
 def assert_own_run(path):
     """The bag holds exactly one run: equal to the lockstep replayed from its own events."""
-    bag = read_bag(path)
-    n = bag.counts[rc.TOPIC_STRAIN_GAUGE]
+    bag = read_bag(path)                       # every sample, from the sensor blocks
+    n = len(bag.gauge_sample)
+    assert bag.counts[fmt.SENSOR_BLOCK.topic] > 0
     assert np.array_equal(bag.gauge_sample, np.arange(n)), 'gaps or foreign samples'
-    assert np.array_equal(bag.sequences[rc.TOPIC_STRAIN_GAUGE], np.arange(n))
+    assert np.array_equal(bag.sequences[fmt.SENSOR_BLOCK.topic], np.arange(n))
     config = rc.RigConfig.from_values(json.loads(bag.metadata['jaw_rig']['config_json']))
     events = [ls.Event(ls.EventKind[e[0]], e[1], e[2], e[3], e[4], e[5]) for e in bag.events]
     run = ls.run_offline(config, commands=ls.commands_from_events(events))
@@ -191,8 +193,7 @@ def test_sigkill_at_release_keeps_the_event_and_all_but_2_ms(attempt, tmp_path):
         sc = bags.scan(path)
     events = bags.decode(sc, [fmt.EVENTS.topic])[fmt.EVENTS.topic]
     assert [m.sample_index for _, m in events if m.event == fmt.EventKind.RELEASED] == [n_rel]
-    gauge = bags.decode(sc, [fmt.STRAIN_GAUGE.topic])[fmt.STRAIN_GAUGE.topic]
-    samples = np.array([mm.sample_of_stamp(m.header.stamp) for _, m in gauge])
+    samples = sensor_samples(bags.decode(sc, [fmt.SENSOR_BLOCK.topic])).step
     assert np.array_equal(samples, np.arange(len(samples)))
     assert samples[-1] >= n_rel - STEPS_PER_2_MS
     # recover: a complete MCAP that summary-based readers take, with every message

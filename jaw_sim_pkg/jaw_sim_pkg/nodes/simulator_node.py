@@ -162,10 +162,14 @@ class SimulatorNode(Node):
             self._send(block)
 
     def _send_paced(self) -> None:
-        self.destroy_timer(self._pace_timer)
-        self._pace_timer = None
+        # a periodic timer may fire again before the executor has dropped it: once per block
+        if self._pace_timer is not None:
+            self._pace_timer.cancel()
+            self.destroy_timer(self._pace_timer)
+            self._pace_timer = None
         block, self._next_block = self._next_block, None
-        self._send(block)
+        if block is not None:
+            self._send(block)
 
     def _send(self, block) -> None:
         msg = mm.bar_block_to_msg(block, self.run_id)
