@@ -9,9 +9,15 @@ block goes out to the last trial's end (process start-up and JIT loading exclude
 * rig, no bag: the same with bag_path:=none (what the recorder costs);
 * lockstep:    rig.lockstep.run_offline, the same blocks without ROS (what ROS costs).
 
-Goal: >= 1 for the shipped rig.  Not a test.
+Goal (issue 14): rig + bag RTF >= 5, against the lockstep measured in the same run.
+
+``--soak S``: the rig runs trial after trial for S seconds (realtime:=false), is stopped by
+SIGINT, and its bag is checked: messages published on the recorded topics = messages in
+the bag, every sensor sample once (0 gaps, 0 duplicates), every trial with its RELEASED.
+Not a test.
 
     python bench/rig_realtime.py [--initial-force 100] [--ramp-rate 500] [--repeat 1]
+    python bench/rig_realtime.py --soak 600
 """
 
 from __future__ import annotations
@@ -46,7 +52,7 @@ def _rig_once(params: list[str]) -> tuple[float, float, int]:
     for line in proc.stderr.splitlines():
         m = _STAMP.match(line)
         if m is None:
-            mm = re.search(r'bag closed: .* \((\d+) messages\)', line)
+            mm = re.search(r'bag closed: .* \((\d+) messages', line)
             if mm:
                 messages = int(mm.group(1))
             continue
@@ -57,7 +63,7 @@ def _rig_once(params: list[str]) -> tuple[float, float, int]:
             sample_end = int(re.search(r'sample (\d+)', text).group(1))
         elif text.startswith('last trial done'):
             t_end = t
-        mm = re.search(r'bag closed: .* \((\d+) messages\)', text)
+        mm = re.search(r'bag closed: .* \((\d+) messages', text)
         if mm:
             messages = int(mm.group(1))
     if None in (t_start, t_end, sample_end):
@@ -65,12 +71,62 @@ def _rig_once(params: list[str]) -> tuple[float, float, int]:
     return sample_end * rc.DT_S, t_end - t_start, messages
 
 
+def soak(duration_s: float, bag: str) -> dict:
+    """Run the rig for ``duration_s`` wall seconds, stop it with SIGINT, check its bag."""
+    import signal
+    import warnings
+
+    import numpy as np
+
+    from jaw_sim_pkg.analysis import bags
+    from jaw_sim_pkg.recording import format as fmt
+    from jaw_sim_pkg.recording.samples import sensor_samples
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+               ROS_DOMAIN_ID=os.environ.get('ROS_DOMAIN_ID', str(1 + os.getpid() % 101)))
+    args = [sys.executable, '-m', 'jaw_sim_pkg.nodes.rig', '--ros-args']
+    for p in ('auto_trigger:=true', 'realtime:=false', 'trials:=1000', 'ramp_rate:=5000',
+              f'bag_path:={bag}', 'overwrite:=true'):
+        args += ['-p', p]
+    proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            text=True, env=env)
+    time.sleep(duration_s)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=300)
+    m = re.search(r'bag closed: .* \((\d+) messages; (\d+) published', err)
+    if proc.returncode != 0 or m is None:
+        raise RuntimeError(f'soak rig failed ({proc.returncode}): {err[-2000:]}')
+    with warnings.catch_warnings():
+        warnings.simplefilter('error')
+        sc = bags.scan(bag)
+    topics = bags.decode(sc, [fmt.SENSOR_BLOCK.topic, fmt.EVENTS.topic])
+    s = sensor_samples(topics)
+    steps = np.sort(s.step)
+    events = [m.event for _, m in topics[fmt.EVENTS.topic]]
+    return {'wall_s': duration_s, 'recorded': int(m.group(1)), 'published': int(m.group(2)),
+            'in_bag': len(sc.messages), 'samples': len(steps),
+            'gaps': int(np.count_nonzero(np.diff(steps) > 1)),
+            'duplicates': int(np.count_nonzero(np.diff(steps) == 0)),
+            'trials': events.count(fmt.EventKind.LOADING),
+            'released': events.count(fmt.EventKind.RELEASED),
+            'done': events.count(fmt.EventKind.TRIAL_DONE)}
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     ap.add_argument('--initial-force', type=float, default=100.0)
     ap.add_argument('--ramp-rate', type=float, default=500.0)
     ap.add_argument('--repeat', type=int, default=1)
+    ap.add_argument('--soak', type=float, default=0.0, metavar='S',
+                    help='instead: run the rig S wall seconds and check its bag')
     opts = ap.parse_args(argv)
+    if opts.soak > 0:
+        with tempfile.TemporaryDirectory() as tmp:
+            r = soak(opts.soak, f'{tmp}/soak.mcap')
+        print(' '.join(f'{k}={v}' for k, v in r.items()))
+        ok = (r['recorded'] == r['published'] == r['in_bag'] and r['gaps'] == 0
+              and r['duplicates'] == 0 and r['released'] >= r['done'])
+        print('soak:', 'ok' if ok else 'FAILED')
+        return 0 if ok else 1
     common = [f'initial_force:={opts.initial_force}', 'auto_trigger:=true', 'realtime:=false',
               f'ramp_rate:={opts.ramp_rate}']
     cfg = rc.RigConfig.from_values({'initial_force': opts.initial_force, 'auto_trigger': True,
@@ -95,6 +151,11 @@ def main(argv=None):
     for name, sim, wall, msgs in rows:
         rate = f'{msgs / wall:16.0f}' if msgs else f'{"":16s}'
         print(f'{name:12s} {sim:11.4f} {wall:8.3f} {sim / wall:15.3f} {rate}')
+    base = {i: rows[i + 2][1] / rows[i + 2][2] for i in range(0, len(rows), 3)}
+    for i in range(0, len(rows), 3):
+        rtf = [r[1] / r[2] for r in rows[i:i + 2]]
+        print(f'ratio to the lockstep of the same run: rig + bag {rtf[0] / base[i]:.2f}, '
+              f'no bag {rtf[1] / base[i]:.2f} (target: rig + bag RTF >= 5)')
     return 0
 
 

@@ -400,20 +400,44 @@ def rig_rows(args):
     labels = {'rig + bag': '4. rig executable, realtime:=false, 10 kHz, recording a bag',
               'rig, no bag': '4. same, bag_path:=none',
               'lockstep': '4. same lockstep in-process (run_offline, no ROS)'}
+    rtf = {k: (statistics.median(s for s, _ in v) / statistics.median(w for _, w in v))
+           if v else None for k, v in runs.items()}
     for key, label in labels.items():
         if not runs[key]:
             rows.append(Row(label, None, ours_text=f'failed: {errors[:1]}'))
             continue
         t = Timing([w for _, w in runs[key]])
         sim_s = statistics.median(s for s, _ in runs[key])
+        ratio = (f'; {rtf[key] / rtf["lockstep"]:.2f} x the lockstep of this run'
+                 if key != 'lockstep' and rtf['lockstep'] else '')
         rows.append(Row(label, t, ours_text=f'RTF {sim_s / t.median:.3g} ({fmt_s(sim_s)} '
-                                            f'simulated in {t.text()})'))
+                                            f'simulated in {t.text()}{ratio})'))
     info = {k: {'simulated_s': [s for s, _ in v], 'wall_s': [w for _, w in v],
-                'rtf': (statistics.median(s for s, _ in v)
-                        / statistics.median(w for _, w in v)) if v else None}
-            for k, v in runs.items()}
+                'rtf': rtf[k]} for k, v in runs.items()}
     info['errors'] = errors
+    info['target'] = 'rig + bag RTF >= 5 (issue 14)'
+    rows.append(_soak_row(args, rig_realtime, info))
     return rows, info
+
+
+def _soak_row(args, rig_realtime, info) -> Row:
+    """Row 4 soak: the rig for args.soak_seconds, stopped by SIGINT; sent = recorded, gaps."""
+    label = f'4. soak {args.soak_seconds:g} s wall (realtime:=false, stopped by SIGINT)'
+    say(label)
+    try:
+        r = rig_realtime.soak(args.soak_seconds, str(OUT_DIR / 'rig_soak.mcap'))
+    except Exception as error:  # report, do not stop the bench
+        info['soak'] = {'error': str(error)[-300:]}
+        return Row(label, None, ours_text=f'failed: {str(error)[-200:]}')
+    finally:
+        (OUT_DIR / 'rig_soak.mcap').unlink(missing_ok=True)
+    info['soak'] = r
+    same = r['published'] == r['recorded'] == r['in_bag']
+    return Row(label, None, ours_text=(
+        f'{r["trials"]} trials, {r["samples"]} sensor samples; messages sent '
+        f'{r["published"]} {"=" if same else "!="} recorded {r["recorded"]} (in the bag '
+        f'{r["in_bag"]}); {r["gaps"]} gaps, {r["duplicates"]} duplicates, '
+        f'{r["released"]} RELEASED for {r["done"]} trials done'))
 
 
 # --- the mismatch finder -----------------------------------------------------------------------
@@ -576,6 +600,8 @@ def main(argv=None) -> int:
                     help='a smoke run: few repeats, subsets, a short fit, no finder')
     ap.add_argument('--fit-evaluations', type=int, default=FIT_EVALUATIONS)
     ap.add_argument('--rig-repeats', type=int, default=3)
+    ap.add_argument('--soak-seconds', type=float, default=600.0,
+                    help='wall seconds of the rig soak row (quick: 30)')
     ap.add_argument('--diagnosis-decoys', type=int, default=DECOYS,
                     help='candidate mechanisms besides the hidden one (default: all; -1: skip '
                          'row 5)')
@@ -592,6 +618,7 @@ def main(argv=None) -> int:
         args.osim0_subset = list(range(0, n, 24))
         args.fit_evaluations = min(args.fit_evaluations, 10)
         args.rig_repeats = 1
+        args.soak_seconds = min(args.soak_seconds, 30.0)
         args.diagnosis_decoys = -1
 
     env0 = environment()

@@ -235,11 +235,14 @@ def _run(argv, stop) -> int:
         why = rig.run_until_recorded(executor, stop, guard=guard)
     finally:
         n = sum(rig.sink.counts.values()) if rig.sink else 0
+        sent = sum(c for node in rig.nodes for t, c in node.published.items()
+                   if rig.sink and t in rig.sink.counts)
         rig.close()
         guard.destroy_node()
     stopped = '' if why == 'done' else f' (stopped: {why})'
     if writer is not None:
-        print(f'[rig] bag closed: {writer.path} ({n} messages){stopped}', file=sys.stderr)
+        print(f'[rig] bag closed: {writer.path} ({n} messages; {sent} published on the '
+              f'recorded topics){stopped}', file=sys.stderr)
     dropped = rig.simulator.foreign_dropped + rig.device.foreign_dropped
     if dropped:
         print(f'[rig] dropped {dropped} lockstep messages of other rig runs', file=sys.stderr)
