@@ -17,6 +17,8 @@
     sample_rate_hz: 10000
     # rate of /jaw/state (10000/k Hz); the sensors run at sample_rate_hz [Hz]
     state_rate_hz: 1000
+    # rate of the per-sample sensor topics (sample_rate_hz / k); every sample at the full rate goes in /rig/sensor_block [Hz]
+    display_rate_hz: 1000
     # sensor imperfections on (noise, low-pass, quantization, calibration)
     noise: false
     # seed of every random stream
@@ -31,8 +33,10 @@
     realtime: true
     # MCAP file to write ("" = bags/<timestamp>_<condition>.mcap, "none" = no recording)
     bag_path: ""
+    # replace an existing file at bag_path (false: refuse to start)
+    overwrite: false
     # topics the recorder writes
-    topics: ["/sensors/strain_gauge", "/sensors/lower_bar_position", "/device/resistance", "/jaw/state", "/rig/events", "/rig/trial_condition", "/clock", "/rig/bar_state_block", "/rig/resistance_block"]
+    topics: ["/rig/sensor_block", "/sensors/strain_gauge", "/sensors/lower_bar_position", "/device/resistance", "/jaw/state", "/rig/events", "/rig/trial_condition", "/clock", "/rig/bar_state_block", "/rig/resistance_block"]
     # lockstep block while the solenoid holds the bar (10 = 1 ms) [steps]
     block_steps: 10
     # lockstep block after the release, where Fresistance changes within 1 ms [steps]
