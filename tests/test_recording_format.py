@@ -78,3 +78,21 @@ def test_zero_force_search_ends_at_the_impact(tmp_path):
     assert s.end_stop_peak_n > 0 and np.isfinite(s.peak_force_n)
     text = summary.report(str(tmp_path / 'short.mcap'), bag)
     assert 'end-stop peak (after impact)' in text and 'peak force of the hold' in text
+
+
+def test_experiment_bag_holds_one_opener_force(tmp_path):
+    """A virtual subject's own Fopeners: the same in the metadata and the message, not pinned."""
+    from jaw_sim_pkg.model.parameters import INDEX, defaults
+    p = defaults().copy()
+    p[INDEX['opener_force']] = 5.025
+    cfg = RigConfig.from_values({'auto_trigger': True, 'realtime': False, 'ramp_rate': 5000,
+                                 'topics': list(offline_bag.MEASUREMENT_TOPICS)})
+    offline_bag.write(str(tmp_path / 'subject.mcap'), run_offline(cfg, params=p), cfg, p)
+    (_, c), = _first(tmp_path / 'subject.mcap', fmt.TRIAL_CONDITION.topic)
+    meta = bags.scan(tmp_path / 'subject.mcap').metadata
+    assert c.opener_force_n == 5.025 and not c.opener_force_pinned
+    assert float(meta[fmt.METADATA_RIG]['opener_force_n']) == 5.025
+    assert float(meta['trial_condition_1']['opener_force_n']) == 5.025
+    # the subject's own opener force stays a model parameter, free for the finder to refit
+    (trial,) = bags.read_trials(tmp_path / 'subject.mcap')
+    assert trial.condition.opener_force_n is None

@@ -159,3 +159,24 @@ def test_loop_plays_again_until_interrupted(bag, tmp_path):
     once = [p for _, p in bags.payloads(bag, [bags.TOPIC_EVENTS])[bags.TOPIC_EVENTS]]
     # every pass is the bag again, in order
     assert got[:3 * n_events] == once * 3
+
+
+def test_publish_waits_for_a_slow_subscriber_and_counts_what_it_cannot_send(monkeypatch):
+    """A full keep-all history (RCLError 'cannot publish data') is waited out, not a crash."""
+    from jaw_sim_pkg.nodes import replay_node as R
+
+    class Full:
+        def __init__(self, refusals):
+            self.refusals, self.sent = refusals, []
+
+        def publish(self, data):
+            if self.refusals:
+                self.refusals -= 1
+                raise RuntimeError('cannot publish data')
+            self.sent.append(data)
+
+    monkeypatch.setattr(R, 'ACK_TIMEOUT_S', 0.5)
+    slow = Full(refusals=5)
+    assert R._publish(slow, b'x', lambda: True) is True and slow.sent == [b'x']
+    never = Full(refusals=10**9)
+    assert R._publish(never, b'y', lambda: True) is False and never.sent == []

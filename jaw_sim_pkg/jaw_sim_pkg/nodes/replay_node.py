@@ -190,7 +190,7 @@ def _play(opts, sc, topics, types, plan, ros_args) -> int:
                     time.sleep(wait)
                 elif -wait > lag.worst_s:
                     lag.behind(-wait, t_rel)
-                if _publish(pubs[m.topic], m.data):
+                if _publish(pubs[m.topic], m.data, rclpy.ok):
                     played += 1
                 else:
                     dropped += 1
@@ -226,18 +226,16 @@ class _Lag:
                   f'late at {t_rel:.3f} s of the bag (try a lower --rate)', file=sys.stderr)
 
 
-def _publish(pub, data: bytes) -> bool:
-    """Publish, waiting while a slow reliable subscriber keeps the history full."""
+def _publish(pub, data: bytes, ok) -> bool:
+    """Publish, waiting while a slow reliable subscriber keeps the history full (``ok()``)."""
     deadline = time.monotonic() + ACK_TIMEOUT_S
     while True:
         try:
             pub.publish(data)
             return True
         except Exception:  # noqa: BLE001  rclpy's RCLError "cannot publish data": history full
-            import rclpy
-            from rclpy.executors import ExternalShutdownException
-            if not rclpy.ok():
-                raise ExternalShutdownException() from None
+            if not ok():      # the context is gone (a signal): stop, do not wait
+                raise KeyboardInterrupt from None
             if time.monotonic() > deadline:
                 return False
             time.sleep(0.001)

@@ -80,12 +80,16 @@ class RunGuard(Node):
         if msg.run_id != self.own.run_id:
             self.others[msg.run_id] = msg
 
-    def conflict(self) -> str | None:
-        """One sentence naming an earlier rig on these names (None when there is none)."""
+    def earlier(self) -> RigRun | None:
+        """Return the earliest rig heard that began before this one (None: there is none)."""
         mine = (self.own.created_unix_ns, self.own.run_id)
         earlier = [r for r in self.others.values() if (r.created_unix_ns, r.run_id) < mine]
-        if earlier:
-            r = min(earlier, key=lambda r: (r.created_unix_ns, r.run_id))
+        return min(earlier, key=lambda r: (r.created_unix_ns, r.run_id)) if earlier else None
+
+    def conflict(self) -> str | None:
+        """One sentence naming an earlier rig on these names (None when there is none)."""
+        r = self.earlier()
+        if r is not None:
             bag = f', recording {r.bag_path}' if r.bag_path else ''
             started = time.strftime('%H:%M:%S', time.localtime(r.created_unix_ns * 1e-9))
             who = (f'another rig runs on these topics: run {r.run_id:016x} (pid {r.pid} on '
@@ -146,10 +150,8 @@ class RigNodes:
         while not self.simulator.finished:
             if stop:
                 return stop.signal
-            if guard is not None and guard.others:
-                conflict = guard.conflict()
-                if conflict is not None and 'another rig' in conflict:
-                    return conflict
+            if guard is not None and guard.earlier() is not None:
+                return guard.conflict()
             if deadline is not None and time.monotonic() > deadline:
                 raise RuntimeError(f'the rig did not finish in {timeout_s:g} s')
             moved = self._hand_over()
@@ -246,7 +248,7 @@ def _run(argv, stop) -> int:
     dropped = rig.simulator.foreign_dropped + rig.device.foreign_dropped
     if dropped:
         print(f'[rig] dropped {dropped} lockstep messages of other rig runs', file=sys.stderr)
-    if why.startswith('another rig'):
+    if why not in ('done', 'SIGINT', 'SIGTERM'):     # an earlier rig showed up
         print(f'rig: {why}', file=sys.stderr)
         return 2
     return 0
