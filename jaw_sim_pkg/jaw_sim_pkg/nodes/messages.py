@@ -225,7 +225,8 @@ def reply_to_msg(r: ResistanceReply, first_sample: int, run_id: int = 0) -> Resi
     m.rollback_sample_index = r.rollback_sample
     m.command = int(r.command)
     m.trial_index = r.trial_index
-    m.condition = condition_to_msg(r.condition)
+    if r.condition is not None:          # only with START_TRIAL
+        m.condition = condition_to_msg(r.condition)
     return m
 
 

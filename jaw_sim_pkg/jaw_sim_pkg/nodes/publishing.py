@@ -90,14 +90,12 @@ class RigPublisher:
         """
         Record ``msg`` (so a crash right after cannot lose it), then send it.
 
-        A recorded message with no subscriber matched is not sent: DDS would only
-        serialize it again (latched ones always go out, for late joiners).
+        A message no subscriber is matched to is not handed to DDS, which would only
+        serialize it for nobody (latched ones always go out, for late joiners).
         """
         if self._sink is not None:
             self._sink.record(self.topic, msg)
-            if self.channel.latched or self._pub.get_subscription_count():
-                self._pub.publish(msg)
-        else:
+        if self.channel.latched or self._pub.get_subscription_count():
             self._pub.publish(msg)
         self.count += 1
 

@@ -39,7 +39,7 @@ import sys
 
 import numpy as np
 
-MEASUREMENT_TOPICS = None   # filled from offline_bag on first use (it imports the rig)
+MEASUREMENT_TOPICS = None   # filled from recording.offline on first use (it imports the rig)
 INDEX_FIELDS = ('file', 'condition', 'fstart_n', 'mouth_opening_m', 'travel_m', 'subject',
                 'repeat', 'seed', 'via', 'messages', 'sha256')
 FIG5_CONDITIONS = tuple((f, mo, td) for f in (40.0, 100.0) for mo in (24.5, 33.5)
@@ -156,7 +156,7 @@ def rig_config(p: TrialPlan, params, rig_values: dict, bag_path: str):
 def _topics():
     global MEASUREMENT_TOPICS
     if MEASUREMENT_TOPICS is None:
-        from .offline_bag import MEASUREMENT_TOPICS as topics
+        from ..recording.offline import MEASUREMENT_TOPICS as topics
         MEASUREMENT_TOPICS = topics
     return MEASUREMENT_TOPICS
 
@@ -176,7 +176,7 @@ def experiment_metadata(p: TrialPlan, params, via: str, protocol_seed: int) -> d
 def record_offline(config, params, path: str, metadata: dict) -> dict:
     """Run the trial with rig.lockstep.run_offline and write its bag; messages per topic."""
     from ..rig.lockstep import run_offline
-    from . import offline_bag
+    from ..recording import offline as offline_bag
     run = run_offline(config, params=params)
     return offline_bag.write(path, run, config, params,
                              {'jaw_experiment': metadata})
