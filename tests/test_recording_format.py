@@ -96,3 +96,19 @@ def test_experiment_bag_holds_one_opener_force(tmp_path):
     # the subject's own opener force stays a model parameter, free for the finder to refit
     (trial,) = bags.read_trials(tmp_path / 'subject.mcap')
     assert trial.condition.opener_force_n is None
+
+
+def test_trials_of_a_bag_own_their_samples(tmp_path):
+    """One splitter: trial 2's pre-release samples start after trial 1's TRIAL_DONE."""
+    from jaw_sim_pkg.analysis import trials as T
+    run = _rig_bag(tmp_path / 'three.mcap', trials=3)
+    done = [e.sample for e in run.events_of(EventKind.TRIAL_DONE)]
+    rel = [e.sample for e in run.events_of(EventKind.RELEASED)]
+    records = bags.read_trials(tmp_path / 'three.mcap')
+    tables = T.load(tmp_path / 'three.mcap')
+    assert [r.repeat for r in records] == [1, 2, 3] and len(tables) == 3
+    for i, (rec, tab) in enumerate(zip(records, tables)):
+        first = rel[i] + round(rec.t_s[0] / 1e-4)
+        assert first == (done[i - 1] + 1 if i else 0)          # after the previous trial
+        assert rel[i] + round(rec.t_s[-1] / 1e-4) == done[i]   # up to its own TRIAL_DONE
+        assert np.array_equal(rec.t_s, tab.t_s) and np.array_equal(rec.force_n, tab.force_n)

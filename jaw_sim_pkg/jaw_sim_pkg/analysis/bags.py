@@ -24,6 +24,7 @@ from ..recording.decode import canonical, decode, payloads  # noqa: F401  (re-ex
 from ..recording.mcap_scan import (BagError, ChannelInfo, RawMessage, Scan,  # noqa: F401
                                    TruncatedBagWarning, bag_files, scan)
 from ..recording.samples import sensor_samples
+from ..recording.trials import split as split_trials
 
 TOPIC_FORCE = fmt.STRAIN_GAUGE.topic
 TOPIC_POSITION = fmt.POSITION.topic
@@ -118,33 +119,27 @@ def read_trials(path):
         meta = raw['metadata']
         origins.append((f, meta.get(fmt.METADATA_RIG, {}), fmt.METADATA_EXPERIMENT in meta))
         s = sensor_samples(raw['topics'])      # full rate: the blocks, else per sample
-        ft = xt = s.step * (fmt.NS_PER_SAMPLE * 1e-9)
-        fv, xv = s.force_n, s.position_m
         conds = [(t, m) for t, m in raw['topics'].get(TOPIC_CONDITION, [])]  # log time
-        events = [(_stamp_s(m), m) for _, m in raw['topics'][TOPIC_EVENTS]]
-        releases = [t for t, m in events if m.event == RELEASED]
-        if not releases:
+        events = [m for _, m in raw['topics'][TOPIC_EVENTS]]
+        windows = split_trials(((m.event, m.trial_index, m.sample_index) for m in events),
+                               int(s.step.max()) if len(s) else 0)
+        if not windows:
             raise BagError(f'{f}: no RELEASED event on {TOPIC_EVENTS}: no unloading to analyse')
-        ends = [t for t, m in events if m.event == TRIAL_DONE]
         subject = meta.get(fmt.METADATA_EXPERIMENT, meta.get(fmt.METADATA_RIG, {})).get(
             'subject', '')
-        for i, t_rel in enumerate(releases):
-            t_end = next((t for t in ends if t > t_rel), None)
-            if t_end is None:       # last trial of a bag closed (or cut) before TRIAL_DONE
-                t_end = ft[-1]
-            t_prev = releases[i - 1] if i else -np.inf
-            c_msg = next((m for t, m in reversed(conds) if t <= t_rel), None)
+        for w in windows:
+            t_rel = w.n_release * fmt.NS_PER_SAMPLE * 1e-9
+            c_msg = next((m for t, m in reversed(conds) if t <= t_rel + 1e-12), None)
             try:
                 cond = _condition_from(meta, c_msg)
             except BagError as error:
                 raise BagError(f'{f}: {error}') from None
-            mf = (ft > t_prev) & (ft <= t_end)
-            mx = (xt > t_prev) & (xt <= t_end)
-            if mf.sum() < 10:
+            mine = (s.step > w.n_from) & (s.step <= w.n_to)
+            if mine.sum() < 10:
                 continue
-            t_f = ft[mf] - t_rel
-            trials.append(TrialRecord(cond, t_f, fv[mf], np.interp(t_f, xt[mx] - t_rel, xv[mx]),
-                                      subject=subject, repeat=i + 1, source=str(f)))
+            t_f = (s.step[mine] - w.n_release) * fmt.NS_PER_SAMPLE * 1e-9   # as trials.load
+            trials.append(TrialRecord(cond, t_f, s.force_n[mine], s.position_m[mine],
+                                      subject=subject, repeat=w.order, source=str(f)))
     check_one_data_set(origins)
     if not trials:
         raise BagError(f'{path}: no complete trial found')

@@ -23,6 +23,7 @@ import pandas as pd
 from ..model import Condition
 from ..recording import format as fmt
 from ..recording.samples import sensor_samples
+from ..recording.trials import split as split_trials
 from . import bags as B
 from . import measures as M
 
@@ -157,20 +158,17 @@ def load_bag(path, jaw_state: bool = True) -> list[Trial]:
     conds = raw['topics'].get(B.TOPIC_CONDITION, [])
     meta = raw['metadata']
     exp = dict(meta.get(EXPERIMENT_METADATA, {}))
-    releases = events[events['event'] == 'RELEASED']
-    if releases.empty:
+    windows = split_trials(
+        zip([fmt.EVENT_NAMES.index(e) if e in fmt.EVENT_NAMES else -1 for e in events['event']],
+            events['trial'], events['sample']),
+        int(sensors['sample'].max()) if len(sensors) else 0)
+    if not windows:
         raise B.BagError(f'{path}: no RELEASED event on {B.TOPIC_EVENTS}: no unloading to '
                          'analyse')
     trials = []
-    done = events[events['event'] == 'TRIAL_DONE']
-    for order, (_, rel) in enumerate(releases.iterrows(), start=1):
-        k = int(rel['trial'])
-        n_rel = int(rel['sample'])
-        earlier = done[done['sample'] < n_rel]['sample']
-        n_from = int(earlier.max()) if not earlier.empty else -1
-        own = done[(done['trial'] == k) & (done['sample'] >= n_rel)]['sample']
-        complete = not own.empty
-        n_to = int(own.min()) if complete else int(sensors['sample'].max())
+    for w in windows:
+        k, order, n_rel, n_from, n_to, complete = (w.trial, w.order, w.n_release, w.n_from,
+                                                   w.n_to, w.complete)
         t_rel = n_rel * NS_PER_SAMPLE * 1e-9
         c_msg = next((m for t, m in reversed(conds) if t <= t_rel + 1e-12), None)
         try:
@@ -192,7 +190,7 @@ def load_bag(path, jaw_state: bool = True) -> list[Trial]:
             j = j.reset_index(drop=True)
         subject = exp.get('subject', meta.get('jaw_rig', {}).get('subject', ''))
         try:
-            repeat = int(exp['repeat']) if len(releases) == 1 and 'repeat' in exp else order
+            repeat = int(exp['repeat']) if len(windows) == 1 and 'repeat' in exp else order
         except ValueError:
             repeat = order
         trials.append(Trial(path, k, cond, subject, repeat, t_rel, s,
