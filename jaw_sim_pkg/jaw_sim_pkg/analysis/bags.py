@@ -17,8 +17,6 @@ from __future__ import annotations
 
 import warnings
 
-import numpy as np
-
 from ..recording import format as fmt
 from ..recording.decode import canonical, decode, payloads  # noqa: F401  (re-exported)
 from ..recording.mcap_scan import (BagError, ChannelInfo, RawMessage, Scan,  # noqa: F401
@@ -40,10 +38,6 @@ EVENT_NAMES = fmt.EVENT_NAMES
 
 class MixedBagsWarning(UserWarning):
     """A folder whose bags come from different software versions (read together anyway)."""
-
-
-def _stamp_s(msg) -> float:
-    return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
 
 
 def read_raw(path, topics=None) -> dict:

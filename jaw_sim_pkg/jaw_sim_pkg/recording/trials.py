@@ -1,7 +1,7 @@
 """
-The one rule that splits a bag into trials (no ROS): a trial is its release, with the samples
-after the previous trial's end up to its own end.
+The one rule that splits a bag into trials (no ROS).
 
+A trial is its release, with the samples after the previous trial's end up to its own end.
 A trial of a rig bag runs from its LOADING (after the previous TRIAL_DONE) through the hold,
 the RELEASED event and the flight to its TRIAL_DONE.  Its window is therefore (the last
 TRIAL_DONE before its release, its own TRIAL_DONE]; a trial cut off by the end of the bag
