@@ -169,7 +169,8 @@ def test_bag_is_rosbag2_mcap(triggered_bag):
     with open(triggered_bag[0], 'rb') as f:
         reader = make_reader(f)
         summary = reader.get_summary()
-        assert summary.chunk_indexes and all(c.compression == 'zstd'
+        # the rig's 1 ms crash-safe chunks: lz4 (rosbag2's other chunk compression)
+        assert summary.chunk_indexes and all(c.compression == 'lz4'
                                              for c in summary.chunk_indexes)
         assert all(c.message_index_offsets for c in summary.chunk_indexes)   # indexed
         schemas = {s.name: s for s in summary.schemas.values()}

@@ -11,8 +11,10 @@ Crash safety: a chunk is closed and the file flushed to the operating system whe
 open chunk spans ``chunk_span_ns`` of message time (1 ms) and after every message on a
 ``format.FLUSH_TOPICS`` topic (events, trial conditions), so a writer killed at any moment
 leaves at most that span of messages unwritten and never an event; ``recording.recover``
-turns such a file into a complete bag.  The file is created exclusively: an existing file is
-refused unless ``overwrite``.
+turns such a file into a complete bag.  Those small chunks are lz4-compressed (zstd, which
+packs large chunks better, costs twice the time on 1 ms chunks); files written in one go
+(offline, synth, recover) keep zstd.  rosbag2 and the mcap readers take either.  The file
+is created exclusively: an existing file is refused unless ``overwrite``.
 """
 
 from __future__ import annotations
@@ -171,7 +173,9 @@ class McapBagWriter:
         self._span_ns = chunk_span_ns
         self._chunk_start_ns = None        # log time of the open chunk's first message
         self._writer = Writer(self._file, chunk_size=chunk_size,
-                              compression=CompressionType.ZSTD, index_types=IndexType.ALL,
+                              compression=(CompressionType.ZSTD if chunk_span_ns is None
+                                           else CompressionType.LZ4),
+                              index_types=IndexType.ALL,
                               use_chunking=True, use_statistics=True, use_summary_offsets=True)
         self._writer.start(profile='ros2', library=f'jaw_sim_pkg {library} (rosbag2 MCAP layout)')
         self._schemas: dict[str, int] = {}
