@@ -84,14 +84,18 @@ def soak(duration_s: float, bag: str) -> dict:
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
                ROS_DOMAIN_ID=os.environ.get('ROS_DOMAIN_ID', str(1 + os.getpid() % 101)))
     args = [sys.executable, '-m', 'jaw_sim_pkg.nodes.rig', '--ros-args']
-    for p in ('auto_trigger:=true', 'realtime:=false', 'trials:=1000', 'ramp_rate:=5000',
+    for p in ('auto_trigger:=true', 'realtime:=false', 'trials:=1000000', 'ramp_rate:=5000',
               f'bag_path:={bag}', 'overwrite:=true'):
         args += ['-p', p]
-    proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                            text=True, env=env)
-    time.sleep(duration_s)
-    proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=300)
+    # stderr to a file: a pipe nobody reads during the soak would fill and stall the rig
+    with tempfile.TemporaryFile('w+') as log:
+        proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=log, text=True,
+                                env=env)
+        time.sleep(duration_s)
+        proc.send_signal(signal.SIGINT)
+        proc.wait(timeout=300)
+        log.seek(0)
+        err = log.read()
     m = re.search(r'bag closed: .* \((\d+) messages; (\d+) published', err)
     if proc.returncode != 0 or m is None:
         raise RuntimeError(f'soak rig failed ({proc.returncode}): {err[-2000:]}')

@@ -67,7 +67,7 @@ def test_config_units_and_integer_force():
     ({'sample_rate_hz': 3000}, ['sample_rate_hz = 3000 Hz', '10000/k']),
     ({'opener_force': 100}, ['opener_force = 100 N', '0.5-40 N']),
     ({'initial_force': 'x'}, ["initial_force = 'x'", 'not a number']),
-    ({'trials': 0}, ['trials = 0', '1-1000']),
+    ({'trials': 0}, ['trials = 0', '1-1000000']),
     ({'no_such': 1}, ['unknown parameter no_such']),
 ])
 def test_config_rejections_are_one_sentence(values, words):

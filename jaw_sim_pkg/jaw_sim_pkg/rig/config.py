@@ -88,7 +88,8 @@ SPECS = (
     Spec('seed', 0, 'int', '', 0, 2**32 - 1, description='seed of every random stream'),
     Spec('auto_trigger', False, 'bool', '',
          description='the device arms itself at initial_force at each trial start'),
-    Spec('trials', 1, 'int', '', 1, 1000, description='trials to run before the rig exits'),
+    Spec('trials', 1, 'int', '', 1, 1_000_000,
+         description='trials to run before the rig exits (a soak: many)'),
     Spec('autostart', True, 'bool', '',
          description='start trials by themselves (false: wait for /rig/start_trial)'),
     Spec('realtime', True, 'bool', '',
@@ -288,6 +289,8 @@ def _fmt(value) -> str:
 
 def _range_text(s: Spec) -> str:
     unit = f' {s.unit}' if s.unit else ''
+    if s.kind == 'int':
+        return f'{int(s.lower)}-{int(s.upper)}{unit}'
     return f'{s.lower:g}-{s.upper:g}{unit}'
 
 
