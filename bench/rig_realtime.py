@@ -74,13 +74,12 @@ def _rig_once(params: list[str]) -> tuple[float, float, int]:
 def soak(duration_s: float, bag: str) -> dict:
     """Run the rig for ``duration_s`` wall seconds, stop it with SIGINT, check its bag."""
     import signal
-    import warnings
 
     import numpy as np
+    from mcap.reader import make_reader
+    from mcap_ros2.reader import read_ros2_messages
 
-    from jaw_sim_pkg.analysis import bags
     from jaw_sim_pkg.recording import format as fmt
-    from jaw_sim_pkg.recording.samples import sensor_samples
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
                ROS_DOMAIN_ID=os.environ.get('ROS_DOMAIN_ID', str(1 + os.getpid() % 101)))
     args = [sys.executable, '-m', 'jaw_sim_pkg.nodes.rig', '--ros-args']
@@ -99,17 +98,28 @@ def soak(duration_s: float, bag: str) -> dict:
     m = re.search(r'bag closed: .* \((\d+) messages; (\d+) published', err)
     if proc.returncode != 0 or m is None:
         raise RuntimeError(f'soak rig failed ({proc.returncode}): {err[-2000:]}')
-    with warnings.catch_warnings():
-        warnings.simplefilter('error')
-        sc = bags.scan(bag)
-    topics = bags.decode(sc, [fmt.SENSOR_BLOCK.topic, fmt.EVENTS.topic])
-    s = sensor_samples(topics)
-    steps = np.sort(s.step)
-    events = [m.event for _, m in topics[fmt.EVENTS.topic]]
+    # the bag's own summary (statistics), then only the sensor blocks and events, decoded
+    # one at a time: a 10-minute soak holds millions of messages
+    with open(bag, 'rb') as f:
+        reader = make_reader(f)
+        in_bag = reader.get_summary().statistics.message_count
+    firsts, lengths, events = [], [], []
+    with open(bag, 'rb') as f:
+        for item in read_ros2_messages(f, topics=[fmt.SENSOR_BLOCK.topic, fmt.EVENTS.topic]):
+            msg = item.ros_msg
+            if item.channel.topic == fmt.EVENTS.topic:
+                events.append(msg.event)
+            else:
+                firsts.append(msg.first_sample_index)
+                lengths.append(len(msg.force_n))
+    firsts, lengths = np.array(firsts, np.int64), np.array(lengths, np.int64)
+    order = np.argsort(firsts, kind='stable')
+    firsts, lengths = firsts[order], lengths[order]
+    follows = firsts[1:] - (firsts[:-1] + lengths[:-1])     # 0: contiguous counters
     return {'wall_s': duration_s, 'recorded': int(m.group(1)), 'published': int(m.group(2)),
-            'in_bag': len(sc.messages), 'samples': len(steps),
-            'gaps': int(np.count_nonzero(np.diff(steps) > 1)),
-            'duplicates': int(np.count_nonzero(np.diff(steps) == 0)),
+            'in_bag': int(in_bag), 'samples': int(lengths.sum()),
+            'gaps': int(np.count_nonzero(follows > 0)),
+            'duplicates': int(np.count_nonzero(follows < 0)),
             'trials': events.count(fmt.EventKind.LOADING),
             'released': events.count(fmt.EventKind.RELEASED),
             'done': events.count(fmt.EventKind.TRIAL_DONE)}
