@@ -9,9 +9,15 @@ block goes out to the last trial's end (process start-up and JIT loading exclude
 * rig, no bag: the same with bag_path:=none (what the recorder costs);
 * lockstep:    rig.lockstep.run_offline, the same blocks without ROS (what ROS costs).
 
-Goal: >= 1 for the shipped rig.  Not a test.
+Goal (issue 14): rig + bag RTF >= 5, against the lockstep measured in the same run.
+
+``--soak S``: the rig runs trial after trial for S seconds (realtime:=false), is stopped by
+SIGINT, and its bag is checked: messages published on the recorded topics = messages in
+the bag, every sensor sample once (0 gaps, 0 duplicates), every trial with its RELEASED.
+Not a test.
 
     python bench/rig_realtime.py [--initial-force 100] [--ramp-rate 500] [--repeat 1]
+    python bench/rig_realtime.py --soak 600
 """
 
 from __future__ import annotations
@@ -46,7 +52,7 @@ def _rig_once(params: list[str]) -> tuple[float, float, int]:
     for line in proc.stderr.splitlines():
         m = _STAMP.match(line)
         if m is None:
-            mm = re.search(r'bag closed: .* \((\d+) messages\)', line)
+            mm = re.search(r'bag closed: .* \((\d+) messages', line)
             if mm:
                 messages = int(mm.group(1))
             continue
@@ -57,7 +63,7 @@ def _rig_once(params: list[str]) -> tuple[float, float, int]:
             sample_end = int(re.search(r'sample (\d+)', text).group(1))
         elif text.startswith('last trial done'):
             t_end = t
-        mm = re.search(r'bag closed: .* \((\d+) messages\)', text)
+        mm = re.search(r'bag closed: .* \((\d+) messages', text)
         if mm:
             messages = int(mm.group(1))
     if None in (t_start, t_end, sample_end):
@@ -65,12 +71,76 @@ def _rig_once(params: list[str]) -> tuple[float, float, int]:
     return sample_end * rc.DT_S, t_end - t_start, messages
 
 
+def soak(duration_s: float, bag: str) -> dict:
+    """Run the rig for ``duration_s`` wall seconds, stop it with SIGINT, check its bag."""
+    import signal
+
+    import numpy as np
+    from mcap.reader import make_reader
+    from mcap_ros2.reader import read_ros2_messages
+
+    from jaw_sim_pkg.recording import format as fmt
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+               ROS_DOMAIN_ID=os.environ.get('ROS_DOMAIN_ID', str(1 + os.getpid() % 101)))
+    args = [sys.executable, '-m', 'jaw_sim_pkg.nodes.rig', '--ros-args']
+    for p in ('auto_trigger:=true', 'realtime:=false', 'trials:=1000000', 'ramp_rate:=5000',
+              f'bag_path:={bag}', 'overwrite:=true'):
+        args += ['-p', p]
+    # stderr to a file: a pipe nobody reads during the soak would fill and stall the rig
+    with tempfile.TemporaryFile('w+') as log:
+        proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=log, text=True,
+                                env=env)
+        time.sleep(duration_s)
+        proc.send_signal(signal.SIGINT)
+        proc.wait(timeout=300)
+        log.seek(0)
+        err = log.read()
+    m = re.search(r'bag closed: .* \((\d+) messages; (\d+) published', err)
+    if proc.returncode != 0 or m is None:
+        raise RuntimeError(f'soak rig failed ({proc.returncode}): {err[-2000:]}')
+    # the bag's own summary (statistics), then only the sensor blocks and events, decoded
+    # one at a time: a 10-minute soak holds millions of messages
+    with open(bag, 'rb') as f:
+        reader = make_reader(f)
+        in_bag = reader.get_summary().statistics.message_count
+    firsts, lengths, events = [], [], []
+    with open(bag, 'rb') as f:
+        for item in read_ros2_messages(f, topics=[fmt.SENSOR_BLOCK.topic, fmt.EVENTS.topic]):
+            msg = item.ros_msg
+            if item.channel.topic == fmt.EVENTS.topic:
+                events.append(msg.event)
+            else:
+                firsts.append(msg.first_sample_index)
+                lengths.append(len(msg.force_n))
+    firsts, lengths = np.array(firsts, np.int64), np.array(lengths, np.int64)
+    order = np.argsort(firsts, kind='stable')
+    firsts, lengths = firsts[order], lengths[order]
+    follows = firsts[1:] - (firsts[:-1] + lengths[:-1])     # 0: contiguous counters
+    return {'wall_s': duration_s, 'recorded': int(m.group(1)), 'published': int(m.group(2)),
+            'in_bag': int(in_bag), 'samples': int(lengths.sum()),
+            'gaps': int(np.count_nonzero(follows > 0)),
+            'duplicates': int(np.count_nonzero(follows < 0)),
+            'trials': events.count(fmt.EventKind.LOADING),
+            'released': events.count(fmt.EventKind.RELEASED),
+            'done': events.count(fmt.EventKind.TRIAL_DONE)}
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     ap.add_argument('--initial-force', type=float, default=100.0)
     ap.add_argument('--ramp-rate', type=float, default=500.0)
     ap.add_argument('--repeat', type=int, default=1)
+    ap.add_argument('--soak', type=float, default=0.0, metavar='S',
+                    help='instead: run the rig S wall seconds and check its bag')
     opts = ap.parse_args(argv)
+    if opts.soak > 0:
+        with tempfile.TemporaryDirectory() as tmp:
+            r = soak(opts.soak, f'{tmp}/soak.mcap')
+        print(' '.join(f'{k}={v}' for k, v in r.items()))
+        ok = (r['recorded'] == r['published'] == r['in_bag'] and r['gaps'] == 0
+              and r['duplicates'] == 0 and r['released'] >= r['done'])
+        print('soak:', 'ok' if ok else 'FAILED')
+        return 0 if ok else 1
     common = [f'initial_force:={opts.initial_force}', 'auto_trigger:=true', 'realtime:=false',
               f'ramp_rate:={opts.ramp_rate}']
     cfg = rc.RigConfig.from_values({'initial_force': opts.initial_force, 'auto_trigger': True,
@@ -95,6 +165,11 @@ def main(argv=None):
     for name, sim, wall, msgs in rows:
         rate = f'{msgs / wall:16.0f}' if msgs else f'{"":16s}'
         print(f'{name:12s} {sim:11.4f} {wall:8.3f} {sim / wall:15.3f} {rate}')
+    base = {i: rows[i + 2][1] / rows[i + 2][2] for i in range(0, len(rows), 3)}
+    for i in range(0, len(rows), 3):
+        rtf = [r[1] / r[2] for r in rows[i:i + 2]]
+        print(f'ratio to the lockstep of the same run: rig + bag {rtf[0] / base[i]:.2f}, '
+              f'no bag {rtf[1] / base[i]:.2f} (target: rig + bag RTF >= 5)')
     return 0
 
 

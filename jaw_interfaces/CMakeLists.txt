@@ -15,6 +15,8 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/TrialEvent.msg"
   "msg/ResistanceBlock.msg"
   "msg/BarStateBlock.msg"
+  "msg/RigRun.msg"
+  "msg/SensorBlock.msg"
   "srv/ArmSolenoid.srv"
   "srv/ReleaseSolenoid.srv"
   "srv/StartTrial.srv"

@@ -59,7 +59,9 @@ def _run_rig(*params, **popen):
 @pytest.fixture(scope='module')
 def triggered_bag(tmp_path_factory):
     bag = str(tmp_path_factory.mktemp('bags') / 'trial.mcap')
-    rig = _run_rig('initial_force:=100', 'realtime:=false', f'bag_path:={bag}')
+    # per-sample topics at the full rate too, so that they can be checked against the blocks
+    rig = _run_rig('initial_force:=100', 'realtime:=false', f'bag_path:={bag}',
+                   'display_rate_hz:=10000')
     try:
         arm = subprocess.run(TRIGGER + ['--timeout', str(SERVICE_TIMEOUT_S), 'arm',
                                         '--threshold', '100'],
@@ -108,6 +110,22 @@ def test_bag_topics_counts_and_contiguous_samples(triggered_bag):
     assert np.array_equal(bag.position_sample, np.arange(n))
 
 
+def test_block_and_per_sample_topics_hold_the_same_samples(triggered_bag):
+    from jaw_sim_pkg.analysis import bags
+    from jaw_sim_pkg.recording import samples
+    topics = bags.decode(bags.scan(triggered_bag[0]))
+    blocks = samples.from_blocks([m for _, m in topics['/rig/sensor_block']])
+    single = samples.from_per_sample([m for _, m in topics[rc.TOPIC_STRAIN_GAUGE]],
+                                     [m for _, m in topics[rc.TOPIC_POSITION]],
+                                     [m for _, m in topics[rc.TOPIC_RESISTANCE]])
+    assert len(blocks) == len(single) > 1000
+    for name in ('step', 'counter', 'force_n', 'bridge_mv_v', 'position_m', 'holding',
+                 'resistance'):
+        assert np.array_equal(getattr(blocks, name), getattr(single, name)), name
+    # one block message per lockstep block that holds a sample
+    assert len(topics['/rig/sensor_block']) == len(topics[rc.TOPIC_BAR_STATE_BLOCK])
+
+
 def test_release_on_first_sample_at_threshold(triggered_bag):
     bag = read_bag(triggered_bag[0])
     ev = {e[0]: e for e in bag.events}
@@ -151,7 +169,8 @@ def test_bag_is_rosbag2_mcap(triggered_bag):
     with open(triggered_bag[0], 'rb') as f:
         reader = make_reader(f)
         summary = reader.get_summary()
-        assert summary.chunk_indexes and all(c.compression == 'zstd'
+        # the rig's 1 ms crash-safe chunks: lz4 (rosbag2's other chunk compression)
+        assert summary.chunk_indexes and all(c.compression == 'lz4'
                                              for c in summary.chunk_indexes)
         assert all(c.message_index_offsets for c in summary.chunk_indexes)   # indexed
         schemas = {s.name: s for s in summary.schemas.values()}
@@ -264,11 +283,12 @@ def test_trigger_release_without_a_rig_says_so():
 # --- signals -----------------------------------------------------------------------------------
 def test_sigterm_closes_the_bag(tmp_path):
     bag = str(tmp_path / 'interrupted.mcap')
-    rig = _run_rig('initial_force:=100', f'bag_path:={bag}')   # realtime: holds for ever
+    rig = _run_rig('initial_force:=100', f'bag_path:={bag}',    # realtime: holds for ever
+                   'display_rate_hz:=10000')
     try:
         deadline = time.monotonic() + RIG_TIMEOUT_S
         while time.monotonic() < deadline:
-            if os.path.exists(bag) and os.path.getsize(bag) > 100_000:
+            if os.path.exists(bag) and os.path.getsize(bag) > 400_000:
                 break
             assert rig.poll() is None, rig.communicate()[1]
             time.sleep(0.2)

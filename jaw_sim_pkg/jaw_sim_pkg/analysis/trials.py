@@ -21,16 +21,18 @@ import numpy as np
 import pandas as pd
 
 from ..model import Condition
-from ..model.parameters import INDEX, defaults
+from ..recording import format as fmt
+from ..recording.samples import sensor_samples
+from ..recording.trials import split as split_trials
 from . import bags as B
 from . import measures as M
 
-EXPERIMENT_METADATA = 'jaw_experiment'   # metadata record of the `experiment` executable
-NS_PER_SAMPLE = 100_000                  # sample n of the rig is at n * 0.1 ms
-_TUNED_OPENER_N = float(defaults()[INDEX['opener_force']])
-_RESISTANCE_FIELDS = ('f_resistance_n', 'f_offset_n', 'f_magnet_n', 'f_vibration_n', 'f_end_n')
+EXPERIMENT_METADATA = fmt.METADATA_EXPERIMENT   # record of the `experiment` executable
+NS_PER_SAMPLE = fmt.NS_PER_SAMPLE                # sample n of the rig is at n * 0.1 ms
+_RESISTANCE_FIELDS = fmt.RESISTANCE_FIELDS
 _JAW_SKIP = ('header', 'sample_index')
-TOPICS = B.NEEDED + (B.TOPIC_CONDITION, B.TOPIC_RESISTANCE, B.TOPIC_JAW_STATE)
+TOPICS = B.NEEDED + (B.TOPIC_SENSOR_BLOCK, B.TOPIC_CONDITION, B.TOPIC_RESISTANCE,
+                     B.TOPIC_JAW_STATE)
 CONDITION_COLUMNS = ('label', 'fstart_n', 'mouth_opening_m', 'travel_m', 'opener_force_n',
                      'free_jaw')
 KEY_COLUMNS = ('file', 'trial', 'subject', 'repeat')
@@ -95,49 +97,27 @@ def _sample(msg) -> int:
 def _condition(msg, meta: dict, trial: int) -> Condition:
     """Return the trial's condition: its TrialCondition message, else the bag's metadata."""
     if msg is not None:
-        opener = float(msg.opener_force_n)
-        # the rig writes the tuned Fopeners when the condition leaves it to the model
-        opener = None if opener <= 0.0 or opener == _TUNED_OPENER_N else opener
-        return Condition(float(msg.initial_force_n), float(msg.mouth_opening_m),
-                         float(msg.travel_distance_m), opener, bool(msg.free_jaw))
-    for name in (f'trial_condition_{trial}', 'jaw_rig'):
+        return fmt.condition_from_fields(msg)
+    for name in (fmt.METADATA_TRIAL_CONDITION.format(trial), fmt.METADATA_RIG):
         m = meta.get(name)
         if m is None:
             continue
         try:
-            opener = float(m.get('opener_force_n') or 0.0)
-        except ValueError:
-            opener = 0.0
-        opener = None if opener <= 0.0 or opener == _TUNED_OPENER_N else opener
-        try:
-            return Condition(float(m['initial_force_n']), float(m['mouth_opening_m']),
-                             float(m['travel_distance_m']), opener,
-                             str(m.get('free_jaw')).lower() == 'true')
-        except (KeyError, ValueError):
+            return fmt.condition_from_fields(m)
+        except (KeyError, TypeError, ValueError):
             continue
     raise B.BagError('no trial condition: neither a /rig/trial_condition message nor '
                      'metadata with the condition')
 
 
 def _sensor_frame(raw: dict) -> pd.DataFrame:
-    g = raw['topics'][B.TOPIC_FORCE]
-    x = raw['topics'][B.TOPIC_POSITION]
-    gauge = pd.DataFrame({
-        'sample': np.fromiter((_sample(m) for _, m in g), np.int64, len(g)),
-        'force_n': np.fromiter((m.force_n for _, m in g), float, len(g)),
-        'bridge_signal_mv_per_v': np.fromiter((m.bridge_signal_mv_per_v for _, m in g),
-                                              float, len(g))})
-    pos = pd.DataFrame({
-        'sample': np.fromiter((_sample(m) for _, m in x), np.int64, len(x)),
-        'position_m': np.fromiter((m.position_m for _, m in x), float, len(x))})
-    # both sensors sample together; a truncated bag may hold one more of either
-    df = gauge.merge(pos, on='sample', how='inner')
-    r = raw['topics'].get(B.TOPIC_RESISTANCE)
-    if r:
-        res = pd.DataFrame({'sample': [_sample(m) for _, m in r],
-                            'solenoid_holding': [bool(m.solenoid_holding) for _, m in r],
-                            **{f: [getattr(m, f) for _, m in r] for f in _RESISTANCE_FIELDS}})
-        df = df.merge(res, on='sample', how='left')
+    s = sensor_samples(raw['topics'])      # full rate: the blocks, else per sample
+    df = pd.DataFrame({'sample': s.step, 'force_n': s.force_n,
+                       'bridge_signal_mv_per_v': s.bridge_mv_v, 'position_m': s.position_m})
+    if s.resistance is not None:
+        df['solenoid_holding'] = s.holding
+        for k, f in enumerate(fmt.RESISTANCE_FIELDS):
+            df[f] = s.resistance[:, k]
     return df.sort_values('sample', kind='stable').reset_index(drop=True)
 
 
@@ -178,20 +158,17 @@ def load_bag(path, jaw_state: bool = True) -> list[Trial]:
     conds = raw['topics'].get(B.TOPIC_CONDITION, [])
     meta = raw['metadata']
     exp = dict(meta.get(EXPERIMENT_METADATA, {}))
-    releases = events[events['event'] == 'RELEASED']
-    if releases.empty:
+    windows = split_trials(
+        zip([fmt.EVENT_NAMES.index(e) if e in fmt.EVENT_NAMES else -1 for e in events['event']],
+            events['trial'], events['sample']),
+        int(sensors['sample'].max()) if len(sensors) else 0)
+    if not windows:
         raise B.BagError(f'{path}: no RELEASED event on {B.TOPIC_EVENTS}: no unloading to '
                          'analyse')
     trials = []
-    done = events[events['event'] == 'TRIAL_DONE']
-    for order, (_, rel) in enumerate(releases.iterrows(), start=1):
-        k = int(rel['trial'])
-        n_rel = int(rel['sample'])
-        earlier = done[done['sample'] < n_rel]['sample']
-        n_from = int(earlier.max()) if not earlier.empty else -1
-        own = done[(done['trial'] == k) & (done['sample'] >= n_rel)]['sample']
-        complete = not own.empty
-        n_to = int(own.min()) if complete else int(sensors['sample'].max())
+    for w in windows:
+        k, order, n_rel, n_from, n_to, complete = (w.trial, w.order, w.n_release, w.n_from,
+                                                   w.n_to, w.complete)
         t_rel = n_rel * NS_PER_SAMPLE * 1e-9
         c_msg = next((m for t, m in reversed(conds) if t <= t_rel + 1e-12), None)
         try:
@@ -213,7 +190,7 @@ def load_bag(path, jaw_state: bool = True) -> list[Trial]:
             j = j.reset_index(drop=True)
         subject = exp.get('subject', meta.get('jaw_rig', {}).get('subject', ''))
         try:
-            repeat = int(exp['repeat']) if len(releases) == 1 and 'repeat' in exp else order
+            repeat = int(exp['repeat']) if len(windows) == 1 and 'repeat' in exp else order
         except ValueError:
             repeat = order
         trials.append(Trial(path, k, cond, subject, repeat, t_rel, s,

@@ -221,3 +221,26 @@ def calibration_from_metadata(metadata: dict) -> dict:
                 'position_sensor_delay': 0.0}
     except (KeyError, TypeError, ValueError):
         return {}
+
+
+METADATA_CALIBRATION = 'jaw_calibration'   # a calibration trial's fixture (bag metadata)
+
+
+def fixture_metadata(fixture) -> dict:
+    """The bag metadata record of a calibration trial's fixture (strings, SI units)."""
+    return {'preload_n': repr(float(fixture.preload_n)),
+            'stiffness_n_m': repr(float(fixture.stiffness_n_m)),
+            'mass_kg': repr(float(fixture.mass_kg)), 'travel_m': repr(float(fixture.travel_m))}
+
+
+def fixture_from_metadata(metadata: dict):
+    """The calibration fixture a bag records (``METADATA_CALIBRATION``), or None."""
+    from ..model.calibration_trial import Fixture
+    rec = metadata.get(METADATA_CALIBRATION) if isinstance(metadata, dict) else None
+    if not rec:
+        return None
+    try:
+        return Fixture(float(rec['preload_n']), float(rec['stiffness_n_m']),
+                       float(rec['mass_kg']), float(rec['travel_m']))
+    except (KeyError, TypeError, ValueError):
+        return None

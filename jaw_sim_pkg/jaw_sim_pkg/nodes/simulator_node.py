@@ -7,59 +7,116 @@ wall-clock race can change a result.  Pacing only decides *when* a block goes ou
 ``realtime`` keeps simulated time behind the wall clock; without it the rig runs as fast as
 it can, except while it waits for the experimenter (subject holding or at rest), where it
 paces too, so that a human's trigger meets a bag of sensible size.
+
+``direct`` (the composed rig): the device is in this process, and the lockstep messages go
+to it through ``outbox`` (``RigNodes`` hands them over) instead of a DDS round trip per
+block, which was the rig's largest cost; they are still published for observers.
+Every lockstep message carries the rig's random ``run_id``; a reply of another run (a
+second rig on the same topics) is dropped and counted in ``foreign_dropped``, never applied.
 """
 
 from __future__ import annotations
 
+import collections
+import random
 import sys
 import time
 
-from rclpy.task import Future
 from rclpy.node import Node
+from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Float64
 
-from jaw_interfaces.msg import BarStateBlock, JawState, ResistanceBlock
+from jaw_interfaces.msg import ResistanceBlock
 
+from ..recording import format as fmt
 from ..rig import config as rc
 from ..rig.lockstep import SimulatorEndpoint
 from ..rig.subject import Phase
 from . import messages as mm
+from .publishing import RigPublisher
 
 _WAITING_PHASES = (Phase.HOLDING, Phase.REST)
+
+
+class RealtimeMonitor:
+    """
+    With ``realtime``: the lag of simulated time behind the wall clock, published each second.
+
+    A rig that cannot keep pace says so at once, with the factor it runs at (simulated s
+    per wall s over the last second), and again every ``REPEAT_S`` while it stays behind.
+    """
+
+    WINDOW_S = 1.0
+    BEHIND_S = 0.05       # lag that counts as not keeping up
+    REPEAT_S = 10.0
+
+    def __init__(self, publisher, logger):
+        self._pub, self._log = publisher, logger
+        self._window = None          # (wall s, simulated s) at the window's start
+        self._told = -float('inf')
+        self.lag_s = 0.0
+        self.factor = float('nan')
+
+    def update(self, wall_s: float, sim_s: float) -> None:
+        """Take the pacing's elapsed wall and simulated time [s] since its anchor."""
+        self.lag_s = max(0.0, wall_s - sim_s)
+        if self._window is None:
+            self._window = (wall_s, sim_s)
+            return
+        w0, s0 = self._window
+        if wall_s - w0 < self.WINDOW_S:
+            return
+        self.factor = (sim_s - s0) / (wall_s - w0)
+        self._window = (wall_s, sim_s)
+        self._pub.publish(Float64(data=self.lag_s))
+        behind = self.lag_s > self.BEHIND_S and self.factor < 1.0
+        if behind and wall_s - self._told > self.REPEAT_S:
+            self._told = wall_s
+            self._log.warn(f'realtime: cannot keep up with the wall clock: running at '
+                           f'{self.factor:.2f}x (simulated {sim_s - s0:.2f} s in the last '
+                           f'{wall_s - w0:.2f} s), {self.lag_s:.2f} s behind')
 
 
 class SimulatorNode(Node):
     """The jaw, the subject in it, and the simulated clock."""
 
     def __init__(self, config: rc.RigConfig | None = None, params=None, ready=None,
-                 name: str = 'jaw_simulator', **kwargs):
+                 name: str = 'jaw_simulator', sink=None, run_id: int | None = None,
+                 direct: bool = False, **kwargs):
         super().__init__(name, **kwargs)
         self.config = config if config is not None else mm.config_from_node(self, params)
         self.endpoint = SimulatorEndpoint(self.config, params)
-        self._ready = ready          # extra start condition (the rig: recorder subscribed)
-        self.pub_clock = self.create_publisher(Clock, rc.TOPIC_CLOCK, mm.RELIABLE_ALL)
-        self.pub_state = self.create_publisher(JawState, rc.TOPIC_JAW_STATE, mm.RELIABLE_ALL)
-        self.pub_block = self.create_publisher(BarStateBlock, rc.TOPIC_BAR_STATE_BLOCK,
-                                               mm.RELIABLE_ALL)
-        self.create_subscription(ResistanceBlock, rc.TOPIC_RESISTANCE_BLOCK, self._on_reply,
-                                 mm.RELIABLE_ALL)
+        self.run_id = run_id if run_id else random.getrandbits(63) | 1
+        self._ready = ready          # extra start condition
+        self.pub_clock = RigPublisher(self, fmt.CLOCK, sink)
+        self.pub_state = RigPublisher(self, fmt.JAW_STATE, sink)
+        self.pub_block = RigPublisher(self, fmt.BAR_STATE_BLOCK, sink)
+        self.direct = direct
+        self.outbox = collections.deque()     # direct: blocks for the device in-process
+        if not direct:
+            self.create_subscription(ResistanceBlock, fmt.RESISTANCE_BLOCK.ros_name,
+                                     self._on_reply, mm.RELIABLE_ALL)
         self.started = False
         self.finished = False
+        self.foreign_dropped = 0      # replies of another rig run (another run_id)
         self.done = Future()          # set after the last trial
-        self.published = {rc.TOPIC_CLOCK: 0, rc.TOPIC_JAW_STATE: 0, rc.TOPIC_BAR_STATE_BLOCK: 0}
         self._state_counter = 0
         self._next_block = None
         self._pace_timer = None
         self._anchor = None          # (wall s, simulated s) of the pacing
+        self._realtime = RealtimeMonitor(self.create_publisher(Float64, 'rig/realtime_lag',
+                                                               mm.RELIABLE_ALL),
+                                         self.get_logger())
         self._start_timer = self.create_timer(0.02, self._try_start)
 
     # --- start: once the device listens and answers (and the recorder, if any, listens) -----
     def _try_start(self) -> None:
         if self.started:
             return
-        if self.pub_block.get_subscription_count() < 1:
+        if not self.direct and self.pub_block.get_subscription_count() < 1:
             return
-        if self.count_publishers(rc.TOPIC_RESISTANCE_BLOCK) < 1:
+        if not self.direct and self.count_publishers(fmt.RESISTANCE_BLOCK.ros_name) < 1:
             return
         if self._ready is not None and not self._ready():
             return
@@ -72,7 +129,22 @@ class SimulatorNode(Node):
         self._send(self.endpoint.first_block())
 
     # --- one exchange --------------------------------------------------------------------------
+    @property
+    def published(self) -> dict:
+        """Messages published per topic."""
+        return {p.topic: p.count for p in (self.pub_clock, self.pub_state, self.pub_block)}
+
+    def on_reply(self, msg: ResistanceBlock) -> None:
+        """Take the device's reply (from DDS, or handed over in-process when ``direct``)."""
+        self._on_reply(msg)
+
     def _on_reply(self, msg: ResistanceBlock) -> None:
+        if msg.run_id != self.run_id:
+            self.foreign_dropped += 1
+            if self.foreign_dropped == 1:
+                self.get_logger().warn(f'dropping lockstep replies of another rig run '
+                                       f'({msg.run_id:x}; this run is {self.run_id:x})')
+            return
         if self.finished or not self.started:
             return
         final, block = self.endpoint.on_resistance(mm.reply_from_msg(msg))
@@ -90,14 +162,20 @@ class SimulatorNode(Node):
             self._send(block)
 
     def _send_paced(self) -> None:
-        self.destroy_timer(self._pace_timer)
-        self._pace_timer = None
+        # a periodic timer may fire again before the executor has dropped it: once per block
+        if self._pace_timer is not None:
+            self._pace_timer.cancel()
+            self.destroy_timer(self._pace_timer)
+            self._pace_timer = None
         block, self._next_block = self._next_block, None
-        self._send(block)
+        if block is not None:
+            self._send(block)
 
     def _send(self, block) -> None:
-        self.pub_block.publish(mm.bar_block_to_msg(block))
-        self.published[rc.TOPIC_BAR_STATE_BLOCK] += 1
+        msg = mm.bar_block_to_msg(block, self.run_id)
+        self.pub_block.publish(msg)
+        if self.direct:
+            self.outbox.append(msg)
 
     def _pace(self, block) -> float:
         """Seconds to wait before ``block`` goes out (0 when simulated time is behind)."""
@@ -110,7 +188,10 @@ class SimulatorNode(Node):
             if self._anchor is None:
                 self._anchor = (time.monotonic(), block.first_sample * rc.DT_S)
         wall0, sim0 = self._anchor
-        return max(0.0, (t_end - sim0) - (time.monotonic() - wall0))
+        now = time.monotonic()
+        if self.config.realtime:
+            self._realtime.update(now - wall0, t_end - sim0)
+        return max(0.0, (t_end - sim0) - (now - wall0))
 
     def _publish_final(self, final) -> None:
         dec = self.config.state_decimation
@@ -121,10 +202,8 @@ class SimulatorNode(Node):
                 self.pub_state.publish(mm.jaw_state_msg(n, self._state_counter, final.rows[i],
                                                         final.recruitment[i]))
                 self._state_counter += 1
-                self.published[rc.TOPIC_JAW_STATE] += 1
         if len(final.rows):
             self.pub_clock.publish(Clock(clock=mm.stamp_of_sample(first + len(final.rows) - 1)))
-            self.published[rc.TOPIC_CLOCK] += 1
 
 
 def main(args=None):

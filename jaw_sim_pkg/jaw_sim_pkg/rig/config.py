@@ -11,12 +11,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import time
 
 from .. import model
 from ..model import conditions as model_conditions
 from ..model import equilibrium
 from ..model.parameters import INDEX as P_INDEX
+from ..recording import format as fmt
 
 DT_S = 1e-4                 # the model's output step (the paper's 0.1 ms)
 STEP_RATE_HZ = 10000        # 1 / DT_S; sensor rates are this divided by an integer
@@ -25,23 +25,21 @@ STEP_RATE_HZ = 10000        # 1 / DT_S; sensor rates are this divided by an inte
 # 0.1 ms), and the finer step keeps the rig within 0.1 um of the exact device model
 N_SUB = 2
 
-# Topics every node and the recorder agree on.
-TOPIC_CLOCK = '/clock'
-TOPIC_JAW_STATE = '/jaw/state'
-TOPIC_BAR_STATE_BLOCK = '/rig/bar_state_block'
-TOPIC_RESISTANCE_BLOCK = '/rig/resistance_block'
-TOPIC_RESISTANCE = '/device/resistance'
-TOPIC_STRAIN_GAUGE = '/sensors/strain_gauge'
-TOPIC_POSITION = '/sensors/lower_bar_position'
-TOPIC_EVENTS = '/rig/events'
-TOPIC_TRIAL_CONDITION = '/rig/trial_condition'
-SERVICE_ARM = '/device/arm_solenoid'
-SERVICE_RELEASE = '/device/release_solenoid'
-SERVICE_START_TRIAL = '/rig/start_trial'
-
-DEFAULT_TOPICS = (TOPIC_STRAIN_GAUGE, TOPIC_POSITION, TOPIC_RESISTANCE, TOPIC_JAW_STATE,
-                  TOPIC_EVENTS, TOPIC_TRIAL_CONDITION, TOPIC_CLOCK, TOPIC_BAR_STATE_BLOCK,
-                  TOPIC_RESISTANCE_BLOCK)
+# Topics and services: defined once in recording.format (re-exported under the old names).
+TOPIC_CLOCK = fmt.CLOCK.topic
+TOPIC_JAW_STATE = fmt.JAW_STATE.topic
+TOPIC_BAR_STATE_BLOCK = fmt.BAR_STATE_BLOCK.topic
+TOPIC_RESISTANCE_BLOCK = fmt.RESISTANCE_BLOCK.topic
+TOPIC_RESISTANCE = fmt.RESISTANCE.topic
+TOPIC_STRAIN_GAUGE = fmt.STRAIN_GAUGE.topic
+TOPIC_POSITION = fmt.POSITION.topic
+TOPIC_EVENTS = fmt.EVENTS.topic
+TOPIC_TRIAL_CONDITION = fmt.TRIAL_CONDITION.topic
+SERVICE_ARM = fmt.SERVICE_ARM
+SERVICE_RELEASE = fmt.SERVICE_RELEASE
+SERVICE_START_TRIAL = fmt.SERVICE_START_TRIAL
+DEFAULT_TOPICS = fmt.DEFAULT_TOPICS
+default_bag_path = fmt.default_bag_path
 
 
 class ConfigError(ValueError):
@@ -82,12 +80,16 @@ SPECS = (
          'sensor sample rate; must be 10000/k Hz so samples fall on the 0.1 ms steps'),
     Spec('state_rate_hz', 1000, 'float', 'Hz', 1.0, STEP_RATE_HZ, 1.0,
          'rate of /jaw/state (10000/k Hz); the sensors run at sample_rate_hz'),
+    Spec('display_rate_hz', 1000, 'float', 'Hz', 1.0, STEP_RATE_HZ, 1.0,
+         'rate of the per-sample sensor topics (sample_rate_hz / k); every sample at the '
+         'full rate goes in /rig/sensor_block'),
     Spec('noise', False, 'bool', '',
          description='sensor imperfections on (noise, low-pass, quantization, calibration)'),
     Spec('seed', 0, 'int', '', 0, 2**32 - 1, description='seed of every random stream'),
     Spec('auto_trigger', False, 'bool', '',
          description='the device arms itself at initial_force at each trial start'),
-    Spec('trials', 1, 'int', '', 1, 1000, description='trials to run before the rig exits'),
+    Spec('trials', 1, 'int', '', 1, 1_000_000,
+         description='trials to run before the rig exits (a soak: many)'),
     Spec('autostart', True, 'bool', '',
          description='start trials by themselves (false: wait for /rig/start_trial)'),
     Spec('realtime', True, 'bool', '',
@@ -95,6 +97,8 @@ SPECS = (
     Spec('bag_path', '', 'str', '',
          description='MCAP file to write ("" = bags/<timestamp>_<condition>.mcap, '
                      '"none" = no recording)'),
+    Spec('overwrite', False, 'bool', '',
+         description='replace an existing file at bag_path (false: refuse to start)'),
     Spec('topics', list(DEFAULT_TOPICS), 'str_list', '',
          description='topics the recorder writes'),
     Spec('block_steps', 10, 'int', 'steps', 1, 100, 1.0,
@@ -153,6 +157,7 @@ class RigConfig:
     free_jaw: bool = False
     sample_rate_hz: float = 10000.0
     state_rate_hz: float = 1000.0
+    display_rate_hz: float = 1000.0
     noise: bool = False
     seed: int = 0
     auto_trigger: bool = False
@@ -160,6 +165,7 @@ class RigConfig:
     autostart: bool = True
     realtime: bool = True
     bag_path: str = ''
+    overwrite: bool = False
     topics: tuple = DEFAULT_TOPICS
     block_steps: int = 10
     released_block_steps: int = 1
@@ -180,6 +186,11 @@ class RigConfig:
     def state_decimation(self) -> int:
         """Integration steps per /jaw/state message."""
         return int(round(STEP_RATE_HZ / self.state_rate_hz))
+
+    @property
+    def display_every(self) -> int:
+        """Sensor samples per message on the per-sample sensor topics."""
+        return max(1, int(round(self.sample_rate_hz / self.display_rate_hz)))
 
     def condition(self) -> model.Condition:
         """Return the model's trial condition for this configuration."""
@@ -205,10 +216,10 @@ class RigConfig:
             'opener_force': (_OPENER_TUNED_N if self.opener_force_n is None
                              else self.opener_force_n),
             'free_jaw': self.free_jaw, 'sample_rate_hz': self.sample_rate_hz,
-            'state_rate_hz': self.state_rate_hz,
+            'state_rate_hz': self.state_rate_hz, 'display_rate_hz': self.display_rate_hz,
             'noise': self.noise, 'seed': self.seed, 'auto_trigger': self.auto_trigger,
             'trials': self.trials, 'autostart': self.autostart, 'realtime': self.realtime,
-            'bag_path': self.bag_path, 'topics': list(self.topics),
+            'bag_path': self.bag_path, 'overwrite': self.overwrite, 'topics': list(self.topics),
             'block_steps': self.block_steps, 'released_block_steps': self.released_block_steps,
             'ramp_rate': self.ramp_rate_n_s, 'tremor': self.tremor_n,
             'after_impact': self.after_impact_s * 1e3, 'max_release': self.max_release_s * 1e3,
@@ -237,15 +248,26 @@ class RigConfig:
                 _check_range(s, v[s.name])
         k = _steps_per_sample('sample_rate_hz', v['sample_rate_hz'])
         k_state = _steps_per_sample('state_rate_hz', v['state_rate_hz'])
+        display = min(v['display_rate_hz'], STEP_RATE_HZ / k)    # at most every sample
+        if 'display_rate_hz' not in values:     # the default: the nearest rate that fits
+            display = STEP_RATE_HZ / k / max(1, round(STEP_RATE_HZ / k / display))
+        k_display = _steps_per_sample('display_rate_hz', display)
+        if k_display % k:
+            raise ConfigError(
+                f'display_rate_hz = {display:g} Hz does not fall on the sensor samples of '
+                f'sample_rate_hz = {STEP_RATE_HZ / k:g} Hz; allowed: sample_rate_hz / k for '
+                'an integer k >= 1.')
         opener = v['opener_force']
         cfg = RigConfig(
             initial_force_n=v['initial_force'], mouth_opening_m=v['mouth_opening'] * 1e-3,
             travel_m=v['travel_distance'] * 1e-3,
             opener_force_n=None if opener == _OPENER_TUNED_N else opener,
             free_jaw=v['free_jaw'], sample_rate_hz=STEP_RATE_HZ / k,
-            state_rate_hz=STEP_RATE_HZ / k_state, noise=v['noise'],
+            state_rate_hz=STEP_RATE_HZ / k_state, display_rate_hz=STEP_RATE_HZ / k_display,
+            noise=v['noise'],
             seed=v['seed'], auto_trigger=v['auto_trigger'], trials=v['trials'],
             autostart=v['autostart'], realtime=v['realtime'], bag_path=v['bag_path'],
+            overwrite=v['overwrite'],
             topics=tuple(v['topics']), block_steps=v['block_steps'],
             released_block_steps=v['released_block_steps'], ramp_rate_n_s=v['ramp_rate'],
             tremor_n=v['tremor'], after_impact_s=v['after_impact'] * 1e-3,
@@ -275,6 +297,8 @@ def _fmt(value) -> str:
 
 def _range_text(s: Spec) -> str:
     unit = f' {s.unit}' if s.unit else ''
+    if s.kind == 'int':
+        return f'{int(s.lower)}-{int(s.upper)}{unit}'
     return f'{s.lower:g}-{s.upper:g}{unit}'
 
 
@@ -402,9 +426,3 @@ def check_condition(cond: model.Condition, params=None) -> None:
 
 def _opener(p, cond):
     return p[P_INDEX['opener_force']] if cond.opener_force_n is None else cond.opener_force_n
-
-
-def default_bag_path(cond: model.Condition, directory: str = 'bags', now: float | None = None):
-    """bags/<timestamp>_<condition label>.mcap (local time, second resolution)."""
-    stamp = time.strftime('%Y%m%dT%H%M%S', time.localtime(time.time() if now is None else now))
-    return f'{directory}/{stamp}_{cond.label}.mcap'

@@ -36,11 +36,10 @@ import math
 import os
 import pathlib
 import sys
-import time
 
 import numpy as np
 
-MEASUREMENT_TOPICS = None   # filled from offline_bag on first use (it imports the rig)
+MEASUREMENT_TOPICS = None   # filled from recording.offline on first use (it imports the rig)
 INDEX_FIELDS = ('file', 'condition', 'fstart_n', 'mouth_opening_m', 'travel_m', 'subject',
                 'repeat', 'seed', 'via', 'messages', 'sha256')
 FIG5_CONDITIONS = tuple((f, mo, td) for f in (40.0, 100.0) for mo in (24.5, 33.5)
@@ -157,7 +156,7 @@ def rig_config(p: TrialPlan, params, rig_values: dict, bag_path: str):
 def _topics():
     global MEASUREMENT_TOPICS
     if MEASUREMENT_TOPICS is None:
-        from .offline_bag import MEASUREMENT_TOPICS as topics
+        from ..recording.offline import MEASUREMENT_TOPICS as topics
         MEASUREMENT_TOPICS = topics
     return MEASUREMENT_TOPICS
 
@@ -177,7 +176,7 @@ def experiment_metadata(p: TrialPlan, params, via: str, protocol_seed: int) -> d
 def record_offline(config, params, path: str, metadata: dict) -> dict:
     """Run the trial with rig.lockstep.run_offline and write its bag; messages per topic."""
     from ..rig.lockstep import run_offline
-    from . import offline_bag
+    from ..recording import offline as offline_bag
     run = run_offline(config, params=params)
     return offline_bag.write(path, run, config, params,
                              {'jaw_experiment': metadata})
@@ -194,49 +193,29 @@ class RigSession:
 
     def record(self, config, params, path: str, metadata: dict,
                timeout_s: float = RIG_TIMEOUT_S) -> dict:
-        """Run one trial on the simulator, device and recorder nodes; messages per topic."""
+        """Run one trial on the rig's simulator and device nodes; messages per topic."""
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.logging import LoggingSeverity
 
-        from ..nodes.device_node import DeviceNode
-        from ..nodes.recorder_node import RecorderNode
-        from ..nodes.simulator_node import SimulatorNode
+        from ..nodes.recorder_node import open_bag
+        from ..nodes.rig import RigNodes
         ctx = self.context
         executor = SingleThreadedExecutor(context=ctx)
-        nodes = []
-        recorder = None
+        writer = open_bag(config, params, path, chunk_span_ns=None, overwrite=True)
+        rig = RigNodes(config, params, writer, context=ctx)
         try:
-            recorder = RecorderNode(config, params, path=path, context=ctx)
-            nodes.append(recorder)
-            device = DeviceNode(config, params, context=ctx)
-            simulator = SimulatorNode(config, params, ready=recorder.subscribed, context=ctx)
-            nodes += [device, simulator]
-            for node in nodes:
+            for node in rig.nodes:
                 # the nodes' INFO lines (one per event) would break up the progress bar
                 node.get_logger().set_level(LoggingSeverity.WARN)
                 executor.add_node(node)
-            deadline = time.monotonic() + timeout_s
-            while ctx.ok() and not simulator.finished:
-                if time.monotonic() > deadline:
-                    raise RuntimeError(f'the rig did not finish the trial in {timeout_s:g} s')
-                executor.spin_once(timeout_sec=0.1)
-            # every message the nodes published must be in the bag before it is closed
-            expected = {t: n for node in (simulator, device)
-                        for t, n in node.published.items() if t in recorder.received}
-            deadline = time.monotonic() + 10.0
-            while any(recorder.received[t] < n for t, n in expected.items()):
-                if time.monotonic() > deadline:
-                    lost = {t: n - recorder.received[t] for t, n in expected.items()}
-                    raise RuntimeError(f'messages not recorded: {lost}')
-                executor.spin_once(timeout_sec=0.05)
-            recorder.writer.add_metadata('jaw_experiment', metadata)
-            return dict(recorder.writer.counts)
+            # the nodes record what they publish as they publish it: done = all in the bag
+            rig.run_until_recorded(executor, timeout_s=timeout_s)
+            writer.add_metadata('jaw_experiment', metadata)
+            return dict(writer.counts)
         finally:
-            if recorder is not None:
-                recorder.close()
-            for node in nodes:
+            for node in rig.nodes:
                 executor.remove_node(node)
-                node.destroy_node()
+            rig.close()
             executor.shutdown()
 
     def close(self):
