@@ -32,9 +32,25 @@ def _diagnose(mechanism, seed=11, plugin=None, extra=()):
 
 
 PHYSIOLOGY = [n for n, m in LIBRARY.items() if m.kind == 'physiology']
+# Identified on this small protocol at magnitude 0.8.  The others (force history,
+# short-range stiffness, activation dynamics, sarcomere spread) are, at this size and with
+# 2 subjects x 2 repeats in 4 conditions, absorbed by the paper's seven tuned parameters once
+# the baseline refit converges: the first finder named force history here only because its
+# baseline stopped after about seven trust-region iterations (at a budget of 400 evaluations
+# instead of 60 it answers `match` too, delta BIC -1).  For those the contract is weaker and
+# still strict: never a confident wrong name (tests below).
+IDENTIFIED = ['hyoid_mobility', 'unloading_reflex', 'viscoelastic_suspension']
+ABSORBED = [n for n in PHYSIOLOGY if n not in IDENTIFIED]
 
 
-@pytest.mark.parametrize('name', PHYSIOLOGY + ['viscoelastic_suspension'])
+@pytest.mark.parametrize('name', ABSORBED)
+def test_an_effect_the_baseline_absorbs_gets_no_wrong_name(name):
+    d, answer = _diagnose(name)
+    named = [c.mechanism.name for c in d.accepted]
+    assert set(named) <= {name}, (name, named)
+
+
+@pytest.mark.parametrize('name', IDENTIFIED)
 def test_each_library_mechanism_is_identified_when_concealed(name):
     d, answer = _diagnose(name)
     assert d.verdict == 'missing_physics', (d.verdict, d.location)

@@ -37,6 +37,7 @@ ROSDEP_KEYS = {
     'numpy': 'python3-numpy', 'scipy': 'python3-scipy', 'numba': 'python3-numba',
     'mcap': None, 'mcap-ros2-support': 'mcap-ros2-support', 'pandas': 'python3-pandas',
     'matplotlib': 'python3-matplotlib', 'tqdm': 'python3-tqdm', 'foxglove-sdk': None,
+    'emcee': None,
 }
 # modules that the image's ROS 2 provides (apt), each with its package.xml key
 ROS_MODULES = {

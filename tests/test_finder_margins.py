@@ -8,11 +8,8 @@ and a twin with the same effect plus ``k`` parameters that do not act (an over-p
 rival).  Both refits reach the same chi-square, so the BIC gains differ by k ln(n) alone (n:
 the residuals counted as N/4 independent samples), a controlled amount:
 
-- k = 2: the twins are 6.9 BIC apart (6-8): neither may be named;
-- k = 4: 13.9 apart: the one-parameter mechanism is named.
-
-(Measured: both twins refit to the same chi-square, 160.909, and gain 89.9, 83.0 and 76.0 BIC
-over the baseline; each diagnosis takes 13-21 s.)
+- k = 2: the twins are 6.4 BIC apart (6-8): neither may be named;
+- k = 4: 12.7 apart: the one-parameter mechanism is named.
 
 Only the verdict and the named mechanism are asserted (through ``diagnose``), so the test
 holds for any finder that keeps the rule.
@@ -25,15 +22,16 @@ import pytest
 
 from jaw_sim_pkg.diagnosis import explain
 from jaw_sim_pkg.diagnosis.dataset import group
-from jaw_sim_pkg.diagnosis.refit import DECIMATE, FIT_SIGNALS
+from jaw_sim_pkg.diagnosis.refit import FIT_SIGNALS, fit_mask
 from jaw_sim_pkg.diagnosis.synth import Protocol, synthesize
 from jaw_sim_pkg.mechanisms.base import Mechanism, MechanismParameter
 
 pytestmark = pytest.mark.timeout(600)
 
-# two conditions, short travel, 2 subjects x 2 repeats: n = N/4 = 32 residuals, ln n = 3.47
-PROTOCOL = Protocol(fstarts_n=(40.0, 100.0), mouth_openings_m=(0.0335,), travels_m=(0.0011,),
-                    subjects=2, repeats=2)
+# three conditions, short travel, 2 subjects x 2 repeats, no calibration trials: the fit's
+# residuals (from the release, every 0.5 ms, force and position) counted as N/4 give n = 24
+PROTOCOL = Protocol(fstarts_n=(40.0, 70.0, 100.0), mouth_openings_m=(0.0335,),
+                    travels_m=(0.0011,), subjects=2, repeats=2, calibration_repeats=0)
 BUDGET = 2000         # evaluations per refit: every refit converges, whatever its size
 
 
@@ -61,7 +59,7 @@ def data():
 
 
 def _bic_gap(data, k):
-    n = sum(len(cd.t_s[::DECIMATE]) for cd in data) * len(FIT_SIGNALS) / 4
+    n = sum(int(fit_mask(cd).sum()) for cd in data) * len(FIT_SIGNALS) / 4
     return k * math.log(n)
 
 

@@ -39,7 +39,8 @@ def _diagnose(mechanism, seed, magnitude=0.8, protocol=SMALL, plugin=None, varia
 
 def test_truth_is_the_optimum_on_noise_free_data():
     """No bias between synth and the finder's prediction: step, filters, initial state."""
-    proto = dataclasses.replace(SMALL, subjects=1, noise=False, subject_spread=False)
+    proto = dataclasses.replace(SMALL, subjects=1, noise=False, subject_spread=False,
+                                calibration_repeats=0)
     mech = LIBRARY['unloading_reflex']
     trials, answer = synthesize(mech.name, 3, 0.6, proto)
     data = group(trials)

@@ -199,7 +199,7 @@ def test_recording_and_lockstep_unchanged_with_the_view_on(watched_trial):
     assert watched_trial['rc'] == 0, watched_trial['err']
     assert 'Traceback' not in watched_trial['err']
     bag = read_bag(watched_trial['bag'])
-    n = bag.counts[rc.TOPIC_STRAIN_GAUGE]
+    n = len(bag.gauge_sample)              # full rate, from the sensor blocks
     assert np.array_equal(bag.gauge_sample, np.arange(n))            # nothing lost
     assert bag.counts[rc.TOPIC_EVENTS] == 5
     config = rc.RigConfig.from_values(json.loads(bag.metadata['jaw_rig']['config_json']))

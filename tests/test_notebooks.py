@@ -102,7 +102,8 @@ def test_fig5_notebook(bagset, tmp_path, monkeypatch, jaw_kernel):
     assert '16 trials in 16 bags, 8 conditions' in text
     # the paper's numbers for the Fig. 5 conditions, beside the model's at the same time
     points = pd.read_csv(tmp_path / 'fig5_paper_points.csv')
-    assert list(points['paper']) == [98.0, 9.0] and set(points['label']) == {label}
+    assert list(points['paper']) == [98.0, 9.0]
+    assert set(points['label']) == {'F100_MO33.5_TD3.7'}
     run = model.simulate_batch([model.Condition(100.0, 0.0335, 0.0037)], t_max_s=0.04,
                                after_impact_s=0.0)[0]
     assert np.allclose(points['model'], np.interp(points['t_s'], run.t, run['f_output_n']))

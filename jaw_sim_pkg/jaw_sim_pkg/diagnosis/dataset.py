@@ -112,7 +112,7 @@ SIGNAL_WORDS = {'force_n': 'force', 'position_m': 'position', 'velocity_m_s': 'v
 
 
 def condition_key(c: Condition, fixture=None) -> tuple:
-    """What groups trials: the condition, and for calibration trials the fixture."""
+    """Return what groups trials: the condition, and for calibration trials the fixture."""
     return (round(c.fstart_n, 6), round(c.mouth_opening_m, 7), round(c.travel_m, 7),
             c.free_jaw, fixture is not None, repr(fixture))
 
@@ -227,14 +227,14 @@ METADATA_CALIBRATION = 'jaw_calibration'   # a calibration trial's fixture (bag 
 
 
 def fixture_metadata(fixture) -> dict:
-    """The bag metadata record of a calibration trial's fixture (strings, SI units)."""
+    """Return the bag metadata record of a calibration trial's fixture (strings, SI)."""
     return {'preload_n': repr(float(fixture.preload_n)),
             'stiffness_n_m': repr(float(fixture.stiffness_n_m)),
             'mass_kg': repr(float(fixture.mass_kg)), 'travel_m': repr(float(fixture.travel_m))}
 
 
 def fixture_from_metadata(metadata: dict):
-    """The calibration fixture a bag records (``METADATA_CALIBRATION``), or None."""
+    """Return the calibration fixture a bag records (``METADATA_CALIBRATION``), or None."""
     from ..model.calibration_trial import Fixture
     rec = metadata.get(METADATA_CALIBRATION) if isinstance(metadata, dict) else None
     if not rec:

@@ -159,7 +159,7 @@ CALIBRATION_PRIOR_WIDTH = 3.0
 
 
 def with_calibration_priors(free, data) -> tuple:
-    """The free parameters, with calibration trials' results as their priors' centres."""
+    """Return the free parameters with calibration trials' results as their priors."""
     cal = data[0].calibration_prior if data else {}
     out = []
     for f in free:

@@ -148,9 +148,7 @@ def _finite(x):
 # signal word of the JSON -> (unit shown, factor from SI); the JSON stays SI
 _UNITS = {'force': ('N', 1.0), 'position': ('mm', 1e3), 'velocity': ('m/s', 1.0)}
 _KNOWN_KEYS = {'verdict', 'mechanism', 'explanation', 'located', 'detected_by', 'fit',
-               'parameters', 'baseline_parameters', 'candidates', 'conditions', 'trials',
-               # rendered by effects_markdown
-               'mechanisms', 'look_alikes', 'remaining', 'discrepancy', 'calibration'}
+               'parameters', 'baseline_parameters', 'candidates', 'conditions', 'trials'}
 
 
 def markdown(rep: dict, figures: list | None = None, notes: dict | None = None) -> str:
@@ -166,6 +164,7 @@ def markdown(rep: dict, figures: list | None = None, notes: dict | None = None) 
     if rep.get('located'):
         lines += _located(rep)
     lines += _fit_table(rep)
+    lines += _mechanisms(rep)
     if rep.get('parameters'):
         lines += ['', '## Fitted mechanism parameters', ''] + _parameter_table(rep['parameters'])
     if rep.get('baseline_parameters'):
@@ -268,6 +267,33 @@ def _fit_table(rep: dict) -> list:
         lines.append(f'| {label} | {_num(f[b] * k)} | {_num(f[a] * k)} | {_num(f[fl] * k)} '
                      f'| {_ratio(f[b], f[fl])} | {_ratio(f[a], f[fl])} |')
     return lines
+
+
+def _mechanisms(rep: dict) -> list:
+    """Several named mechanisms (a ``mechanisms`` list of dicts): one row each."""
+    many = rep.get('mechanisms')
+    if not (isinstance(many, list) and many and isinstance(many[0], dict)):
+        return []
+    keys = [key for key in many[0] if key not in ('mechanism', 'name') and (
+        _scalar(many[0][key]) or key in ('located', 'values'))]
+    lines = ['', '## Named mechanisms', '', '| mechanism | ' + ' | '.join(keys) + ' |',
+             '|---|' + '---|' * len(keys)]
+    for m in many:
+        lines.append(f'| {m.get("mechanism", m.get("name", "?"))} | '
+                     + ' | '.join(_effect_cell(key, m.get(key)) for key in keys) + ' |')
+    return lines
+
+
+def _effect_cell(key, value) -> str:
+    """Render a cell of the named-mechanisms table: windows and fitted sizes, with units."""
+    if key == 'located' and isinstance(value, dict):
+        conds = ', '.join(value.get('conditions', [])[:3])
+        return (f'{value.get("signal", "")} {value.get("t_start_ms")} to {value.get("t_end_ms")} '
+                f'ms ({conds})')
+    if key == 'values' and isinstance(value, dict):
+        return '; '.join(f'{n} = {v.get("value"):.4g} +- {_num(v.get("sd"))} [{_describe(n)[0]}])'
+                         for n, v in value.items() if isinstance(v, dict))
+    return _cell(value)
 
 
 def _candidates(rep: dict) -> list:
@@ -418,42 +444,6 @@ def figures(d: Diagnosis, out_dir: pathlib.Path) -> list[pathlib.Path]:
     return fig_mod.write_all(d, pathlib.Path(out_dir))[0]
 
 
-def effects_markdown(rep: dict) -> str:
-    """Render the sections on the effects found, the calibration and the discrepancy."""
-    lines = ['', '## Effects found (in order of acceptance)', '']
-    if rep.get('mechanisms'):
-        lines += ['| # | mechanism | kind | window [ms] | signal | conditions | values (SI, '
-                  '+- 1 sd) | delta BIC | cv gain |', '|---|---|---|---|---|---|---|---|---|']
-        for k, m in enumerate(rep['mechanisms'], 1):
-            loc = m['located'] or {}
-            vals = ', '.join(f'{n} = {v["value"]:.4g} +- {_num(v["sd"])}'
-                             for n, v in m['values'].items())
-            lines.append(f'| {k} | {m["name"]} | {m["kind"]} | {loc.get("t_start_ms", "-")} to '
-                         f'{loc.get("t_end_ms", "-")} | {loc.get("signal", "-")} | '
-                         f'{", ".join(loc.get("conditions", [])[:4])} | {vals} | '
-                         f'{m["delta_bic"]:.1f} | {_num(m["cv_gain"])} |')
-    else:
-        lines.append('None accepted.')
-    if rep.get('look_alikes'):
-        lines += ['', 'Look-alikes (within 10 BIC of each other, so none of them is named): '
-                  + ', '.join(rep['look_alikes'])]
-    if rep.get('remaining'):
-        r = rep['remaining']
-        lines += ['', f'Misfit the final model leaves: {r["signal"]} {r["t_start_ms"]} to '
-                  f'{r["t_end_ms"]} ms ({r["signature"]}).']
-    disc = rep.get('discrepancy') or {}
-    lines += ['', '## Discrepancy', '', 'RMS of the final model\'s residual, in noise units (1 = '
-              'at the noise of the condition means): '
-              + ', '.join(f'{k} {v:.2f}' for k, v in disc.items()) + '.']
-    cal = rep.get('calibration') or {}
-    if cal:
-        lines += ['', '## Calibration (device and sensors)', '', '| constant | value (SI) | sd | '
-                  'source |', '|---|---|---|---|']
-        lines += [f'| {k} | {v["value"]:.5g} | {_num(v["sd"])} | {v["source"]} |'
-                  for k, v in cal.items()]
-    return '\n'.join(lines) + '\n'
-
-
 def write(d: Diagnosis, json_path=None, out_dir=None, with_figures=True) -> dict:
     rep = as_dict(d)
     if json_path:
@@ -465,8 +455,7 @@ def write(d: Diagnosis, json_path=None, out_dir=None, with_figures=True) -> dict
         if with_figures:
             from . import figures as fig_mod
             pngs, notes = fig_mod.write_all(d, out_dir)
-        (out_dir / 'report.md').write_text(markdown(rep, [p.name for p in pngs], notes)
-                                           + effects_markdown(rep))
+        (out_dir / 'report.md').write_text(markdown(rep, [p.name for p in pngs], notes))
     return rep
 
 

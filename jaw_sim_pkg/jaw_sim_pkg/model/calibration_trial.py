@@ -44,7 +44,7 @@ class Fixture:
 
     @property
     def label(self) -> str:
-        """A file-name-safe label, e.g. CAL_F60_K5000_M0.5_TD3.7."""
+        """Return a file-name-safe label, e.g. CAL_F60_K5000_M0.5_TD3.7."""
         return (f'CAL_F{self.preload_n:g}_K{self.stiffness_n_m:g}_M{self.mass_kg:g}'
                 f'_TD{self.travel_m * 1e3:g}')
 

@@ -203,6 +203,9 @@ def main(args=None):
         rclpy.try_shutdown()
 
 
+LIVE_VIEW_DRAIN_S = 1.0   # s the live view may still forward after the last block
+
+
 def _run(argv, stop) -> int:
     try:
         config = _config(argv)
@@ -251,6 +254,12 @@ def _run(argv, stop) -> int:
         n = sum(rig.sink.counts.values()) if rig.sink else 0
         sent = sum(c for node in rig.nodes for t, c in node.published.items()
                    if rig.sink and t in rig.sink.counts)
+        if live is not None:
+            # the view forwards what the last blocks published before it closes: a fast run
+            # would otherwise end before IMPACT and TRIAL_DONE reach the viewer
+            end = time.monotonic() + LIVE_VIEW_DRAIN_S
+            while time.monotonic() < end:
+                executor.spin_once(timeout_sec=0.005)
         rig.close()
         if live is not None:
             live.close()
