@@ -32,7 +32,7 @@ pytestmark = pytest.mark.timeout(600)
 # residuals (from the release, every 0.5 ms, force and position) counted as N/4 give n = 24
 PROTOCOL = Protocol(fstarts_n=(40.0, 70.0, 100.0), mouth_openings_m=(0.0335,),
                     travels_m=(0.0011,), subjects=2, repeats=2, calibration_repeats=0)
-BUDGET = 2000         # evaluations per refit: every refit converges, whatever its size
+BUDGET = 60           # trust-region iterations per refit: every refit converges
 
 
 class OpeningForce(Mechanism):
