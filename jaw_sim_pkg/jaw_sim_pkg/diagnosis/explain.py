@@ -38,7 +38,7 @@ from scipy.optimize import least_squares
 from ..mechanisms import LIBRARY, Mechanism
 from . import locate as loc_mod
 from .dataset import ConditionData
-from .refit import DEFAULT_BUDGET, FitResult, Problem, fit, residual_vector
+from .refit import DEFAULT_BUDGET, FitResult, Problem, fit, idle_parameters, residual_vector
 from .refit import calibrate as refit_calibrate
 
 WINDOW_FACTOR = 1.5
@@ -129,8 +129,11 @@ def screen(data, current: FitResult, mech: Mechanism) -> Screen:
     def project(r):
         return r if q_mat is None else r - q_mat @ (q_mat.T @ r)
 
+    def full(v):
+        return np.concatenate([current.unit_x, v])
+
     def fun(v):
-        return project(prob.residuals(np.concatenate([current.unit_x, v])))
+        return project(prob.residuals(full(v)))
 
     starts = []
     null = mech.null_values(current.params)
@@ -141,11 +144,21 @@ def screen(data, current: FitResult, mech: Mechanism) -> Screen:
         starts.append(prob.start_unit(full_vals, magnitude=mag)[n_cur:])
     best = None
     for v0 in starts:
-        res = least_squares(fun, v0, bounds=(0.0, 1.0), method='trf', diff_step=1e-3,
+        idle = {i - n_cur for i in idle_parameters(prob, full(v0))}
+        act = np.array([i for i in range(v0.size) if i not in idle], dtype=int)
+
+        def sub(w, v0=v0, act=act):
+            v = v0.copy()
+            v[act] = w
+            return fun(v)
+
+        res = least_squares(sub, v0[act], bounds=(0.0, 1.0), method='trf', diff_step=1e-3,
                             max_nfev=SCREEN_BUDGET)
         c = float(res.fun @ res.fun)
         if best is None or c < best[0]:
-            best = (c, res.x)
+            v = v0.copy()
+            v[act] = res.x
+            best = (c, v)
     chi2, v = best
     # the reference is the current model's own residual, projected alike: what the profiled
     # parameters alone would still gain (a fit stopped by its budget) is nobody's merit

@@ -414,13 +414,43 @@ def fit(data: list[ConditionData], mechanism=None, start=None, budget: int = DEF
     u0 = prob.start_unit(values) if start_unit is None else np.clip(start_unit, 1e-6, 1 - 1e-6)
     if start is None and start_unit is None:
         u0 = staged_start(Problem(data, mechanism, start, free, COARSE_N_SUB), u0, budget)
-    res = least_squares(prob.residuals, u0, bounds=(0.0, 1.0), method='trf', diff_step=1e-3,
+    idle = idle_parameters(prob, u0)
+    active = np.array([i for i in range(u0.size) if i not in idle], dtype=int)
+
+    def fun(v):
+        u = u0.copy()
+        u[active] = v
+        return prob.residuals(u)
+
+    res = least_squares(fun, u0[active], bounds=(0.0, 1.0), method='trf', diff_step=1e-3,
                         max_nfev=max(2, budget), x_scale=1.0)
-    u = res.x
+    u = u0.copy()
+    u[active] = res.x
     # a fit must never end worse than its start (the start nests what it extends)
     if float(res.fun @ res.fun) > float(prob.residuals(u0) @ prob.residuals(u0)):
-        u = u0
-    return prob.result(u, res.nfev, res.jac if u is res.x else None)
+        return prob.result(u0, res.nfev, None)
+    jac = np.zeros((res.jac.shape[0], u0.size))
+    jac[:, active] = res.jac
+    return prob.result(u, res.nfev, jac)
+
+
+def idle_parameters(prob: Problem, u0: np.ndarray) -> list[int]:
+    """
+    Return the indices of mechanism parameters that change no residual at ``u0``.
+
+    A parameter that does not act (a plug-in's unused one) leaves its Jacobian column zero;
+    trust-region steps then stall.  It is held at its start; the BIC still charges it.
+    """
+    r0 = prob.residuals(u0)
+    out = []
+    for i, f in enumerate(prob.free):
+        if f.role in ('subject', 'calibration'):
+            continue
+        u = u0.copy()
+        u[i] = u[i] + 0.1 if u[i] < 0.85 else u[i] - 0.1
+        if np.array_equal(prob.residuals(u), r0):
+            out.append(i)
+    return out
 
 
 COARSE_SCALE = 3.0     # noise units where the coarse stage's robust loss turns linear
