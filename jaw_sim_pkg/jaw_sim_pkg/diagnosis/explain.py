@@ -10,7 +10,8 @@ Explain a misfit: forward selection of candidate mechanisms, then backward elimi
    parameters with the current model's parameters profiled out through their Jacobian
    (variable projection, linearized), from several starts, one of them the mechanism's null
    values (so a screened candidate never ends worse than the model it extends); the best
-   ``TOP_K`` are refitted in full, everything free.  A refitted candidate is *accepted* when
+   ``TOP_K``, and every one with a positive screened gain, are refitted in full, everything
+   free.  A refitted candidate is *accepted* when
    (a) its BIC gain reaches ``MIN_DELTA_BIC``, (b) the residual where its refit improved the
    fit (``locate.footprint``) comes within ``WINDOW_FACTOR`` of the noise floor there, and (c)
    it predicts held-out conditions better than the current model (leave-one-condition-out,
@@ -265,7 +266,7 @@ def polish(data, current: FitResult, budget) -> FitResult:
 
 
 def select_round(data, current: FitResult, remaining, budget, round_, progress=None):
-    """Screen every remaining candidate, refit the best TOP_K in full; candidates best first."""
+    """Screen every remaining candidate, refit the promising ones in full; best first."""
     screens = []
     for m in remaining:
         screens.append(screen(data, current, m))
