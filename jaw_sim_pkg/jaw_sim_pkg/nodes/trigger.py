@@ -32,7 +32,8 @@ from ..rig import config as rc  # noqa: E402
 from . import messages as mm  # noqa: E402
 
 WAIT_S = 10.0
-SETTLE_S = 1.0     # after the first rig appears, time for the others to be discovered
+SETTLE_S = 2.5     # after the first rig appears, time for the others to be discovered (DDS
+#                  discovery of a second rig took over 1 s on a loaded 2-core machine)
 
 
 def _positive(text: str) -> float:
