@@ -111,7 +111,8 @@ def diagnose_main(argv=None) -> int:
     ap.add_argument('--mechanism-file', action='append', default=[],
                     help='add a plug-in mechanism (repeatable)')
     ap.add_argument('--list-mechanisms', action='store_true')
-    ap.add_argument('--budget', type=int, default=None, help='model evaluations per refit')
+    ap.add_argument('--budget', type=int, default=None,
+                    help='trust-region iterations per refit (default 20)')
     ap.add_argument('--no-progress', action='store_true')
     a = ap.parse_args(argv)
     try:

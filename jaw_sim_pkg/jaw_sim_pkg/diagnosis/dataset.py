@@ -82,6 +82,7 @@ class ConditionData:
     # constants measured by calibration trials: name -> (value, sd) in SI, a prior of the
     # subject's fit (refit.Problem), tighter than the registry's nuisance prior
     calibration_prior: dict = dataclasses.field(default_factory=dict)
+    subjects: tuple = ()            # each trial's subject label (the bootstrap's clusters)
 
     @property
     def release_force_n(self) -> float:
@@ -178,7 +179,8 @@ def group(trials: list[TrialRecord], dt_s: float = 1e-4) -> list[ConditionData]:
         f = np.array([np.interp(t, tr.t_s, tr.force_n) for tr in group_])
         x = np.array([np.interp(t, tr.t_s, tr.position_m) for tr in group_])
         out.append(ConditionData(cond, t, f, x, velocity(x, dt_s), impact, fit_hold_line(group_),
-                                 calibration, group_[0].fixture))
+                                 calibration, group_[0].fixture,
+                                 subjects=tuple(tr.subject for tr in group_)))
     return out
 
 

@@ -38,6 +38,7 @@ from scipy.optimize import least_squares
 
 from ..mechanisms import LIBRARY, Mechanism
 from . import locate as loc_mod
+from . import uncertainty
 from .dataset import ConditionData
 from .refit import DEFAULT_BUDGET, FitResult, Problem, fit, idle_parameters, residual_vector
 from .refit import calibrate as refit_calibrate
@@ -47,7 +48,7 @@ MIN_DELTA_BIC = 10.0
 MIN_MARGIN_BIC = 10.0
 MIN_CV_GAIN = 0.0
 CORRELATION = 4            # residuals per independent sample (as FitResult.bic)
-TOP_K = 4                  # refitted in full per round whatever their screened gain
+TOP_K = 3                  # refitted in full per round whatever their screened gain
 MIN_SCREENED_GAIN = 0.0    # ... and every candidate whose screened BIC gain is above this
 MAX_EFFECTS = 3
 SCREEN_BUDGET = 6          # trust-region iterations per screening start
@@ -153,7 +154,14 @@ def screen(data, current: FitResult, mech: Mechanism) -> Screen:
             v[act] = w
             return fun(v)
 
-        res = least_squares(sub, v0[act], bounds=(0.0, 1.0), method='trf', diff_step=1e-3,
+        def sub_jac(w, v0=v0, act=act):
+            # the projection is linear: the projected columns are the columns projected
+            v = v0.copy()
+            v[act] = w
+            jac = prob.fd_jacobian(full(v), n_cur + act)
+            return jac if q_mat is None else jac - q_mat @ (q_mat.T @ jac)
+
+        res = least_squares(sub, v0[act], jac=sub_jac, bounds=(0.0, 1.0), method='trf',
                             max_nfev=SCREEN_BUDGET)
         c = float(res.fun @ res.fun)
         if best is None or c < best[0]:
@@ -265,6 +273,26 @@ def polish(data, current: FitResult, budget) -> FitResult:
     return f if f.bic() < current.bic() and f.jac is not None else current
 
 
+def refit_candidate(data, current: FitResult, s: Screen, budget) -> FitResult:
+    """
+    The full refit of a screened candidate: the better of two starts, each with ``budget``.
+
+    From the current model's optimum (with the screened values), the path is long: the
+    current model has bent its parameters to absorb what the candidate explains, and a
+    budget-stopped fit from there underestimates the candidate (a reflex depth 0.54 for 0.60
+    after 20 iterations).  From the registry, coarse to fine as the baseline (with the
+    candidate at its screened values), the path is often shorter; each start is the other's
+    safeguard (a fit never ends worse than its start, and the first start nests the current
+    model).
+    """
+    mechs = current.mechanisms + [s.mechanism]
+    f1 = fit(data, mechs, start=current.params, budget=budget, free=_base_free(current),
+             start_unit=s.start_unit)
+    f2 = fit(data, mechs, budget=budget, free=_base_free(current),
+             values={**current.values, **s.values})
+    return f2 if f2.chi2 + f2.prior_chi2 < f1.chi2 + f1.prior_chi2 else f1
+
+
 def select_round(data, current: FitResult, remaining, budget, round_, progress=None):
     """Screen every remaining candidate, refit the promising ones in full; best first."""
     screens = []
@@ -280,8 +308,7 @@ def select_round(data, current: FitResult, remaining, budget, round_, progress=N
         # understate its gain several-fold, so every candidate with any screened gain is
         # refitted in full before names and margins are decided
         if k < TOP_K or s.delta_bic > MIN_SCREENED_GAIN:
-            f = fit(data, current.mechanisms + [s.mechanism], start=current.params,
-                    budget=budget, free=_base_free(current), start_unit=s.start_unit)
+            f = refit_candidate(data, current, s, budget)
             out.append(judge(data, current, f, s.mechanism, round_, cv_current, s.delta_bic))
         else:
             out.append(Candidate(s.mechanism, None, np.nan, np.nan, s.delta_bic, False, None,
@@ -369,6 +396,11 @@ def diagnose(data: list[ConditionData], mechanisms=None, budget=DEFAULT_BUDGET,
         progress('calibration')
     d = _select(data, candidates_of(mechanisms), budget, progress, max_effects)
     d.calibration = cal_fit
+    # the reported intervals: trials and subjects are the independent units, not samples
+    for c in d.accepted:
+        c.fit = uncertainty.with_bootstrap(data, c.fit)
+    d.final = uncertainty.with_bootstrap(data, d.final)
+    d.baseline = uncertainty.with_bootstrap(data, d.baseline)
     return d
 
 

@@ -93,6 +93,11 @@ def true_force(measured_n, params) -> float:
 # set against a converged solution and biases every estimate; two stay within a third of a
 # floor (measured on noise-free synthetic sets; tests/test_finder_world.py).
 N_SUB = 2
+# The finder's kernel: the SIMD one (one lane per condition) agrees with the scalar reference
+# to 1e-9 (tests/test_model_simd.py; 1e-11 on every library mechanism) and predicts a
+# 12-condition set in about 60 % of the time.  Synth keeps the scalar reference: the truth is
+# not computed by the code under test.
+KERNEL = 'simd'
 # integrate this long past each trial's own impact: the recordings' window plus a margin for
 # a model whose impact comes earlier than the data's (beyond it the last value holds)
 AFTER_IMPACT_S = POST_IMPACT_S + 3e-3
@@ -118,24 +123,47 @@ def predict(data: list[ConditionData], params: np.ndarray, mechanism=None,
     inner loop needs no velocity, whose smoothing costs a fifth of a prediction).  Each trial
     is integrated to ``AFTER_IMPACT_S`` past its own impact.
     """
+    return predict_many(data, [(params, values)], mechanism, signals, n_sub)[0]
+
+
+def predict_many(data: list[ConditionData], points, mechanism=None, signals=SIGNALS,
+                 n_sub: int = N_SUB) -> list[list[dict]]:
+    """
+    ``predict`` at several parameter points in one batch of the kernel (one list per point).
+
+    ``points``: (registry vector, mechanism values) pairs.  A finite-difference Jacobian
+    evaluates all its columns in one call: the batch fills the kernel's SIMD lanes and
+    threads, where one point's dozen conditions leave most of them idle.
+    """
     mechs = as_list(mechanism)
-    p = apply_all(params, mechs, values)
-    conds = release_conditions(data, p)
     t_max = max(cd.t_s[-1] for cd in data) + 1e-3
     dt = float(data[0].t_s[1] - data[0].t_s[0])
-    trials = simulate_batch(conds, p, static_s=PRE_S + 2e-3, t_max_s=t_max,
+    ps, conds, hooks = [], [], []
+    for params, values in points:
+        p = apply_all(params, mechs, values)
+        ps.append(p)
+        cs = release_conditions(data, p)
+        conds += cs
+        hooks += mechanism_hooks(mechs, values, cs) or [None] * len(cs)
+    P = np.repeat(np.array(ps), len(data), axis=0)
+    trials = simulate_batch(conds, P, static_s=PRE_S + 2e-3, t_max_s=t_max,
                             after_impact_s=AFTER_IMPACT_S, n_sub=n_sub,
-                            aux_hooks=mechanism_hooks(mechs, values, conds))
+                            aux_hooks=hooks if any(h is not None for h in hooks) else None,
+                            kernel=KERNEL)
     out = []
-    for cd, tr in zip(data, trials):
-        f_true = tr['f_output_n'].copy()
-        held = tr.t < 0.0
-        # before the release the bite is the subject's (the data's held line), in true force
-        f_true[held] = true_force(cd.hold_force(tr.t[held]), p)
-        f_s, x_s = sensor_view(tr.t, f_true, tr['lower_bar_position_m'], p, dt)
-        x_grid = np.interp(cd.t_s, tr.t, x_s)
-        row = {'force_n': np.interp(cd.t_s, tr.t, f_s), 'position_m': x_grid, 'trial': tr}
-        if 'velocity_m_s' in signals:
-            row['velocity_m_s'] = velocity(x_grid, dt)
-        out.append(row)
+    for k, p in enumerate(ps):
+        rows = []
+        for cd, tr in zip(data, trials[k * len(data):(k + 1) * len(data)]):
+            f_true = tr['f_output_n'].copy()
+            held = tr.t < 0.0
+            # before the release the bite is the subject's (the data's held line), in true
+            # force
+            f_true[held] = true_force(cd.hold_force(tr.t[held]), p)
+            f_s, x_s = sensor_view(tr.t, f_true, tr['lower_bar_position_m'], p, dt)
+            x_grid = np.interp(cd.t_s, tr.t, x_s)
+            row = {'force_n': np.interp(cd.t_s, tr.t, f_s), 'position_m': x_grid, 'trial': tr}
+            if 'velocity_m_s' in signals:
+                row['velocity_m_s'] = velocity(x_grid, dt)
+            rows.append(row)
+        out.append(rows)
     return out

@@ -37,18 +37,19 @@ from scipy.optimize import least_squares
 from ..model.conditions import ConditionError
 from ..model.parameters import INDEX, REGISTRY, defaults
 from .dataset import ConditionData
-from .predict import N_SUB, as_list, predict
+from .predict import N_SUB, as_list, predict, predict_many
 
 FIT_SIGNALS = ('force_n', 'position_m')
 DECIMATE = 5                # every 5th sample (0.5 ms at 10 kHz)
 SE_FLOOR = {'force_n': 0.05, 'position_m': 0.5e-6, 'velocity_m_s': 0.002}
 FIT_FROM_S = 0.0            # residuals from the release on
-DEFAULT_BUDGET = 12         # trust-region iterations per fit (each: a Jacobian + a step)
+DEFAULT_BUDGET = 20         # trust-region iterations per fit (each: a Jacobian + a step)
 # Internal Radau steps per sample: the prediction's (``predict.N_SUB``); the coarse start
 # (``staged_start``), which only has to land in the right basin, takes one.
 FIT_N_SUB = N_SUB
 COARSE_N_SUB = 1
 FAILED_RESIDUAL = 1e3
+DIFF_STEP = 1e-3            # forward-difference step in [0, 1] coordinates (scipy's rel. step)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -331,6 +332,43 @@ class Problem:
             self._cache[key] = np.concatenate([r, self.priors(u)])
         return self._cache[key]
 
+    def residuals_many(self, us) -> list[np.ndarray]:
+        """``residuals`` at several points, the uncached ones in one batch of the kernel."""
+        keys = [np.asarray(u).tobytes() for u in us]
+        todo = [i for i, k in enumerate(keys) if k not in self._cache]
+        if len(todo) > 1 and self.predict is predict:
+            points = [self.unpack(us[i]) for i in todo]
+            try:
+                preds = predict_many(self.data, points, self.mechanisms, signals=FIT_SIGNALS,
+                                     n_sub=self.n_sub)
+            except (ConditionError, RuntimeError, FloatingPointError):
+                preds = None    # one point fails the batch: each alone, failures counted
+            if preds is not None:
+                for i, pred in zip(todo, preds):
+                    r = residual_vector(self.data, pred)
+                    if np.all(np.isfinite(r)):
+                        self._cache[keys[i]] = np.concatenate([r, self.priors(us[i])])
+        return [self.residuals(u) for u in us]
+
+    def fd_jacobian(self, u, columns) -> np.ndarray:
+        """
+        Forward-difference Jacobian of ``residuals`` at ``u`` in the coordinates ``columns``.
+
+        The steps are scipy's ``2-point`` ones for ``diff_step=DIFF_STEP`` on the [0, 1] box
+        (backwards at the upper bound); all columns are evaluated in one batch.
+        """
+        u = np.asarray(u, dtype=np.float64)
+        r0 = self.residuals(u)
+        points, steps = [], []
+        for i in columns:
+            h = DIFF_STEP if u[i] + DIFF_STEP <= 1.0 else -DIFF_STEP
+            v = u.copy()
+            v[i] = u[i] + h
+            points.append(v)
+            steps.append(v[i] - u[i])
+        rs = self.residuals_many(points)
+        return np.array([(r - r0) / h for r, h in zip(rs, steps)]).T.reshape(r0.size, -1)
+
     def start_unit(self, values: dict | None = None, magnitude: float = 0.5) -> np.ndarray:
         """[0, 1] start: the base vector, mechanisms at ``values`` or mid-range."""
         u = []
@@ -422,7 +460,12 @@ def fit(data: list[ConditionData], mechanism=None, start=None, budget: int = DEF
         u[active] = v
         return prob.residuals(u)
 
-    res = least_squares(fun, u0[active], bounds=(0.0, 1.0), method='trf', diff_step=1e-3,
+    def jac(v):
+        u = u0.copy()
+        u[active] = v
+        return prob.fd_jacobian(u, active)
+
+    res = least_squares(fun, u0[active], jac=jac, bounds=(0.0, 1.0), method='trf',
                         max_nfev=max(2, budget), x_scale=1.0)
     u = u0.copy()
     u[active] = res.x
@@ -477,7 +520,12 @@ def staged_start(prob: Problem, u0: np.ndarray, budget: int) -> np.ndarray:
 
     # a robust loss: far from the optimum the impact's force spike, misaligned in time,
     # carries most of the chi-square and would steer every parameter towards hiding it
-    res = least_squares(fun, u0[move], bounds=(0.0, 1.0), method='trf', diff_step=1e-3,
+    def jac(v):
+        u = u0.copy()
+        u[move] = v
+        return prob.fd_jacobian(u, move)
+
+    res = least_squares(fun, u0[move], jac=jac, bounds=(0.0, 1.0), method='trf',
                         max_nfev=max(2, budget // 2), loss='soft_l1', f_scale=COARSE_SCALE)
     u1 = u0.copy()
     u1[move] = res.x

@@ -19,6 +19,7 @@ import numpy as np
 
 from . import locate as loc_mod
 from .dataset import SIGNAL_WORDS
+from . import uncertainty
 from .explain import Diagnosis
 
 
@@ -92,13 +93,8 @@ def as_dict(d: Diagnosis) -> dict:
                    for r in d.rounds],
         'failed_evaluations': int(d.baseline.n_failed + sum(
             c.fit.n_failed for r in d.rounds for c in r if c.fit is not None)),
-        'uncertainty_method': UNCERTAINTY_METHOD,
+        'uncertainty_method': uncertainty.method(),
     }
-
-
-UNCERTAINTY_METHOD = ('1-sigma from the Gauss-Newton curvature (Jacobian) at the MAP optimum, '
-                      'scaled by the reduced chi-square when above 1; residuals in noise units of '
-                      'the condition means (standard errors over trials)')
 
 
 def _effect(c) -> dict:
