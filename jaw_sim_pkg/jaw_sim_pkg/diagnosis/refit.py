@@ -50,6 +50,10 @@ FIT_N_SUB = N_SUB
 COARSE_N_SUB = 1
 FAILED_RESIDUAL = 1e3
 DIFF_STEP = 1e-3            # forward-difference step in [0, 1] coordinates (scipy's rel. step)
+# internal Radau steps of the Jacobian's columns: one (half the cost of the residual's two);
+# its discretization error changes the derivatives by a fraction of a percent, which steers
+# the trust-region steps as well (the residual, at FIT_N_SUB, decides where a fit ends)
+JACOBIAN_N_SUB = 1
 
 
 @dataclasses.dataclass(frozen=True)
@@ -315,15 +319,16 @@ class Problem:
                 out.append(r)
         return np.array(out)
 
-    def residuals(self, u) -> np.ndarray:
+    def residuals(self, u, n_sub=None) -> np.ndarray:
         """Return the data residuals, then the prior residuals, at ``u`` (cached)."""
-        key = np.asarray(u).tobytes()
+        n_sub = self.n_sub if n_sub is None else n_sub
+        key = (np.asarray(u).tobytes(), n_sub)
         if key not in self._cache:
             p, vals = self.unpack(u)
             try:
                 r = residual_vector(self.data, self.predict(self.data, p, self.mechanisms, vals,
                                                             signals=FIT_SIGNALS,
-                                                            n_sub=self.n_sub))
+                                                            n_sub=n_sub))
                 if not np.all(np.isfinite(r)):
                     raise RuntimeError('non-finite prediction')
             except (ConditionError, RuntimeError, FloatingPointError):
@@ -332,15 +337,16 @@ class Problem:
             self._cache[key] = np.concatenate([r, self.priors(u)])
         return self._cache[key]
 
-    def residuals_many(self, us) -> list[np.ndarray]:
+    def residuals_many(self, us, n_sub=None) -> list[np.ndarray]:
         """``residuals`` at several points, the uncached ones in one batch of the kernel."""
-        keys = [np.asarray(u).tobytes() for u in us]
+        n_sub = self.n_sub if n_sub is None else n_sub
+        keys = [(np.asarray(u).tobytes(), n_sub) for u in us]
         todo = [i for i, k in enumerate(keys) if k not in self._cache]
         if len(todo) > 1 and self.predict is predict:
             points = [self.unpack(us[i]) for i in todo]
             try:
                 preds = predict_many(self.data, points, self.mechanisms, signals=FIT_SIGNALS,
-                                     n_sub=self.n_sub)
+                                     n_sub=n_sub)
             except (ConditionError, RuntimeError, FloatingPointError):
                 preds = None    # one point fails the batch: each alone, failures counted
             if preds is not None:
@@ -348,17 +354,23 @@ class Problem:
                     r = residual_vector(self.data, pred)
                     if np.all(np.isfinite(r)):
                         self._cache[keys[i]] = np.concatenate([r, self.priors(us[i])])
-        return [self.residuals(u) for u in us]
+        return [self.residuals(u, n_sub) for u in us]
+
+    def _failed(self, r) -> bool:
+        return bool(np.all(r[:self.n_data] == FAILED_RESIDUAL))
 
     def fd_jacobian(self, u, columns) -> np.ndarray:
         """
         Forward-difference Jacobian of ``residuals`` at ``u`` in the coordinates ``columns``.
 
         The steps are scipy's ``2-point`` ones for ``diff_step=DIFF_STEP`` on the [0, 1] box
-        (backwards at the upper bound); all columns are evaluated in one batch.
+        (backwards at the upper bound); all columns are evaluated in one batch, with
+        ``JACOBIAN_N_SUB`` internal steps (both ends of every difference alike): the Jacobian
+        only steers the steps, the residual (at ``n_sub``) decides where the fit ends.
         """
         u = np.asarray(u, dtype=np.float64)
-        r0 = self.residuals(u)
+        n_sub = min(self.n_sub, JACOBIAN_N_SUB)
+        r0 = self.residuals(u, n_sub)
         points, steps = [], []
         for i in columns:
             h = DIFF_STEP if u[i] + DIFF_STEP <= 1.0 else -DIFF_STEP
@@ -366,7 +378,11 @@ class Problem:
             v[i] = u[i] + h
             points.append(v)
             steps.append(v[i] - u[i])
-        rs = self.residuals_many(points)
+        rs = self.residuals_many(points, n_sub)
+        if n_sub != self.n_sub and any(self._failed(r) for r in rs + [r0]):
+            # a point the coarse steps cannot integrate: the Jacobian at the fit's own steps
+            r0 = self.residuals(u)
+            rs = self.residuals_many(points)
         return np.array([(r - r0) / h for r, h in zip(rs, steps)]).T.reshape(r0.size, -1)
 
     def start_unit(self, values: dict | None = None, magnitude: float = 0.5) -> np.ndarray:
