@@ -58,6 +58,17 @@ def test_the_paper_set_fits_only_what_the_lost_tables_held():
     assert sorted(at) == sorted(doc['at_bounds']) == sorted(parameters.AT_BOUND_REASONS)
 
 
+def test_paper_bounds_differ_only_in_the_paper_set_and_say_why():
+    # Foffset is a resultant of friction (resisting) and the bar's imbalance (which may help):
+    # the paper set lets it take either sign; the registry (the finder's) keeps [0, 10] N
+    paper = parameters.parameter_set('paper')
+    for name, (lo, hi, why) in parameters.PAPER_BOUNDS.items():
+        assert (paper[name].lower, paper[name].upper) == (lo, hi), name
+        assert why in paper[name].description and '"' in why, name
+        assert (parameters.REGISTRY[name].lower, parameters.REGISTRY[name].upper) != (lo, hi)
+    assert parameters.REGISTRY['device_offset_force'].lower == 0.0
+
+
 def test_unknown_parameter_set_is_named():
     with pytest.raises(ValueError, match="parameter set 'fitted' is unknown; allowed: paper, "
                                          "reconstructed"):

@@ -85,6 +85,21 @@ def test_verdicts_follow_the_stated_rules_on_constructed_claims():
                      ends=((0.1, 0.16, 0.05), (1.9, 1.8, 0.19))).passed
     assert Claim('R1a', '', 1, 1, '', 1).group == 'fit'
     assert Claim('R10a', '', 1, 1, '', 1).group == 'held_out'
+    # R9 is the experiments' number (abstract), not the paper's model's: held out, not fitted
+    assert Claim('R9a', '', 1, 1, '', 1).group == 'held_out'
+    from jaw_sim_pkg.fitting import reconstruct
+    assert 'R9' not in reconstruct.OBJECTIVE_IDS['paper']
+    assert set(reconstruct.OBJECTIVE_IDS['paper']) == set(claims_mod.FIT_IDS)
+
+
+def test_r10_is_read_on_the_bars_of_fig_9a(report):
+    # the paper states "does not increase at distances of travel >4-6 mm" from a histogram at
+    # 2, 4, 6, 8 mm: the model value is the first of those bars to reach 95 % of the tallest
+    _, rows, _ = report
+    for r in rows:
+        if r['id'] in ('R10a', 'R10b', 'R10c'):
+            assert r['model'] in (None, 2.0, 4.0, 6.0, 8.0), r     # None: never got to 8 mm
+            assert r['pass'] == (r['model'] in (4.0, 6.0)), r
 
 
 class _Trace:

@@ -19,7 +19,7 @@ import time
 
 import numpy as np
 
-from ..model.parameters import DATA_DIR, INDEX, REGISTRY, fitted_names, set_values
+from ..model.parameters import DATA_DIR, INDEX, fitted_names, parameter_set, set_values
 from .reconstruct import cost
 
 POSTERIOR_FILE = DATA_DIR / 'paper_posterior.json'
@@ -32,8 +32,9 @@ def sample(walkers=24, steps=120, burn=60, draws=40, seed=0, verbose=True) -> di
     names = fitted_names('paper')
     base = set_values('paper')
     idx = np.array([INDEX[n] for n in names])
-    lo = np.array([REGISTRY[n].lower for n in names])
-    hi = np.array([REGISTRY[n].upper for n in names])
+    reg = parameter_set('paper')        # the set's bounds (model.parameters.PAPER_BOUNDS)
+    lo = np.array([reg[n].lower for n in names])
+    hi = np.array([reg[n].upper for n in names])
 
     def log_prob(x):
         if np.any(x <= lo) or np.any(x >= hi):
@@ -105,7 +106,8 @@ def main(argv=None) -> int:
     doc = sample(a.walkers, a.steps, a.burn, a.draws, a.seed)
     POSTERIOR_FILE.write_text(json.dumps(doc, indent=1) + '\n')
     for n, q in doc['quantiles'].items():
-        print(f'{n:32s} {q["q50"]:.4g} [{q["q05"]:.4g}, {q["q95"]:.4g}] {REGISTRY[n].unit}')
+        print(f'{n:32s} {q["q50"]:.4g} [{q["q05"]:.4g}, {q["q95"]:.4g}] '
+              f'{parameter_set("paper")[n].unit}')
     print(f'written to {POSTERIOR_FILE}')
     return 0
 

@@ -6,8 +6,10 @@ appendix tables with its results, and the morphometric and device tables, are mi
 the seed text.  Two parameter sets (``model.parameters.PARAMETER_SETS``):
 
 * ``paper``: the paper's stated values fixed (its tuned results, 5.1 N Fopeners); fitted are
-  only the values the lost tables held, to the claims of group ``fit`` (R1-R9) and nothing
-  else, so that the held-out claims test the model;
+  only the values the lost tables held, to the claims of group ``fit`` (R1-R7, the numbers
+  the paper's own model gave in Fig. 7 and 8) and nothing else, so that the held-out claims
+  test the model (R9, the experiments' 100 N unloading, is held out since v2.1: see
+  ``reproduce.claims``);
 * ``reconstructed``: the earlier fit of fifteen values to R1-R14 (kept for comparison).
 
 Each error is scaled by its claim's tolerance; the run writes model/data/<set>.json with the
@@ -28,8 +30,8 @@ import numpy as np
 from scipy.optimize import minimize
 
 from ..model.conditions import ConditionError
-from ..model.parameters import (INDEX, PARAMETER_SETS, REGISTRY, SET_FILES, fitted_in_file,
-                                fitted_names, set_values, starting_values)
+from ..model.parameters import (INDEX, PARAMETER_SETS, SET_FILES, fitted_in_file,
+                                fitted_names, parameter_set, set_values, starting_values)
 from ..reproduce import claims as claims_mod
 from .bounded import to_bounded, to_unbounded
 
@@ -80,8 +82,9 @@ def fit(set_name='paper', maxfev=3000, seed=0, restarts=2, verbose=True, from_st
     new = [INDEX[n] for n in names if n not in fitted_in_file(set_name)]
     base[new] = starting_values(set_name)[new]
     idx = np.array([INDEX[n] for n in names])
-    lo = np.array([REGISTRY[n].lower for n in names])
-    hi = np.array([REGISTRY[n].upper for n in names])
+    reg = parameter_set(set_name)       # the set's bounds (model.parameters.PAPER_BOUNDS)
+    lo = np.array([reg[n].lower for n in names])
+    hi = np.array([reg[n].upper for n in names])
     count = [0]
 
     def f(z):
@@ -111,11 +114,12 @@ def fit(set_name='paper', maxfev=3000, seed=0, restarts=2, verbose=True, from_st
     return p, c_best, count[0]
 
 
-def at_bounds(values: dict, rel=0.01) -> list:
-    """Names whose value lies within ``rel`` of its range from a bound."""
+def at_bounds(values: dict, rel=0.01, set_name='paper') -> list:
+    """Names whose value lies within ``rel`` of its range (the set's bounds) from a bound."""
+    reg = parameter_set(set_name)
     out = []
     for n, v in values.items():
-        lo, hi = REGISTRY[n].lower, REGISTRY[n].upper
+        lo, hi = reg[n].lower, reg[n].upper
         if min(v - lo, hi - v) <= rel * (hi - lo):
             out.append(n)
     return out
@@ -129,7 +133,7 @@ def main(argv=None) -> int:
                     'the registry bounds) and write model/data/<set>.json.')
     ap.add_argument('--parameters', choices=PARAMETER_SETS, default='paper',
                     help='parameter set to fit: paper (the paper\'s stated values fixed, '
-                         'fitted to the fit-group claims R1-R9) or reconstructed (all fifteen '
+                         'fitted to the fit-group claims R1-R7) or reconstructed (all fifteen '
                          'values to R1-R14); default paper')
     ap.add_argument('--maxfev', type=int, default=3000,
                     help='evaluations in all rounds together (one is ~0.03 s); default 3000')
@@ -150,18 +154,19 @@ def main(argv=None) -> int:
     values = {n: float(p[INDEX[n]]) for n in fitted_names(a.parameters)}
     run = {'seed': a.seed, 'maxfev': a.maxfev, 'restarts': a.restarts,
            'from_start': a.from_start, 'evaluations': nfev, 'wall_s': round(wall, 1),
-           'cost': c}
+           'cost': c, 'objective': list(OBJECTIVE_IDS[a.parameters])}
     doc = {'parameter_set': a.parameters,
            'method': 'Nelder-Mead (adaptive) in logit-mapped bounds, claims '
                      f'{", ".join(OBJECTIVE_IDS[a.parameters])} scaled by their tolerances',
            'seed': a.seed, 'maxfev': a.maxfev, 'restarts': a.restarts, 'cost': c,
            'date': datetime.date.today().isoformat(), 'runs': previous + [run],
-           'at_bounds': at_bounds(values), 'values': values}
+           'at_bounds': at_bounds(values, set_name=a.parameters), 'values': values}
     with open(out, 'w') as fh:
         json.dump(doc, fh, indent=2)
         fh.write('\n')
+    reg = parameter_set(a.parameters)
     for n, v in values.items():
-        print(f'{n:32s} {v:.6g} {REGISTRY[n].unit}')
+        print(f'{n:32s} {v:.6g} {reg[n].unit}')
     print(f'cost {c:.3f}, {nfev} evaluations, {wall:.0f} s; at a bound: '
           f'{", ".join(doc["at_bounds"]) or "none"}; written to {out}')
     return 0

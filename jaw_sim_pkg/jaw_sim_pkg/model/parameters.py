@@ -44,16 +44,26 @@ PAPER_TUNED_RESULTS = {'tendon_strain_at_fmax': 0.05, 'closer_type2_fraction': 0
 # A reconstructed value of the ``paper`` set that its fit leaves at a bound, and why (the
 # test of the registry requires a reason for each; see README "Model").
 AT_BOUND_REASONS = {
-    'fv_eccentric_asymptote':
-        'sits at its upper bound 1.8 (Katz 1939): pulled there by R9a, the abstract\'s "after '
-        '~12 ms" until the bite force is zero, which the model reaches only at ~16 ms (a larger '
-        'eccentric force of the openers decelerates the jaw sooner); a structural misfit of the '
-        'muscle model in how fast Foutput falls, not a value the data ask for',
     'device_magnet_time_constant':
-        'within 1 % of its range (0.1-10 ms) from the lower bound 0.1 ms, but its optimum is '
-        'inside: with the other values held, the fit cost is 24.1 at 0.1 ms, 23.6 at 0.17 ms and '
-        '61 at 0.5 ms (R9a again wants a quick release); the gap law (device_magnet_gap) ends '
-        'the pull within the first millimetre of travel',
+        'sits at its lower bound 0.1 ms, the paper\'s integration step ("Numerical integration '
+        'with time steps of 0.1 ms allowed accurate calculation of the changing time-, '
+        'position-, and velocity-dependent forces (Fclosers, Fopeners, and Fresistance)"), '
+        'below which a decay is not one the paper\'s model resolves; the fit wants the magnet '
+        'gone at once (its cost with the other values held: 3.47 at 0.1 ms, 3.89 at 0.2 ms, '
+        '5.31 at 0.5 ms, 11.6 at 1 ms): the fit group\'s Fig. 7 numbers at 13 ms need every '
+        'bit of the device\'s give, a structural misfit of the model\'s speed (its Fig. 7 '
+        'movement lasts 14.1 ms, the paper\'s "within 13 ms"), so Fig. 4B\'s visible Fmagnet '
+        'decay is not reproduced; the gap law (device_magnet_gap) then changes the cost by '
+        'under 0.2 and is not identified',
+}
+# Bounds of the ``paper`` set that differ from the registry's, with the reason (the default
+# set keeps the registry's, so the rig and the mismatch finder run as before).
+PAPER_BOUNDS = {
+    'device_offset_force': (
+        -10.0, 10.0,
+        'either sign: the dry friction resists the closing, the imbalance of the lower bar may '
+        'help it ("When the solenoid was switched off, the lower bar dropped at the back, and '
+        'its bitten end was lifted up"), so their resultant is not bounded by 0'),
 }
 # where the ``paper`` set's fit starts for values whose registry default is a switch (0 = off)
 PAPER_FIT_START = {'device_magnet_gap': 0.5e-3, 'device_magnet_time_constant': 1.0e-3}
@@ -309,6 +319,10 @@ def parameter_set(set_name: str) -> dict:
                 prov = _FIT_PAPER + ('; ' + AT_BOUND_REASONS[p.name]
                                      if p.name in AT_BOUND_REASONS else '')
             p = dataclasses.replace(p, value=float(fitted[p.name]), provenance=prov)
+        if set_name == 'paper' and p.name in PAPER_BOUNDS:
+            lo, hi, why = PAPER_BOUNDS[p.name]
+            p = dataclasses.replace(p, lower=lo, upper=hi,
+                                    description=f'{p.description}; bounds: {why}')
         reg[p.name] = p
     return reg
 

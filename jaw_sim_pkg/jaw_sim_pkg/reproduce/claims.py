@@ -3,10 +3,18 @@ The paper's reported numbers (claims R1-R24) and the model's value for each.
 
 Every model value is computed here from simulations; nothing is typed in.  Two groups:
 
-* ``fit``: the numbers of the device trials (R1-R9: Fig. 7 and 8 and the 100 N unloading of
-  the abstract), which the reconstruction of the ``paper`` parameter set may use;
-* ``held_out``: the free-jaw results, the ablations, the sensitivity ranking and the
-  statements added in v2 (R10-R15, R17-R24), which no fit of the ``paper`` set sees.
+* ``fit``: what the paper's own model gave in its device trials (R1-R7: the Fig. 7 and 8
+  text), which the reconstruction of the ``paper`` parameter set may use;
+* ``held_out``: the experiments' 100 N unloading of the abstract (R9), the free-jaw results,
+  the ablations, the sensitivity ranking and the statements added in v2 (R9-R15, R17-R24),
+  which no fit of the ``paper`` set sees.
+
+R9 left the fit group in v2.1: "~12 ms ... 4.5 mm" is a result of the experiments ("in
+unloading experiments ... This occurs at an initial bite force of 100 N after ~12 ms"), in a
+condition the paper does not state (its device travels at most 3.7 mm), and at MO 33.5 mm it
+contradicts the paper's own model, whose Foutput is still 9 N at the end of the 3.7 mm Fig. 7
+trial ("drops from 98 to 9 N within 13 ms"), so it cannot be zero at 12 ms after 4.5 mm.
+Fitted to, it pulled the eccentric asymptote onto its bound.
 
 Tolerances follow how precisely the paper states each number (``stated``): 10 % of the
 value, but never less than half a unit of its last stated digit (a value given as "4 N" is
@@ -25,7 +33,9 @@ from ..model.parameters import INDEX, defaults
 
 MM = 1e-3
 T_FIG7_S = 0.013      # "the bite force (Foutput) drops from 98 to 9 N within 13 ms"
-FIT_IDS = ('R1', 'R2', 'R3', 'R4', 'R5', 'R6', 'R7', 'R9')
+# the fit group: the paper's model's own numbers of Fig. 7 and 8 (R9, the experiments', is
+# held out; see the module doc)
+FIT_IDS = ('R1', 'R2', 'R3', 'R4', 'R5', 'R6', 'R7')
 
 
 @dataclasses.dataclass
@@ -219,9 +229,10 @@ class _Table:
         self.rows.append(Claim(id_, text, paper, float(model), unit, tol, note,
                                relation=relation))
 
-    def range(self, id_, text, lo, hi, decimals, model_lo, model_hi, unit, note=''):
-        ends = ((lo, float(model_lo), stated(lo, decimals)),
-                (hi, float(model_hi), stated(hi, decimals)))
+    def range(self, id_, text, lo, hi, decimals, model_lo, model_hi, unit, note='', tol=None):
+        # an explicit tolerance (each end) carries its reason in ``note``
+        ends = ((lo, float(model_lo), stated(lo, decimals) if tol is None else tol),
+                (hi, float(model_hi), stated(hi, decimals) if tol is None else tol))
         self.rows.append(Claim(id_, text, 0.5 * (lo + hi), 0.5 * (model_lo + model_hi), unit,
                                max(e[2] for e in ends), note, ends))
 
@@ -335,7 +346,9 @@ def _r9(tab, tr, period):
     x0 = tr['lower_bar_position_m'][full[0]] if full.size else float('nan')
     note = ('device at 100 N, MO 33.5 mm, the end stop beyond reach (TD 8 mm): from when '
             'Foutput stays zero for a full period of the mandible/bar ringing (a trough of the '
-            'ringing does not count)')
+            'ringing does not count); held out: the experiments\' number in a condition the paper '
+            'does not state, which its own Fig. 7 values contradict at MO 33.5 mm (see the '
+            'module doc)')
     tab.value('R9a', 'time from unloading until the bite force reaches zero, 100 N ("~12 ms")',
               12.0, 0, t0 * 1e3, 'ms', note)
     tab.value('R9b', 'travel of the incisors when the bite force reaches zero, 100 N', 4.5, 1,
@@ -370,7 +383,10 @@ def _fig7_shape(tab, p, ref, ref245, lopt_c, lopt_o):
     share = 100.0 * (lt_c[0] - lt_c[-1]) / d_mtu[-1]
     tab.bound('R19', 'share of the closers\' muscle length change taken up by the tendinous '
               'sheet ("<= 52%"), at the end of the movement', 52.0, '<=', share, '%',
-              'the paper\'s 1.8 mm of fibre shortening (R5) leaves 52 % of 3.7 mm to the sheet')
+              'the paper\'s 1.8 mm of fibre shortening (R5, "1.8 mm (48%)") leaves 52 % of '
+              '3.7 mm to the sheet; a number the paper states, so its tolerance is the rule\'s '
+              '(10 %), as for R5 and R15c (v2 had 0, stricter than R5 on the same length)',
+              tol=stated(52.0, 0))
     amt_c, dur_c = _reversal(t, lt_c, -1)
     amt_o, dur_o = _reversal(t, lt_o, +1)
     tab.bound('R20', 'the closers\' tendinous sheet lengthens again at the end of the movement '
@@ -389,11 +405,14 @@ def _fig7_shape(tab, p, ref, ref245, lopt_c, lopt_o):
                     for tr in (ref, ref245)]
     tab.value('R22a', 'relative change in fibre length of the openers ("7%"), mean of MO 33.5 '
               'and 24.5', 7.0, 0, float(np.mean(rel['opener'])), '% of optimal length',
-              f'MO 33.5: {rel["opener"][0]:.2f} %, MO 24.5: {rel["opener"][1]:.2f} %')
+              f'MO 33.5: {rel["opener"][0]:.2f} %, MO 24.5: {rel["opener"][1]:.2f} %; +-1 '
+              '%-point: the difference of the two-decimal lengths of R6c/d, as R22b', tol=1.0)
     lo, hi = sorted(rel['closer'])
     tab.range('R22b', 'relative change in fibre length of the closers ("2-3%") over MO 33.5 and '
               '24.5', 2.0, 3.0, 0, lo, hi, '% of optimal length',
-              f'model {lo:.2f}-{hi:.2f} %')
+              f'model {lo:.2f}-{hi:.2f} %; +-1 %-point each end: "2-3%" is the difference of '
+              'the two-decimal normalized lengths of R6a/b (1.22 to 1.19, 1.10 to 1.08), which '
+              'is known to +-0.01 = 1 % of the optimal length (R6\'s tolerance)', tol=1.0)
 
 
 def _free_claims(tab, p, by):
@@ -404,15 +423,22 @@ def _free_claims(tab, p, by):
         return _velocity_at_travel(free[(name, f)], td_mm * MM)
 
     grid = np.arange(1.0, 8.01, 0.25)
-    plateau = 'first travel where the velocity reaches 95 % of its largest value up to 8 mm'
+    bars = np.array(FREE_TRAVELS_MM)
+    plateau = ('read on Fig. 9A\'s bars (2, 4, 6, 8 mm), from which the paper states it: the '
+               'first bar that reaches 95 % of the tallest')
     growth = []
     for letter, f in zip('abc', FREE_FORCES):
-        v = velocity_profile(free[('baseline', f)], grid * MM)
+        tr = free[('baseline', f)]
+        vb = velocity_profile(tr, bars * MM)
+        first = float(bars[np.argmax(vb >= 0.95 * np.nanmax(vb))]) if np.isfinite(vb).all() \
+            else float('nan')
+        v = velocity_profile(tr, grid * MM)
         ok = np.isfinite(v)
         x95 = float(grid[ok][np.argmax(v[ok] >= 0.95 * np.nanmax(v))]) if ok.any() else np.nan
         tab.within(f'R10{letter}', f'free jaw, {f:g} N: the velocity stops rising at 4-6 mm '
-                   'travel', 4.0, 6.0, 0.5, x95, 'mm',
-                   f'{plateau}; +-0.5 mm: the paper states whole millimetres')
+                   'travel (Fig. 9A)', 4.0, 6.0, 0.0, first, 'mm',
+                   f'{plateau} (v2.1; v2 read 95 % on a 0.25 mm grid, finer than the figure: '
+                   f'here {x95:g} mm); bars {", ".join(f"{x:.3f}" for x in vb)} m/s')
         growth.append(100.0 * (v_free('baseline', f, 8.0) / v_free('baseline', f, 6.0) - 1.0))
     worst = int(np.nanargmax(np.abs(growth)))
     tab.value('R10d', 'free jaw: the velocity levels out beyond 6 mm (change from 6 to 8 mm, '

@@ -72,7 +72,6 @@ def bands(claims, with_sensitivity=False):
 def posterior_markdown() -> str:
     """Return the table of the paper set's posterior intervals (empty without the file)."""
     from ..fitting import posterior
-    from ..model.parameters import REGISTRY
     doc = posterior.load()
     if doc is None:
         return ''
@@ -81,8 +80,9 @@ def posterior_markdown() -> str:
              f'{doc["evaluations"]} evaluations in {doc["wall_s"]:.0f} s, acceptance '
              f'{doc["acceptance"]:.2f}; a short chain: the intervals are indicative).', '',
              '| parameter | fit | median | 5-95 % | bounds | unit |', '|---|---|---|---|---|---|']
+    reg = parameter_set('paper')
     for n, q in doc['quantiles'].items():
-        p = REGISTRY[n]
+        p = reg[n]
         lines.append(f'| {n} | {q["at_fit"]:.4g} | {q["q50"]:.4g} | {q["q05"]:.4g}-'
                      f'{q["q95"]:.4g} | [{p.lower:g}, {p.upper:g}] | {p.unit} |')
     return '\n'.join(lines)
@@ -108,8 +108,10 @@ def main(argv=None) -> int:
         draws = bands(sets['paper'])
     md = ['# Reproduction of Slager et al. (1997)', '',
           f'Leading set: `{a.parameters}`. Group `fit`: claims the reconstruction of the `paper` '
-          'set uses (R1-R9); `held_out`: claims no fit of the `paper` set sees (the '
-          '`reconstructed` set was fitted to R1-R14, so its R10-R14 are not held out). Band: '
+          'set uses (R1-R7, the paper\'s model\'s own Fig. 7 and 8 numbers); `held_out`: '
+          'claims no fit of the `paper` set sees (R9, the experiments\' 100 N unloading, among '
+          'them; the '
+          '`reconstructed` set was fitted to R1-R14, so its R9-R14 are not held out). Band: '
           '5-95 % of the model value over the posterior draws of the `paper` set '
           '(model/data/paper_posterior.json).', '',
           markdown(sets, sens), '', '## Inputs of the model (not claims)', '',
