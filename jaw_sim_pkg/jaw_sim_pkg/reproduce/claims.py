@@ -346,9 +346,9 @@ def _r9(tab, tr, period):
     x0 = tr['lower_bar_position_m'][full[0]] if full.size else float('nan')
     note = ('device at 100 N, MO 33.5 mm, the end stop beyond reach (TD 8 mm): from when '
             'Foutput stays zero for a full period of the mandible/bar ringing (a trough of the '
-            'ringing does not count); held out: the experiments\' number in a condition the paper '
-            'does not state, which its own Fig. 7 values contradict at MO 33.5 mm (see the '
-            'module doc)')
+            'ringing does not count); held out, and not reproducible from the text: the '
+            'experiments\' number in a condition the paper does not state, which its own Fig. 7 '
+            'values contradict at MO 33.5 mm (see the module doc)')
     tab.value('R9a', 'time from unloading until the bite force reaches zero, 100 N ("~12 ms")',
               12.0, 0, t0 * 1e3, 'ms', note)
     tab.value('R9b', 'travel of the incisors when the bite force reaches zero, 100 N', 4.5, 1,
@@ -368,8 +368,11 @@ def _reversal(t, length, sign):
 
 def _fig7_shape(tab, p, ref, ref245, lopt_c, lopt_o):
     """Add the Fig. 7/8 statements of v2 (held out: R17-R22)."""
-    tab.value('R17', 'duration of the Fig. 7 movement: release to impact ("within 13 ms")',
-              13.0, 0, ref.impact_time_s * 1e3, 'ms')
+    tab.bound('R17', 'duration of the Fig. 7 movement: release to impact ("within 13 ms")',
+              13.0, '<=', ref.impact_time_s * 1e3, 'ms',
+              '"within": an upper bound (v2.1; v2 also failed a movement shorter than 11.7 ms), '
+              'with the rule\'s tolerance of a number stated to the millisecond',
+              tol=stated(13.0, 0))
     acc = period_mean(ref, 'mandible_acceleration_m_s2', T_FIG7_S, suspension_period_s(p))
     decel = -p[INDEX['mandible_mass']] * acc
     tab.value('R18', 'force produced by the deceleration of the lower jaw at the end of the '
@@ -380,15 +383,17 @@ def _fig7_shape(tab, p, ref, ref245, lopt_c, lopt_o):
     lt_c = ref['closer_tendon_length_m'][m]
     lt_o = ref['opener_tendon_length_m'][m]
     d_mtu = ref['mandible_position_m'][m]
-    share = 100.0 * (lt_c[0] - lt_c[-1]) / d_mtu[-1]
+    moved = t.size >= 2      # a jaw that never reaches the travel has no movement to read
+    share = 100.0 * (lt_c[0] - lt_c[-1]) / d_mtu[-1] if moved else float('nan')
     tab.bound('R19', 'share of the closers\' muscle length change taken up by the tendinous '
               'sheet ("<= 52%"), at the end of the movement', 52.0, '<=', share, '%',
               'the paper\'s 1.8 mm of fibre shortening (R5, "1.8 mm (48%)") leaves 52 % of '
               '3.7 mm to the sheet; a number the paper states, so its tolerance is the rule\'s '
               '(10 %), as for R5 and R15c (v2 had 0, stricter than R5 on the same length)',
               tol=stated(52.0, 0))
-    amt_c, dur_c = _reversal(t, lt_c, -1)
-    amt_o, dur_o = _reversal(t, lt_o, +1)
+    nan2 = (float('nan'), float('nan'))
+    amt_c, dur_c = _reversal(t, lt_c, -1) if moved else nan2
+    amt_o, dur_o = _reversal(t, lt_o, +1) if moved else nan2
     tab.bound('R20', 'the closers\' tendinous sheet lengthens again at the end of the movement '
               '(re-lengthening from its shortest)', 0.01, '>=', amt_c / MM, 'mm',
               f'paper: "the length of the tendinous sheet increases again"; at least 0.01 mm '

@@ -19,21 +19,25 @@ def sensitivity_claims(sens: dict) -> list:
     dom = [sens[n] for n in DOMINANT if n in sens]
     other = [n for n in sens if n not in DOMINANT]
     top_other = max(other, key=lambda n: sens[n])
+    undefined = ('; not reproducible from the text as it stands: the paper does not say how it '
+                 'measured the "percent change in force output" (here: of the mean Foutput over '
+                 'the movement), and a 1 % change of 12 % type 2 fibres is 0.12 %-points')
     return [
         c('R15a', f'sensitivity ranking: the paper\'s {len(DOMINANT)} dominant parameters '
           f'({", ".join(DOMINANT)}) are the top {len(DOMINANT)} of all', float(len(DOMINANT)),
           float(hits), 'of the top', 1.0,
           f'outside the paper\'s group in the top: {", ".join(intruders) or "none"}; one '
-          'place of tolerance: neighbours at the border of the group may swap',
+          'place of tolerance: neighbours at the border of the group may swap' + undefined,
           relation='>='),
         c('R15b', 'sensitivity: % change of Foutput per +1 % of the dominant parameters, range '
           '(paper 0.1-0.9 %)', 0.5, 0.5 * (min(dom) + max(dom)), '%', 0.09,
-          f'model {min(dom):.3f}-{max(dom):.3f} %; each end within its stated tolerance',
+          f'model {min(dom):.3f}-{max(dom):.3f} %; each end within its stated tolerance'
+          + undefined,
           ((0.1, min(dom), claims_mod.stated(0.1, 1)),
            (0.9, max(dom), claims_mod.stated(0.9, 1)))),
         c('R15c', 'sensitivity: largest % change of Foutput per +1 % of any other parameter '
           '(paper 0.0-0.07 %)', 0.07, sens[top_other], '%', claims_mod.stated(0.07, 2),
-          f'largest: {top_other}', relation='<='),
+          f'largest: {top_other}' + undefined, relation='<='),
     ]
 
 
