@@ -100,6 +100,7 @@ def _experiment_data(seed: int, proto: Protocol):
     with tempfile.TemporaryDirectory() as tmp:
         cmd = ['experiment', '--out', tmp, '--subjects', str(proto.subjects), '--repeats',
                str(proto.repeats), '--seed', str(seed), '--quiet',
+               '--calibration-repeats', str(proto.calibration_repeats),
                '--fstart', *[f'{f:g}' for f in proto.fstarts_n],
                '--mouth-opening', *[f'{m * 1e3:g}' for m in proto.mouth_openings_m],
                '--travel', *[f'{t * 1e3:g}' for t in proto.travels_m]]

@@ -161,3 +161,38 @@ def test_bad_arguments_give_one_line_and_exit_2(argv, words, tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.count('\n') == 1 and words in err and 'Traceback' not in err
     assert not os.path.exists(tmp_path / 'x' / 'index.csv')
+
+
+def test_calibration_session_is_recorded_with_the_rigs_sensors_and_resumes(tmp_path):
+    from jaw_sim_pkg.diagnosis.dataset import group
+    from jaw_sim_pkg.model.calibration_trial import DEFAULT_FIXTURES
+    out = tmp_path / 'exp'
+    args = ['--out', str(out), '--calibration-repeats', '2', '--rig-param',
+            'gauge_bandwidth=1500', '--conditions', 'F100_MO33.5_TD3.7', '--subjects', '1',
+            '--repeats', '2', '--seed', '9'] + FAST
+    assert E.main(args) == 0
+    cal = sorted(out.glob('calibration_*.mcap'))
+    assert len(cal) == 2 * len(DEFAULT_FIXTURES)
+    digests = {p.name: E.sha256(p) for p in cal}
+    data = group(bags.read_trials(out))
+    fixtures = [cd for cd in data if cd.fixture is not None]
+    assert {cd.fixture for cd in fixtures} == set(DEFAULT_FIXTURES)
+    assert all(cd.n == 2 for cd in fixtures)
+    # the session declares the rig's sensors, so the finder keeps them as calibration
+    tau = 1.0 / (2.0 * np.pi * 1500.0)
+    for cd in data:
+        assert cd.calibration['strain_gauge_time_constant'] == pytest.approx(tau, rel=1e-12)
+    # the spring's preload is what the gauge reads before the release (gain 1, offset 0)
+    for cd in fixtures:
+        held = cd.t_s < -1e-3
+        assert cd.mean('force_n')[held].mean() == pytest.approx(cd.fixture.preload_n, abs=0.1)
+    # a rerun keeps what is recorded, byte for byte
+    assert E.main(args) == 0
+    assert {p.name: E.sha256(p) for p in sorted(out.glob('calibration_*.mcap'))} == digests
+
+
+def test_negative_calibration_repeats_are_refused(tmp_path, capsys):
+    rc = E.main(['--out', str(tmp_path / 'x'), '--calibration-repeats', '-1'] + PAIR + FAST)
+    assert rc == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and '--calibration-repeats -1' in err[0]

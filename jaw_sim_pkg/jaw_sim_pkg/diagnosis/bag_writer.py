@@ -34,8 +34,13 @@ TOPICS = (fmt.STRAIN_GAUGE.topic, fmt.POSITION.topic, fmt.EVENTS.topic,
           fmt.TRIAL_CONDITION.topic)
 
 
-def _cli_values(trial: TrialRecord, dt_s: float) -> dict:
-    """Return the rig parameters of a rig that would record this trial (config_json)."""
+def _cli_values(trial: TrialRecord, dt_s: float, sensors: dict | None = None) -> dict:
+    """
+    Return the rig parameters of a rig that would record this trial (config_json).
+
+    ``sensors``: sensor settings to declare (rig parameter names, as the rig's own
+    config_json), for trials a known rig recorded (an experiment's calibration session).
+    """
     c = trial.condition
     values = {'initial_force': c.fstart_n, 'mouth_opening': c.mouth_opening_m * 1e3,
               'travel_distance': c.travel_m * 1e3, 'free_jaw': bool(c.free_jaw),
@@ -49,7 +54,9 @@ def _cli_values(trial: TrialRecord, dt_s: float) -> dict:
         pass
     # synthesized sensors are part of what is hidden: the bag declares none of their settings
     # (a rig's config_json does, and the finder takes those as calibration)
-    return {k: v for k, v in values.items() if k not in SENSOR_SETTINGS}
+    values = {k: v for k, v in values.items() if k not in SENSOR_SETTINGS}
+    values.update({k: v for k, v in (sensors or {}).items() if k in SENSOR_SETTINGS})
+    return values
 
 
 SENSOR_SETTINGS = ('noise', 'gauge_noise', 'gauge_bandwidth', 'gauge_gain', 'gauge_offset',
@@ -77,14 +84,19 @@ def _event(kind: fmt.EventKind, n: int, trial_index: int, value: float, detail: 
     return e
 
 
-def write_trial_bag(path, trial: TrialRecord, trial_index: int = 1) -> None:
-    """Write one synthesized trial as a rig bag at ``path`` (replacing one there)."""
+def write_trial_bag(path, trial: TrialRecord, trial_index: int = 1,
+                    sensors: dict | None = None) -> None:
+    """
+    Write one synthesized trial as a rig bag at ``path`` (replacing one there).
+
+    ``sensors``: sensor settings the bag declares (see ``_cli_values``); none by default.
+    """
     c = trial.condition
     dt = float(np.median(np.diff(trial.t_s)))
     samples = np.round(trial.t_s / dt).astype(np.int64) + RELEASE_SAMPLE_OFFSET
     w = McapBagWriter(str(path), overwrite=True, chunk_span_ns=None, library='synth')
     try:
-        w.add_metadata(fmt.METADATA_RIG, rig_metadata(c, _cli_values(trial, dt)))
+        w.add_metadata(fmt.METADATA_RIG, rig_metadata(c, _cli_values(trial, dt, sensors)))
         if trial.fixture is not None:      # a calibration trial: the fixture, no subject
             w.add_metadata(METADATA_CALIBRATION, fixture_metadata(trial.fixture))
         sink = BagSink(w, TOPICS)

@@ -334,6 +334,12 @@ def run(args) -> int:
     _check_protocol(out, protocol_record(args, conditions))
     for stale in out.glob('*.mcap.part'):     # a trial a kill interrupted: record it again
         stale.unlink()
+    if args.calibration_repeats:
+        # the device characterised before the subject bites (tools/calibration_session.py)
+        from ..rig.config import RigConfig
+        from .calibration_session import record_session
+        record_session(out, RigConfig.from_values({'noise': True, **args.rig_values}),
+                       args.calibration_repeats, args.seed)
     trials = plan(conditions, args.subjects, args.repeats, args.seed)
     rows = read_index(out)
     order = [p.name for p in trials]
@@ -436,6 +442,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument('--subjects', type=int, default=10, help='virtual subjects (default 10)')
     p.add_argument('--repeats', type=int, default=5, help='repeats per condition (default 5)')
     p.add_argument('--seed', type=int, default=0, help='experiment seed (default 0)')
+    p.add_argument('--calibration-repeats', type=int, default=0,
+                   help='calibration trials per fixture before the subjects (the lower bar '
+                        'released against known springs, no subject; default 0: none)')
     p.add_argument('--rig-param', dest='rig_params', type=_rig_value, action='append',
                    default=[], metavar='NAME=VALUE',
                    help='rig parameter in CLI units, e.g. ramp_rate=2000 (repeatable)')
@@ -467,6 +476,9 @@ def main(argv=None) -> int:
 
 def _validate(args) -> None:
     from ..rig.config import ConfigError, RigConfig, SPEC, check_condition
+    if args.calibration_repeats < 0:
+        raise ExperimentError(f'--calibration-repeats {args.calibration_repeats}: must be 0 '
+                              'or more')
     if args.subjects < 1 or args.repeats < 1:
         raise ExperimentError('--subjects and --repeats must be at least 1')
     fixed = {'initial_force', 'mouth_opening', 'travel_distance', 'seed', 'bag_path',
