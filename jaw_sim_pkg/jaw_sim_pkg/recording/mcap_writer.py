@@ -5,7 +5,10 @@ Profile 'ros2'; one schema per message type, encoding 'ros2msg', whose data is t
 .msg text followed by every type it depends on, each after a line of 80 '=' and a
 'MSG: pkg/Type' line (what rosbag2 and mcap_ros2 write and read); 'cdr' message payloads
 exactly as rclpy serializes them; zstd-compressed chunks with message indexes and a summary
-section, so readers can seek.
+section, so readers can seek.  ``ChunkWriter`` lays the file out as mcap's own ``Writer``
+does (the same records, from ``mcap.records``), but packs each Message record with one
+``struct`` call into the open chunk: at 10 kHz mcap's per-message record objects were the
+recorder's largest cost.
 
 Crash safety: a chunk is closed and the file flushed to the operating system whenever the
 open chunk spans ``chunk_span_ns`` of message time (1 ms) and after every message on a
@@ -19,14 +22,22 @@ is created exclusively: an existing file is refused unless ``overwrite``.
 
 from __future__ import annotations
 
+import collections
 import errno
 import json
 import os
 import re
+import struct
 import sys
+import zlib
 
+import lz4.frame
+import zstandard
 from ament_index_python.packages import get_package_share_directory
-from mcap.writer import CompressionType, IndexType, Writer
+from mcap import records as R
+from mcap.data_stream import RecordBuilder
+from mcap.opcode import Opcode
+from mcap.writer import MCAP0_MAGIC
 
 from .format import FLUSH_TOPICS
 
@@ -163,6 +174,168 @@ def open_exclusive(path: str, overwrite: bool = False):
         raise RecordingError(f'bag_path {path} cannot be written ({why})') from None
 
 
+_MESSAGE = struct.Struct('<BQHIQQ')     # opcode, length, channel, sequence, log, publish
+_CHUNK_HEAD = struct.Struct('<BQQQQII')  # opcode, length, start, end, size, crc, len(comp)
+_U64 = struct.Struct('<Q')
+
+
+class ChunkWriter:
+    """
+    MCAP writer: chunked, indexed, with statistics and summary offsets (as mcap's Writer).
+
+    ``add_message`` appends one packed Message record to the open chunk; ``flush`` closes
+    the chunk (compressed, with its message indexes) and hands the file to the OS.  Schemas
+    and channels go into the open chunk and are repeated in the summary, as mcap writes.
+    """
+
+    def __init__(self, stream, chunk_size: int, compression: str):
+        self._stream = stream
+        self._chunk_size = chunk_size
+        self._compression = compression        # 'lz4' | 'zstd'
+        self._schemas: dict[int, R.Schema] = {}
+        self._channels: dict[int, R.Channel] = {}
+        self._chunk_indexes: list[R.ChunkIndex] = []
+        self._metadata_indexes: list[R.MetadataIndex] = []
+        self._counts = collections.Counter()     # channel id -> messages
+        self._message_start = self._message_end = 0
+        self._metadata_count = 0
+        self._new_chunk()
+
+    def _new_chunk(self) -> None:
+        self._parts: list[bytes] = []
+        self._size = 0
+        self._index: dict[int, list] = {}        # channel id -> [(log time, offset)]
+        self._start = self._end = None
+
+    def _records(self, *records) -> bytes:
+        b = RecordBuilder()
+        for r in records:
+            r.write(b)
+        return b.end()
+
+    def start(self, profile: str, library: str) -> None:
+        self._stream.write(MCAP0_MAGIC + self._records(R.Header(profile=profile,
+                                                                library=library)))
+
+    def _to_chunk(self, data: bytes) -> None:
+        self._parts.append(data)
+        self._size += len(data)
+
+    def register_schema(self, name: str, encoding: str, data: bytes) -> int:
+        sid = len(self._schemas) + 1
+        self._schemas[sid] = R.Schema(id=sid, name=name, encoding=encoding, data=data)
+        self._to_chunk(self._records(self._schemas[sid]))
+        return sid
+
+    def register_channel(self, topic: str, message_encoding: str, schema_id: int,
+                         metadata: dict) -> int:
+        cid = len(self._channels) + 1
+        self._channels[cid] = R.Channel(id=cid, topic=topic, message_encoding=message_encoding,
+                                        schema_id=schema_id, metadata=metadata)
+        self._to_chunk(self._records(self._channels[cid]))
+        return cid
+
+    def add_message(self, channel_id: int, log_time: int, data: bytes, publish_time: int,
+                    sequence: int) -> None:
+        index = self._index.get(channel_id)
+        if index is None:
+            index = self._index[channel_id] = []
+        index.append((log_time, self._size))
+        record = _MESSAGE.pack(Opcode.MESSAGE, 22 + len(data), channel_id, sequence, log_time,
+                               publish_time)
+        self._parts += (record, data)
+        self._size += len(record) + len(data)
+        if self._start is None or log_time < self._start:
+            self._start = log_time
+        if self._end is None or log_time > self._end:
+            self._end = log_time
+        self._counts[channel_id] += 1
+        if self._size > self._chunk_size:
+            self._finish_chunk()
+
+    def _finish_chunk(self) -> None:
+        if not self._index:       # no message yet (schemas and channels wait for one)
+            return
+        data = b''.join(self._parts)
+        packed = (lz4.frame.compress(data) if self._compression == 'lz4'
+                  else zstandard.compress(data))
+        if not self._chunk_indexes:
+            self._message_start, self._message_end = self._start, self._end
+        else:
+            self._message_start = min(self._message_start, self._start)
+            self._message_end = max(self._message_end, self._end)
+        # Chunk and MessageIndex records packed here (mcap.records' layout): a 1 ms chunk
+        # holds ~10 messages, and building their records as objects cost as much again
+        comp = self._compression.encode()
+        chunk_bytes = _CHUNK_HEAD.pack(
+            Opcode.CHUNK, 8 + 8 + 8 + 4 + 4 + len(comp) + 8 + len(packed), self._start,
+            self._end, len(data), zlib.crc32(data), len(comp)) + comp + _U64.pack(
+            len(packed)) + packed
+        offset = self._stream.tell()
+        index_start = offset + len(chunk_bytes)
+        offsets, parts, pos = {}, [], index_start
+        for cid, entries in self._index.items():
+            flat = [x for entry in entries for x in entry]
+            rec = struct.pack(f'<BQHI{len(flat)}Q', Opcode.MESSAGE_INDEX, 6 + 8 * len(flat),
+                              cid, 8 * len(flat), *flat)
+            offsets[cid] = pos
+            pos += len(rec)
+            parts.append(rec)
+        self._stream.write(chunk_bytes + b''.join(parts))
+        self._chunk_indexes.append(R.ChunkIndex(
+            message_start_time=self._start, message_end_time=self._end,
+            chunk_start_offset=offset, chunk_length=len(chunk_bytes),
+            message_index_offsets=offsets, message_index_length=pos - index_start,
+            compression=self._compression, compressed_size=len(packed),
+            uncompressed_size=len(data)))
+        self._new_chunk()
+
+    def flush(self) -> None:
+        """Close the open chunk (if it holds a message) and flush the file to the OS."""
+        self._finish_chunk()
+        self._stream.flush()
+
+    def add_metadata(self, name: str, data: dict) -> None:
+        offset = self._stream.tell()
+        rec = self._records(R.Metadata(name=name, metadata=data))
+        self._stream.write(rec)
+        self._metadata_indexes.append(R.MetadataIndex(offset=offset, length=len(rec),
+                                                      name=name))
+        self._metadata_count += 1
+
+    def finish(self) -> None:
+        """Close the chunk, write DataEnd, the summary, its offsets, the footer and magic."""
+        self._finish_chunk()
+        self._stream.write(self._records(R.DataEnd(data_section_crc=0)))
+        summary_start = self._stream.tell()
+        stats = R.Statistics(
+            message_count=sum(self._counts.values()), schema_count=len(self._schemas),
+            channel_count=len(self._channels), attachment_count=0,
+            metadata_count=self._metadata_count, chunk_count=len(self._chunk_indexes),
+            message_start_time=self._message_start, message_end_time=self._message_end,
+            channel_message_counts=dict(self._counts))
+        groups = ((Opcode.SCHEMA, list(self._schemas.values())),
+                  (Opcode.CHANNEL, list(self._channels.values())),
+                  (Opcode.STATISTICS, [stats]), (Opcode.CHUNK_INDEX, self._chunk_indexes),
+                  (Opcode.ATTACHMENT_INDEX, []),
+                  (Opcode.METADATA_INDEX, self._metadata_indexes))
+        summary, offsets = b'', []
+        for opcode, records in groups:
+            data = self._records(*records)
+            offsets.append(R.SummaryOffset(group_opcode=opcode,
+                                           group_start=summary_start + len(summary),
+                                           group_length=len(data)))
+            summary += data
+        offset_start = summary_start + len(summary)
+        summary += self._records(*offsets)
+        crc = zlib.crc32(summary)
+        crc = zlib.crc32(struct.pack('<BQQQ', Opcode.FOOTER, 20, summary_start, offset_start),
+                         crc)
+        self._stream.write(summary + self._records(R.Footer(
+            summary_start=summary_start, summary_offset_start=offset_start,
+            summary_crc=crc)) + MCAP0_MAGIC)
+
+
 class McapBagWriter:
     """An MCAP file as rosbag2 writes it: register topics, add serialized messages, finish."""
 
@@ -172,16 +345,12 @@ class McapBagWriter:
         self._file = open_exclusive(path, overwrite)
         self._span_ns = chunk_span_ns
         self._chunk_start_ns = None        # log time of the open chunk's first message
-        self._writer = Writer(self._file, chunk_size=chunk_size,
-                              compression=(CompressionType.ZSTD if chunk_span_ns is None
-                                           else CompressionType.LZ4),
-                              index_types=IndexType.ALL,
-                              use_chunking=True, use_statistics=True, use_summary_offsets=True)
+        self._writer = ChunkWriter(self._file, chunk_size,
+                                   'zstd' if chunk_span_ns is None else 'lz4')
         self._writer.start(profile='ros2', library=f'jaw_sim_pkg {library} (rosbag2 MCAP layout)')
         self._schemas: dict[str, int] = {}
         self.channels: dict[str, int] = {}
         self.counts: dict[str, int] = {}
-        self._sequence: dict[str, int] = {}
         self.closed = False
 
     def add_topic(self, topic: str, full_type: str, latched: bool = False,
@@ -211,7 +380,6 @@ class McapBagWriter:
                                             metadata=dict(metadata))
         self.channels[topic] = cid
         self.counts[topic] = 0
-        self._sequence[topic] = 0
         return cid
 
     def write(self, topic: str, data: bytes, log_time_ns: int, publish_time_ns: int) -> None:
@@ -222,12 +390,10 @@ class McapBagWriter:
             elif log_time_ns - self._chunk_start_ns >= self._span_ns:
                 self.flush()
                 self._chunk_start_ns = log_time_ns
-        seq = self._sequence[topic]
-        self._writer.add_message(self.channels[topic], log_time=log_time_ns, data=data,
-                                 publish_time=publish_time_ns, sequence=seq)
-        self._sequence[topic] = seq + 1
-        self.counts[topic] += 1
-        if self._span_ns is not None and topic in FLUSH_TOPICS:
+        seq = self.counts[topic]        # the topic's sequence number is its count so far
+        self._writer.add_message(self.channels[topic], log_time_ns, data, publish_time_ns, seq)
+        self.counts[topic] = seq + 1
+        if topic in FLUSH_TOPICS and self._span_ns is not None:
             self.flush()
 
     def flush(self) -> None:
