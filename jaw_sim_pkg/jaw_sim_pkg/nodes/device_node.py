@@ -24,8 +24,7 @@ import time
 
 from rclpy.node import Node
 
-from jaw_interfaces.msg import (BarStateBlock, DeviceResistance, LowerBarPosition,
-                                SensorBlock, StrainGaugeForce)
+from jaw_interfaces.msg import BarStateBlock
 from jaw_interfaces.srv import ArmSolenoid, ReleaseSolenoid, StartTrial
 
 from ..recording import format as fmt
@@ -67,13 +66,6 @@ class DeviceNode(Node):
         self.create_service(StartTrial, rc.SERVICE_START_TRIAL, self._start_trial)
         self.finished = False
         self._trial_began_unix_ns = 0     # wall clock of the current trial's LOADING
-        self._msg_block = SensorBlock()
-        self._msg_gauge = StrainGaugeForce()
-        self._msg_gauge.header.frame_id = fmt.STRAIN_GAUGE.frame_id
-        self._msg_position = LowerBarPosition()
-        self._msg_position.header.frame_id = fmt.POSITION.frame_id
-        self._msg_resistance = DeviceResistance()
-        self._msg_resistance.header.frame_id = fmt.RESISTANCE.frame_id
 
     @property
     def published(self) -> dict:
@@ -81,11 +73,8 @@ class DeviceNode(Node):
         return {p.topic: p.count for p in self._pubs}
 
     # --- lockstep ------------------------------------------------------------------------------
-    def on_block(self, msg: BarStateBlock) -> None:
-        """Take one simulator block (from DDS, or handed over in-process when ``direct``)."""
-        self._on_block(msg)
-
     def _on_block(self, msg: BarStateBlock) -> None:
+        """Take one simulator block from DDS (a standalone device)."""
         if self.run_id is None and msg.block_index == 0:
             self.run_id = msg.run_id
         if msg.run_id != self.run_id:
@@ -94,7 +83,10 @@ class DeviceNode(Node):
                 self.get_logger().warn(f'dropping lockstep blocks of another rig run '
                                        f'({msg.run_id:x}; this run is {self.run_id or 0:x})')
             return
-        block = mm.bar_block_from_msg(msg)
+        self.take_block(mm.bar_block_from_msg(msg))
+
+    def take_block(self, block) -> None:
+        """Take one ``BarBlock`` of this run (``direct``: handed over in-process) and answer."""
         reply, out = self.endpoint.on_bar_state(block)
         self._publish_samples(out)
         for event in out.events:
@@ -109,42 +101,36 @@ class DeviceNode(Node):
             first = reply.rollback_sample + 1
         else:
             first = block.first_sample + block.steps
-        reply_msg = mm.reply_to_msg(reply, first, self.run_id)
-        self.pub_reply.publish(reply_msg)
+        self.pub_reply.publish_values(mm.reply_values(reply, first, self.run_id))
         if self.direct:
-            self.outbox.append(reply_msg)
+            self.outbox.append(reply)
         if reply.command == Command.STOP:
             self.finished = True
 
     def _publish_samples(self, out) -> None:
-        # one message object per topic, refilled per sample: publish() serializes it at once,
-        # and building three messages with headers 10 000 times a second is a real cost
+        # by value (CDR packed from the numbers): building three messages with headers
+        # 10 000 times a second was the device's largest cost
         ns = out.sample
         if not ns:
             return
-        self.pub_block.publish(mm.sensor_block_msg(
+        self.pub_block.publish_values(mm.sensor_block_values(
             ns, out.counter, out.force_n, out.bridge_mv_v, out.position_m, out.holding,
-            out.resistance, self.config.decimation, self._msg_block))
-        g, x, r = self._msg_gauge, self._msg_position, self._msg_resistance
+            out.resistance, self.config.decimation), ns[0] * mm.NS_PER_SAMPLE)
         every = self.config.display_every
+        gauge, position, resistance = (fmt.STRAIN_GAUGE.frame_id, fmt.POSITION.frame_id,
+                                       fmt.RESISTANCE.frame_id)
         for j in range(len(ns)):
             counter = out.counter[j]
             if counter % every:
                 continue
             t = ns[j] * mm.NS_PER_SAMPLE
-            sec, nsec = t // 1_000_000_000, t % 1_000_000_000
-            g.header.stamp.sec = x.header.stamp.sec = r.header.stamp.sec = sec
-            g.header.stamp.nanosec = x.header.stamp.nanosec = r.header.stamp.nanosec = nsec
-            g.sample_index = x.sample_index = r.sample_index = counter
-            g.force_n = out.force_n[j]
-            g.bridge_signal_mv_per_v = out.bridge_mv_v[j]
-            self.pub_gauge.publish(g)
-            x.position_m = out.position_m[j]
-            self.pub_position.publish(x)
-            r.solenoid_holding = bool(out.holding[j])
-            (r.f_resistance_n, r.f_offset_n, r.f_magnet_n, r.f_vibration_n,
-             r.f_end_n) = out.resistance[j].tolist()
-            self.pub_resistance.publish(r)
+            stamp = divmod(t, 1_000_000_000)
+            self.pub_gauge.publish_values(
+                stamp + (gauge, counter, out.force_n[j], out.bridge_mv_v[j]), t)
+            self.pub_position.publish_values(stamp + (position, counter, out.position_m[j]), t)
+            self.pub_resistance.publish_values(
+                stamp + (resistance, counter, bool(out.holding[j]), *out.resistance[j].tolist()),
+                t)
 
     # --- services --------------------------------------------------------------------------------
     def _answer(self, response, action):

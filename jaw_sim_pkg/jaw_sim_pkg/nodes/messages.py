@@ -29,6 +29,7 @@ from rosgraph_msgs.msg import Clock
 from .. import model
 from ..model import layout as L
 from ..recording import format as fmt
+from ..recording.cdr import _fields
 from ..rig import config as rc
 from ..rig.config import DT_S
 from ..rig.jaw_simulator import Linearization
@@ -282,6 +283,47 @@ def sensor_block_msg(steps, counters, force_n, bridge_mv_v, position_m, holding,
     return m
 
 
+# --- the same records as flattened field values (recording.cdr encodes them) -------------
+# The rig publishes its high-rate messages as CDR bytes packed from these tuples: the field
+# order is the .msg order (tests/test_recording_format.py checks each against rclpy).
+def stamp_values(n: int) -> tuple[int, int]:
+    """Return (sec, nanosec) of sample ``n``'s stamp."""
+    return divmod(int(n) * NS_PER_SAMPLE, 1_000_000_000)
+
+
+def bar_block_values(b: BarBlock, run_id: int = 0) -> tuple:
+    """Return the BarStateBlock field values of ``b`` (as ``bar_block_to_msg``)."""
+    return (b.block_index, (b.first_sample - 1) * DT_S, DT_S, b.steps, b.x_m, b.v_m_s, b.f_n,
+            b.first_sample, b.trial_index, b.xm_m, b.vm_m_s, b.phase.tobytes(), run_id)
+
+
+_NO_CONDITION = (0.0, 0.0, 0.0, 0.0, False, '', False)
+
+
+def reply_values(r: ResistanceReply, first_sample: int, run_id: int = 0) -> tuple:
+    """Return the ResistanceBlock field values of ``r`` (as ``reply_to_msg``)."""
+    lin = r.lin
+    if r.condition is None:
+        cond = _NO_CONDITION
+    else:
+        f = fmt.condition_fields(r.condition)
+        cond = (f['initial_force_n'], f['mouth_opening_m'], f['travel_distance_m'],
+                f['opener_force_n'], f['free_jaw'], f['label'], f['opener_force_pinned'])
+    return (r.block_index, (first_sample - 1) * DT_S, lin.f0_n, lin.dfdx_n_m, lin.dfdv_n_s_m,
+            lin.x0_m, lin.v0_m_s, r.holding, first_sample, r.steps, lin.dfdt_n_s, lin.t0_s,
+            r.rollback_sample, int(r.command), r.trial_index) + cond + (run_id,)
+
+
+def sensor_block_values(steps, counters, force_n, bridge_mv_v, position_m, holding,
+                        resistance, stride: int) -> tuple:
+    """Return the SensorBlock field values (as ``sensor_block_msg``)."""
+    cols = np.asarray(resistance, dtype=np.float64).reshape(-1, 5).T
+    return (stamp_values(steps[0]) + (fmt.SENSOR_BLOCK.frame_id, int(counters[0]),
+                                      int(steps[0]), int(stride), force_n, bridge_mv_v,
+                                      position_m, np.asarray(holding, dtype=bool))
+            + tuple(cols))
+
+
 # --- JawState from the model's channels ----------------------------------------------------
 _JAW_FIELDS = (
     ('f_output_n', 'f_output_n'),
@@ -318,6 +360,19 @@ def jaw_state_msg(n: int, counter: int, row: np.ndarray, recruitment) -> JawStat
     m.closer_recruitment = float(recruitment[0])
     m.opener_recruitment = float(recruitment[1])
     return m
+
+
+# JawState's numbers in .msg order, as indices into a model row followed by the two
+# recruitments (the field names are the layout's channel names)
+_JAW_NUMBERS = [name for _, name in _fields('jaw_interfaces', 'JawState')[2:]]
+_RECRUITMENT = {'closer_recruitment': L.N_CHANNELS, 'opener_recruitment': L.N_CHANNELS + 1}
+_JAW_ORDER = np.array([_RECRUITMENT[n] if n in _RECRUITMENT else L.CH[n] for n in _JAW_NUMBERS])
+
+
+def jaw_state_values(n: int, counter: int, row: np.ndarray, recruitment) -> tuple:
+    """Return the JawState field values (as ``jaw_state_msg``)."""
+    numbers = np.concatenate((row, recruitment))[_JAW_ORDER].tolist()
+    return stamp_values(n) + (fmt.JAW_STATE.frame_id, counter, *numbers)
 
 
 # --- entry points ----------------------------------------------------------------------------

@@ -11,9 +11,12 @@ monitoring tools) get every message over DDS as before.
 
 from __future__ import annotations
 
+import time
+
 from rclpy.serialization import serialize_message
 
 from ..recording import format as fmt
+from ..recording.cdr import Encoder
 from ..recording.mcap_writer import McapBagWriter
 from . import messages as mm
 
@@ -78,6 +81,11 @@ class BagSink:
 class RigPublisher:
     """A publisher on one rig channel that counts its messages and records them first."""
 
+    # how often [wall s] the matched subscriptions are counted again: counting costs more
+    # than packing a message, and a subscriber that joins a volatile topic misses the
+    # messages before it anyway
+    MATCH_EVERY_S = 0.02
+
     def __init__(self, node, channel: fmt.Channel, sink: BagSink | None = None):
         self.channel = channel
         self.topic = channel.topic
@@ -85,18 +93,45 @@ class RigPublisher:
         self._sink = sink if sink is not None and channel.topic in sink.counts else None
         self._pub = node.create_publisher(mm.TOPIC_TYPES[channel.topic], channel.ros_name,
                                           mm.qos_of(channel))
+        self._encoder = Encoder.of(channel.type)
+        self._matched = 0
+        self._matched_at = -float('inf')
+
+    def _send(self) -> bool:
+        """Tell whether DDS should get the message (latched: always, for late joiners)."""
+        if self.channel.latched:
+            return True
+        now = time.monotonic()
+        if now - self._matched_at > self.MATCH_EVERY_S:
+            self._matched = self._pub.get_subscription_count()
+            self._matched_at = now
+        return self._matched > 0
 
     def publish(self, msg) -> None:
         """
         Record ``msg`` (so a crash right after cannot lose it), then send it.
 
         A message no subscriber is matched to is not handed to DDS, which would only
-        serialize it for nobody (latched ones always go out, for late joiners).
+        serialize it for nobody.
         """
         if self._sink is not None:
             self._sink.record(self.topic, msg)
-        if self.channel.latched or self._pub.get_subscription_count():
+        if self._send():
             self._pub.publish(msg)
+        self.count += 1
+
+    def publish_values(self, values, t_ns: int | None = None) -> None:
+        """
+        Publish the message of flattened field ``values`` (``recording.cdr``), stamped ``t_ns``.
+
+        ``t_ns`` is the simulated time the bag logs it at (None: the latest one, for the
+        unstamped lockstep messages).  Recorded first, then sent, as ``publish``.
+        """
+        data = self._encoder.encode(values)
+        if self._sink is not None:
+            self._sink.write(self.topic, data, t_ns)
+        if self._send():
+            self._pub.publish(data)
         self.count += 1
 
     def get_subscription_count(self) -> int:

@@ -164,45 +164,45 @@ def _play(opts, sc, topics, types, plan, ros_args) -> int:
     from rclpy.duration import Duration
     from rclpy.executors import ExternalShutdownException
     try:
-        rclpy.init(args=['replay'] + ros_args)
+        ros = rclpy.init(args=['replay'] + ros_args)
     except Exception as error:  # noqa: BLE001  a malformed --ros-args line
         return _fail(f'the command line is not valid ROS arguments ({error})'.replace('\n', ' '))
-    node = rclpy.create_node('replay')
     played = dropped = 0
-    rounds = 0
-    lag = _Lag()
-    try:
-        pubs = {t: node.create_publisher(types[t], t.lstrip('/'),
-                                         qos_of(sc.channels[t].metadata))
-                for t in topics}
-        deadline = time.monotonic() + opts.wait_for_subscribers
-        while (opts.wait_for_subscribers > 0 and time.monotonic() < deadline
-               and not all(p.get_subscription_count() > 0 for p in pubs.values())):
-            time.sleep(0.01)
-        if opts.delay > 0:
-            time.sleep(opts.delay)
-        while True:
-            rounds += 1
-            start = time.monotonic()
-            for t_rel, m in plan:
-                wait = start + t_rel - time.monotonic()
-                if wait > 0:
-                    time.sleep(wait)
-                elif -wait > lag.worst_s:
-                    lag.behind(-wait, t_rel)
-                if _publish(pubs[m.topic], m.data, rclpy.ok):
-                    played += 1
-                else:
-                    dropped += 1
-            if not opts.loop:
-                break
-        for p in pubs.values():
-            p.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S))
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    with ros:                   # ros2/examples: the context ends with the block
+        node = rclpy.create_node('replay')
+        rounds = 0
+        lag = _Lag()
+        try:
+            pubs = {t: node.create_publisher(types[t], t.lstrip('/'),
+                                             qos_of(sc.channels[t].metadata))
+                    for t in topics}
+            deadline = time.monotonic() + opts.wait_for_subscribers
+            while (opts.wait_for_subscribers > 0 and time.monotonic() < deadline
+                   and not all(p.get_subscription_count() > 0 for p in pubs.values())):
+                time.sleep(0.01)
+            if opts.delay > 0:
+                time.sleep(opts.delay)
+            while True:
+                rounds += 1
+                start = time.monotonic()
+                for t_rel, m in plan:
+                    wait = start + t_rel - time.monotonic()
+                    if wait > 0:
+                        time.sleep(wait)
+                    elif -wait > lag.worst_s:
+                        lag.behind(-wait, t_rel)
+                    if _publish(pubs[m.topic], m.data, rclpy.ok):
+                        played += 1
+                    else:
+                        dropped += 1
+                if not opts.loop:
+                    break
+            for p in pubs.values():
+                p.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S))
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+        finally:
+            node.destroy_node()
     if not opts.quiet or dropped:
         lost = f', {dropped} DROPPED (a subscriber too slow)' if dropped else ''
         print(f'replay: {played} messages on {len(topics)} topics from {opts.bag} '

@@ -38,6 +38,7 @@ from jaw_interfaces.msg import RigRun
 from ..recording import format as fmt
 from ..recording.mcap_writer import RecordingError
 from ..rig.config import ConfigError
+from ..rig.lockstep import warm_up
 from . import messages as mm
 from .device_node import DeviceNode
 from .publishing import BagSink
@@ -45,6 +46,7 @@ from .recorder_node import open_bag
 from .simulator_node import SimulatorNode
 
 SETTLE_S = 1.5     # time for DDS discovery to show another rig before this one starts
+MIN_SPIN_S = 0.3   # of which at least this is spent taking the other rigs' announcements
 
 
 def _executor(context=None):
@@ -173,9 +175,9 @@ class RigNodes:
                 break
             moved = True
             while sim.outbox:
-                dev.on_block(sim.outbox.popleft())
+                dev.take_block(sim.outbox.popleft())
             while dev.outbox:
-                sim.on_reply(dev.outbox.popleft())
+                sim.take_reply(dev.outbox.popleft())
         return moved
 
     def close(self) -> None:
@@ -189,18 +191,17 @@ class RigNodes:
 def main(args=None):
     argv = sys.argv if args is None else list(args)
     try:
-        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+        ros = rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     except Exception as error:  # a malformed --ros-args line: say so, no traceback
         print(f'rig: the command line is not valid ROS arguments ({error}).'.replace('\n', ' '),
               file=sys.stderr)
         return 2
-    stop = mm.StopFlag()
-    try:
-        return _run(argv, stop)
-    except ExternalShutdownException:
-        return 0
-    finally:
-        rclpy.try_shutdown()
+    with ros:                   # ros2/examples: the context ends with the block
+        stop = mm.StopFlag()
+        try:
+            return _run(argv, stop)
+        except ExternalShutdownException:
+            return 0
 
 
 LIVE_VIEW_DRAIN_S = 1.0   # s the live view may still forward after the last block
@@ -217,7 +218,10 @@ def _run(argv, stop) -> int:
     record = config.bag_path.lower() != 'none'
     guard = RunGuard(run_id, config.bag_path if record else '')
     executor.add_node(guard)
-    conflict = guard.wait(executor, stop)
+    # while DDS discovers the other rigs: load the compiled physics, so that the first
+    # trial runs at full speed (counted in the settle time: discovery runs meanwhile)
+    warm_s = warm_up()
+    conflict = guard.wait(executor, stop, max(SETTLE_S - warm_s, MIN_SPIN_S))
     if conflict is not None:
         print(f'rig: {conflict}', file=sys.stderr)
         return 2

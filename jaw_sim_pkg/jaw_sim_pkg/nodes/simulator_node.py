@@ -8,9 +8,11 @@ wall-clock race can change a result.  Pacing only decides *when* a block goes ou
 it can, except while it waits for the experimenter (subject holding or at rest), where it
 paces too, so that a human's trigger meets a bag of sensible size.
 
-``direct`` (the composed rig): the device is in this process, and the lockstep messages go
-to it through ``outbox`` (``RigNodes`` hands them over) instead of a DDS round trip per
-block, which was the rig's largest cost; they are still published for observers.
+``direct`` (the composed rig): the device is in this process, and the lockstep records go
+to it through ``outbox`` (``RigNodes`` hands them over, ``take_reply`` takes the answer)
+instead of a DDS round trip per block, which was the rig's largest cost; they are still
+published (and recorded) for observers.  Every high-rate message is published by value
+(``RigPublisher.publish_values``): CDR bytes packed from the numbers, no message object.
 Every lockstep message carries the rig's random ``run_id``; a reply of another run (a
 second rig on the same topics) is dropped and counted in ``foreign_dropped``, never applied.
 """
@@ -24,7 +26,6 @@ import time
 
 from rclpy.node import Node
 from rclpy.task import Future
-from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64
 
 from jaw_interfaces.msg import ResistanceBlock
@@ -101,7 +102,6 @@ class SimulatorNode(Node):
         self.finished = False
         self.foreign_dropped = 0      # replies of another rig run (another run_id)
         self.done = Future()          # set after the last trial
-        self._state_counter = 0
         self._next_block = None
         self._pace_timer = None
         self._anchor = None          # (wall s, simulated s) of the pacing
@@ -134,20 +134,21 @@ class SimulatorNode(Node):
         """Messages published per topic."""
         return {p.topic: p.count for p in (self.pub_clock, self.pub_state, self.pub_block)}
 
-    def on_reply(self, msg: ResistanceBlock) -> None:
-        """Take the device's reply (from DDS, or handed over in-process when ``direct``)."""
-        self._on_reply(msg)
-
     def _on_reply(self, msg: ResistanceBlock) -> None:
+        """Take the device's reply from DDS (a standalone simulator)."""
         if msg.run_id != self.run_id:
             self.foreign_dropped += 1
             if self.foreign_dropped == 1:
                 self.get_logger().warn(f'dropping lockstep replies of another rig run '
                                        f'({msg.run_id:x}; this run is {self.run_id:x})')
             return
+        self.take_reply(mm.reply_from_msg(msg))
+
+    def take_reply(self, reply) -> None:
+        """Take the device's ``ResistanceReply`` of this run (``direct``: handed over)."""
         if self.finished or not self.started:
             return
-        final, block = self.endpoint.on_resistance(mm.reply_from_msg(msg))
+        final, block = self.endpoint.on_resistance(reply)
         self._publish_final(final)
         if block is None:
             self.finished = True
@@ -172,10 +173,9 @@ class SimulatorNode(Node):
             self._send(block)
 
     def _send(self, block) -> None:
-        msg = mm.bar_block_to_msg(block, self.run_id)
-        self.pub_block.publish(msg)
+        self.pub_block.publish_values(mm.bar_block_values(block, self.run_id))
         if self.direct:
-            self.outbox.append(msg)
+            self.outbox.append(block)
 
     def _pace(self, block) -> float:
         """Seconds to wait before ``block`` goes out (0 when simulated time is behind)."""
@@ -199,11 +199,13 @@ class SimulatorNode(Node):
         for i in range(len(final.rows)):
             n = first + i
             if n % dec == 0:
-                self.pub_state.publish(mm.jaw_state_msg(n, self._state_counter, final.rows[i],
-                                                        final.recruitment[i]))
-                self._state_counter += 1
+                # the running counter of /jaw/state is its publisher's count
+                self.pub_state.publish_values(
+                    mm.jaw_state_values(n, self.pub_state.count, final.rows[i],
+                                        final.recruitment[i]), n * mm.NS_PER_SAMPLE)
         if len(final.rows):
-            self.pub_clock.publish(Clock(clock=mm.stamp_of_sample(first + len(final.rows) - 1)))
+            last = first + len(final.rows) - 1
+            self.pub_clock.publish_values(mm.stamp_values(last), last * mm.NS_PER_SAMPLE)
 
 
 def main(args=None):

@@ -153,20 +153,19 @@ def main(args=None):
         return 2 if exc.code else 0
     srv, service, req = _request(opts)
     wanted = None if opts.rig is None else _namespace(opts.rig)
-    rclpy.init(args=['trigger'] + ros_args)
-    node = rclpy.create_node('trigger')
-    try:
-        ns, why, code = find_rig(node, wanted, opts.timeout)
-        if ns is None:
-            print(f'trigger: {why}', file=sys.stderr)
-            return code
-        name = ns.rstrip('/') + '/' + service
-        response = call(node, srv, name, req, opts.timeout)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        return 130
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    with rclpy.init(args=['trigger'] + ros_args):
+        node = rclpy.create_node('trigger')
+        try:
+            ns, why, code = find_rig(node, wanted, opts.timeout)
+            if ns is None:
+                print(f'trigger: {why}', file=sys.stderr)
+                return code
+            name = ns.rstrip('/') + '/' + service
+            response = call(node, srv, name, req, opts.timeout)
+        except (KeyboardInterrupt, ExternalShutdownException):
+            return 130
+        finally:
+            node.destroy_node()
     if response is None:
         print(f'trigger: service {name} did not answer within {opts.timeout:g} s '
               '(is the rig running, with the same ROS_DOMAIN_ID?)', file=sys.stderr)

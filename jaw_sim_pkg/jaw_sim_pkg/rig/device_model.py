@@ -27,6 +27,7 @@ import math
 import numpy as np
 
 from ..model import device as model_device
+from ..model._jit import njit
 from ..model.parameters import INDEX as P
 from .config import DT_S, SensorConfig
 from .jaw_simulator import Linearization
@@ -123,22 +124,16 @@ class ResistanceModel:
         mid-block, x + v block/2 (they matter only on the end stop, where Fend grows with the
         penetration to the power 1.5: centring the tangent on the block halves the error).
         """
-        x_ref = x_m + 0.5 * v_m_s * block_s
-        t_mid = t_rel_s + 0.5 * block_s
-        mean = slope = 0.0
-        for node, weight in zip(_GL_NODES, _GL_WEIGHTS):
-            f = self.total(t_mid + 0.5 * block_s * node, x_ref, v_m_s)
-            mean += 0.5 * weight * f
-            slope += 0.5 * weight * f * node
-        slope *= 6.0 / block_s          # 12/T^3 * integral of f (t - t_mid) dt
-        dfdx = (self.total(t_mid, x_ref + FD_DX_M, v_m_s)
-                - self.total(t_mid, x_ref - FD_DX_M, v_m_s)) / (2.0 * FD_DX_M)
-        dfdv = (self.total(t_mid, x_ref, v_m_s + FD_DV_M_S)
-                - self.total(t_mid, x_ref, v_m_s - FD_DV_M_S)) / (2.0 * FD_DV_M_S)
+        d = self.dp
+        mean, dfdx, dfdv, slope, x_ref, t_mid = _linearize(
+            t_rel_s, x_m, v_m_s, block_s, self.f_start_n, self.travel_m, d.offset_n,
+            d.magnet_tau_s, d.magnet_gap_m, d.vib_amplitude, d.vib_frequency_hz, d.vib_tau_s,
+            d.end_stiffness, d.end_damping, _GL_NODE_ARRAY, _GL_WEIGHT_ARRAY, self._out)
         return Linearization(mean, dfdx, dfdv, slope, x_ref, v_m_s, t_mid)
 
 
 _GL_NODES, _GL_WEIGHTS = (tuple(a) for a in np.polynomial.legendre.leggauss(8))
+_GL_NODE_ARRAY, _GL_WEIGHT_ARRAY = np.array(_GL_NODES), np.array(_GL_WEIGHTS)
 
 
 class StrainGauge:
@@ -214,3 +209,36 @@ class SolenoidMachine:
     def triggers(self, force_n: float) -> bool:
         return (self.state == Solenoid.ARMED
                 and force_n >= self.threshold_n * (1.0 - THRESHOLD_RELATIVE_TOLERANCE))
+
+
+@njit
+def _linearize(t_rel_s, x_m, v_m_s, block_s, fstart_n, travel_m, offset_n, magnet_tau_s,
+               magnet_gap_m, vib_amplitude, vib_frequency_hz, vib_tau_s, end_stiffness,
+               end_damping, nodes, weights, out):
+    """
+    ``ResistanceModel.linearize``'s numbers: (mean, dF/dx, dF/dv, dF/dt, x_ref, t_mid).
+
+    Compiled, because its twelve evaluations of the device model cost twelve calls into
+    numba from Python (~10 us each), which made the device the rig's slowest part after
+    the release.  The same operations in the same order as the Python it replaced.
+    """
+    args = (fstart_n, travel_m, offset_n, magnet_tau_s, magnet_gap_m, vib_amplitude,
+            vib_frequency_hz, vib_tau_s, end_stiffness, end_damping)
+    x_ref = x_m + 0.5 * v_m_s * block_s
+    t_mid = t_rel_s + 0.5 * block_s
+    mean = slope = 0.0
+    for k in range(len(nodes)):
+        model_device.components(t_mid + 0.5 * block_s * nodes[k], x_ref, v_m_s, *args, out)
+        f = out[0]
+        mean += 0.5 * weights[k] * f
+        slope += 0.5 * weights[k] * f * nodes[k]
+    slope *= 6.0 / block_s          # 12/T^3 * integral of f (t - t_mid) dt
+    model_device.components(t_mid, x_ref + FD_DX_M, v_m_s, *args, out)
+    f_hi = out[0]
+    model_device.components(t_mid, x_ref - FD_DX_M, v_m_s, *args, out)
+    dfdx = (f_hi - out[0]) / (2.0 * FD_DX_M)
+    model_device.components(t_mid, x_ref, v_m_s + FD_DV_M_S, *args, out)
+    f_hi = out[0]
+    model_device.components(t_mid, x_ref, v_m_s - FD_DV_M_S, *args, out)
+    dfdv = (f_hi - out[0]) / (2.0 * FD_DV_M_S)
+    return mean, dfdx, dfdv, slope, x_ref, t_mid

@@ -562,3 +562,19 @@ def run_offline(config: RigConfig, commands=(), params=None, max_blocks=10_000_0
         np.array(acc.resistance).reshape(-1, 5), np.array(acc.holding, bool),
         np.concatenate(jaw_s), np.concatenate(jaw), np.concatenate(jaw_ph),
         np.concatenate(jaw_tr), acc.events, blocks, np.array(block_n, np.int64))
+
+
+def warm_up(params=None) -> float:
+    """
+    Run one short trial offline, so that every compiled (numba) function is loaded.
+
+    numba loads its cached machine code at a function's first call: in a fresh process
+    that cost ~0.1 s inside the first trial, which stalls a real-time rig at its start and
+    halves the measured speed of a short one.  Returns the wall seconds it took.
+    """
+    import time
+    t0 = time.perf_counter()
+    cfg = RigConfig(auto_trigger=True, realtime=False, ramp_rate_n_s=10000.0,
+                    after_impact_s=0.001)
+    run_offline(cfg, params=params)
+    return time.perf_counter() - t0
