@@ -47,6 +47,27 @@ if [ -n "$need" ]; then
 fi
 
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
-export ROS_DOMAIN_ID=$((1 + $$ % 101))   # a domain of this run's own, as make test does
+# A ROS domain of this run's own, taken as the tests take theirs (tests/ros_domain.py: a
+# flock per domain, and a domain whose DDS port is bound is passed over).  The lock file
+# stays open on fd 7 through the exec, so the domain is held until bench/run.py ends.
+domain=
+for _ in 1 2 3 4 5; do
+    read -r id lock < <(python - <<'PY'
+import sys
+sys.path.insert(0, 'tests')
+import ros_domain
+try:
+    domain, held = ros_domain.take()
+except ros_domain.DomainError as error:
+    sys.exit(f'bench: {error}')
+print(domain, ros_domain.lock_path(domain))
+PY
+) || { echo "bench: no free ROS domain" >&2; exit 1; }
+    exec 7<"$lock"
+    if flock -n 7; then domain=$id; break; fi    # taken in between: try again
+    exec 7<&-
+done
+[ -n "$domain" ] || { echo "bench: no free ROS domain" >&2; exit 1; }
+export ROS_DOMAIN_ID=$domain
 echo "bench: ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_DOMAIN_ID=$ROS_DOMAIN_ID"
 exec python bench/run.py "$@"
