@@ -48,7 +48,13 @@ class ConfigError(ValueError):
 
 @dataclasses.dataclass(frozen=True)
 class Spec:
-    """One command-line parameter of the rig (value in CLI units)."""
+    """
+    One command-line parameter of the rig (value in CLI units), spelled once.
+
+    ``field`` is the RigConfig attribute it sets ('sensors.x': of its SensorConfig; default:
+    the parameter's own name), ``to_si`` the factor from the CLI unit to SI.
+    ``RigConfig.from_values`` and ``cli_values`` are derived from these two.
+    """
 
     name: str
     default: object
@@ -58,6 +64,20 @@ class Spec:
     upper: float | None = None
     to_si: float = 1.0   # multiply a CLI value by this for SI
     description: str = ''
+    field: str = ''      # RigConfig attribute ('' = name)
+
+    @property
+    def target(self) -> str:
+        """Return the RigConfig attribute path this parameter sets."""
+        return self.field or self.name
+
+    def si(self, value):
+        """Return the SI value of a CLI value (unchanged when the unit is SI already)."""
+        return value * self.to_si if self.to_si != 1.0 else value
+
+    def cli(self, value):
+        """Return the CLI value of an SI value (the inverse of ``si``)."""
+        return value * (1.0 / self.to_si) if self.to_si != 1.0 else value
 
 
 _OPENER_TUNED_N = float(model.defaults()[P_INDEX['opener_force']])
@@ -68,13 +88,17 @@ _FO_LO, _FO_HI = model_conditions.OPENER_FORCE_RANGE_N
 
 SPECS = (
     Spec('initial_force', 100.0, 'float', 'N', _F_LO, _F_HI, 1.0,
-         'static bite force (Fstart) the subject builds up and holds before the release'),
+         'static bite force (Fstart) the subject builds up and holds before the release',
+         field='initial_force_n'),
     Spec('mouth_opening', 33.5, 'float', 'mm', _MO_LO * 1e3, _MO_HI * 1e3, 1e-3,
-         'incisor opening during the static bite'),
+         'incisor opening during the static bite',
+         field='mouth_opening_m'),
     Spec('travel_distance', 3.7, 'float', 'mm', _TD_LO * 1e3, _TD_HI * 1e3, 1e-3,
-         'free travel of the lower bar from release to its end stop'),
+         'free travel of the lower bar from release to its end stop',
+         field='travel_m'),
     Spec('opener_force', _OPENER_TUNED_N, 'float', 'N', _FO_LO, _FO_HI, 1.0,
-         'co-contraction force of the openers (default: the model\'s tuned Fopeners)'),
+         'co-contraction force of the openers (default: the model\'s tuned Fopeners)',
+         field='opener_force_n'),
     Spec('free_jaw', False, 'bool', '', description='the jaw moves without the lower bar'),
     Spec('sample_rate_hz', 10000, 'float', 'Hz', 1.0, STEP_RATE_HZ, 1.0,
          'sensor sample rate; must be 10000/k Hz so samples fall on the 0.1 ms steps'),
@@ -106,25 +130,35 @@ SPECS = (
     Spec('released_block_steps', 1, 'int', 'steps', 1, 100, 1.0,
          'lockstep block after the release, where Fresistance changes within 1 ms'),
     Spec('ramp_rate', 500.0, 'float', 'N/s', 10.0, 10000.0, 1.0,
-         'rate at which the subject builds up (and after the trial lowers) the bite force'),
+         'rate at which the subject builds up (and after the trial lowers) the bite force',
+         field='ramp_rate_n_s'),
     Spec('tremor', 0.0, 'float', 'N', 0.0, 10.0, 1.0,
-         'RMS of the subject\'s physiological tremor (8-12 Hz) on the bite force'),
+         'RMS of the subject\'s physiological tremor (8-12 Hz) on the bite force',
+         field='tremor_n'),
     Spec('after_impact', 10.0, 'float', 'ms', 0.0, 200.0, 1e-3,
-         'recording after the lower bar reached its end stop (as model.simulate)'),
+         'recording after the lower bar reached its end stop (as model.simulate)',
+         field='after_impact_s'),
     Spec('max_release', 200.0, 'float', 'ms', 5.0, 1000.0, 1e-3,
-         'longest time after release before the trial ends without an impact'),
+         'longest time after release before the trial ends without an impact',
+         field='max_release_s'),
     Spec('gauge_noise', 0.2, 'float', 'N', 0.0, 50.0, 1.0,
-         'strain-gauge white noise (standard deviation) when noise is on'),
+         'strain-gauge white noise (standard deviation) when noise is on',
+         field='sensors.gauge_noise_n'),
     Spec('gauge_bandwidth', 2000.0, 'float', 'Hz', 1.0, 1e6, 1.0,
-         'first-order low-pass of the strain-gauge amplifier when noise is on'),
+         'first-order low-pass of the strain-gauge amplifier when noise is on',
+         field='sensors.gauge_bandwidth_hz'),
     Spec('gauge_gain', 1.0, 'float', '', 0.5, 2.0, 1.0,
-         'calibration gain error of the strain gauge when noise is on (1 = exact)'),
+         'calibration gain error of the strain gauge when noise is on (1 = exact)',
+         field='sensors.gauge_gain'),
     Spec('gauge_offset', 0.0, 'float', 'N', -50.0, 50.0, 1.0,
-         'calibration offset of the strain gauge when noise is on'),
+         'calibration offset of the strain gauge when noise is on',
+         field='sensors.gauge_offset_n'),
     Spec('position_noise', 0.002, 'float', 'mm', 0.0, 1.0, 1e-3,
-         'position-sensor white noise (standard deviation) when noise is on'),
+         'position-sensor white noise (standard deviation) when noise is on',
+         field='sensors.position_noise_m'),
     Spec('position_resolution', 0.001, 'float', 'mm', 0.0, 1.0, 1e-3,
-         'position-sensor quantization step when noise is on (0 = none)'),
+         'position-sensor quantization step when noise is on (0 = none)',
+         field='sensors.position_resolution_m'),
     Spec('live_view', False, 'bool', '',
          description='serve the live topics to Foxglove on a WebSocket (127.0.0.1 only)'),
     Spec('live_view_port', 8765, 'int', '', 0, 65535,
@@ -208,27 +242,15 @@ class RigConfig:
         return RigConfig.from_values(values)
 
     def cli_values(self) -> dict:
-        """Name -> value in CLI units (the inverse of ``from_values``)."""
-        s = self.sensors
-        return {
-            'initial_force': self.initial_force_n, 'mouth_opening': self.mouth_opening_m * 1e3,
-            'travel_distance': self.travel_m * 1e3,
-            'opener_force': (_OPENER_TUNED_N if self.opener_force_n is None
-                             else self.opener_force_n),
-            'free_jaw': self.free_jaw, 'sample_rate_hz': self.sample_rate_hz,
-            'state_rate_hz': self.state_rate_hz, 'display_rate_hz': self.display_rate_hz,
-            'noise': self.noise, 'seed': self.seed, 'auto_trigger': self.auto_trigger,
-            'trials': self.trials, 'autostart': self.autostart, 'realtime': self.realtime,
-            'bag_path': self.bag_path, 'overwrite': self.overwrite, 'topics': list(self.topics),
-            'block_steps': self.block_steps, 'released_block_steps': self.released_block_steps,
-            'ramp_rate': self.ramp_rate_n_s, 'tremor': self.tremor_n,
-            'after_impact': self.after_impact_s * 1e3, 'max_release': self.max_release_s * 1e3,
-            'gauge_noise': s.gauge_noise_n, 'gauge_bandwidth': s.gauge_bandwidth_hz,
-            'gauge_gain': s.gauge_gain, 'gauge_offset': s.gauge_offset_n,
-            'position_noise': s.position_noise_m * 1e3,
-            'position_resolution': s.position_resolution_m * 1e3,
-            'live_view': self.live_view, 'live_view_port': self.live_view_port,
-        }
+        """Name -> value in CLI units (the inverse of ``from_values``), from ``SPECS``."""
+        out = {}
+        for spec in SPECS:
+            owner, _, attr = spec.target.rpartition('.')
+            out[spec.name] = spec.cli(getattr(self.sensors if owner else self, attr))
+        if self.opener_force_n is None:
+            out['opener_force'] = _OPENER_TUNED_N
+        out['topics'] = list(self.topics)
+        return out
 
     @staticmethod
     def from_values(values: dict | None = None, params=None) -> 'RigConfig':
@@ -257,27 +279,15 @@ class RigConfig:
                 f'display_rate_hz = {display:g} Hz does not fall on the sensor samples of '
                 f'sample_rate_hz = {STEP_RATE_HZ / k:g} Hz; allowed: sample_rate_hz / k for '
                 'an integer k >= 1.')
-        opener = v['opener_force']
-        cfg = RigConfig(
-            initial_force_n=v['initial_force'], mouth_opening_m=v['mouth_opening'] * 1e-3,
-            travel_m=v['travel_distance'] * 1e-3,
-            opener_force_n=None if opener == _OPENER_TUNED_N else opener,
-            free_jaw=v['free_jaw'], sample_rate_hz=STEP_RATE_HZ / k,
-            state_rate_hz=STEP_RATE_HZ / k_state, display_rate_hz=STEP_RATE_HZ / k_display,
-            noise=v['noise'],
-            seed=v['seed'], auto_trigger=v['auto_trigger'], trials=v['trials'],
-            autostart=v['autostart'], realtime=v['realtime'], bag_path=v['bag_path'],
-            overwrite=v['overwrite'],
-            topics=tuple(v['topics']), block_steps=v['block_steps'],
-            released_block_steps=v['released_block_steps'], ramp_rate_n_s=v['ramp_rate'],
-            tremor_n=v['tremor'], after_impact_s=v['after_impact'] * 1e-3,
-            max_release_s=v['max_release'] * 1e-3,
-            sensors=SensorConfig(
-                enabled=v['noise'], gauge_noise_n=v['gauge_noise'],
-                gauge_bandwidth_hz=v['gauge_bandwidth'], gauge_gain=v['gauge_gain'],
-                gauge_offset_n=v['gauge_offset'], position_noise_m=v['position_noise'] * 1e-3,
-                position_resolution_m=v['position_resolution'] * 1e-3),
-            live_view=v['live_view'], live_view_port=v['live_view_port'])
+        top, sensors = {}, {'enabled': v['noise']}
+        for spec in SPECS:
+            owner, _, attr = spec.target.rpartition('.')
+            (sensors if owner else top)[attr] = spec.si(v[spec.name])
+        top.update(sample_rate_hz=STEP_RATE_HZ / k, state_rate_hz=STEP_RATE_HZ / k_state,
+                   display_rate_hz=STEP_RATE_HZ / k_display, topics=tuple(v['topics']))
+        if top['opener_force_n'] == _OPENER_TUNED_N:    # the model's own Fopeners
+            top['opener_force_n'] = None
+        cfg = RigConfig(**top, sensors=SensorConfig(**sensors))
         check_condition(cfg.condition(), params)
         return cfg
 
