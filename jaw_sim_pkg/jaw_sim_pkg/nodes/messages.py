@@ -9,6 +9,7 @@ condition's rule for the opener force come from ``recording.format``.
 from __future__ import annotations
 
 import array
+import importlib
 import math
 import signal
 import sys
@@ -17,14 +18,12 @@ import numpy as np
 import rclpy
 import yaml
 from builtin_interfaces.msg import Time
-from jaw_interfaces.msg import (BarStateBlock, DeviceResistance, JawState, LowerBarPosition,
-                                ResistanceBlock, SensorBlock, StrainGaugeForce, TrialCondition,
-                                TrialEvent)
+from jaw_interfaces.msg import (BarStateBlock, JawState, ResistanceBlock, SensorBlock,
+                                TrialCondition, TrialEvent)
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.executors import ExternalShutdownException
 from rclpy.signals import SignalHandlerOptions
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rosgraph_msgs.msg import Clock
 
 from .. import model
 from ..model import layout as L
@@ -50,18 +49,14 @@ def qos_of(channel: fmt.Channel) -> QoSProfile:
     return LATCHED if channel.latched else RELIABLE_ALL
 
 
-TOPIC_TYPES = {
-    fmt.SENSOR_BLOCK.topic: SensorBlock,
-    rc.TOPIC_CLOCK: Clock,
-    rc.TOPIC_JAW_STATE: JawState,
-    rc.TOPIC_BAR_STATE_BLOCK: BarStateBlock,
-    rc.TOPIC_RESISTANCE_BLOCK: ResistanceBlock,
-    rc.TOPIC_RESISTANCE: DeviceResistance,
-    rc.TOPIC_STRAIN_GAUGE: StrainGaugeForce,
-    rc.TOPIC_POSITION: LowerBarPosition,
-    rc.TOPIC_EVENTS: TrialEvent,
-    rc.TOPIC_TRIAL_CONDITION: TrialCondition,
-}
+def message_class(full_type: str):
+    """Return the generated message class of 'pkg/msg/Type'."""
+    pkg, kind, name = full_type.split('/')
+    return getattr(importlib.import_module(f'{pkg}.{kind}'), name)
+
+
+# each rig topic's message class, from its channel's type (recording.format)
+TOPIC_TYPES = {ch.topic: message_class(ch.type) for ch in fmt.CHANNELS}
 
 NS_PER_SAMPLE = fmt.NS_PER_SAMPLE
 

@@ -49,7 +49,7 @@ SETTLE_S = 1.5     # time for DDS discovery to show another rig before this one 
 MIN_SPIN_S = 0.3   # of which at least this is spent taking the other rigs' announcements
 
 
-def _executor(context=None):
+def make_executor(context=None):
     """
     Return rclpy's C++ EventsExecutor where there is one, else the SingleThreadedExecutor.
 
@@ -213,7 +213,7 @@ def _run(argv, stop) -> int:
     except ConfigError as error:
         print(f'rig: {error}', file=sys.stderr)
         return 2
-    executor = _executor()
+    executor = make_executor()
     run_id = random.getrandbits(63) | 1
     record = config.bag_path.lower() != 'none'
     guard = RunGuard(run_id, config.bag_path if record else '')

@@ -194,13 +194,12 @@ class RigSession:
     def record(self, config, params, path: str, metadata: dict,
                timeout_s: float = RIG_TIMEOUT_S) -> dict:
         """Run one trial on the rig's simulator and device nodes; messages per topic."""
-        from rclpy.executors import SingleThreadedExecutor
         from rclpy.logging import LoggingSeverity
 
         from ..nodes.recorder_node import open_bag
-        from ..nodes.rig import RigNodes
+        from ..nodes.rig import RigNodes, make_executor
         ctx = self.context
-        executor = SingleThreadedExecutor(context=ctx)
+        executor = make_executor(ctx)     # the rig's own (events executor)
         writer = open_bag(config, params, path, chunk_span_ns=None, overwrite=True)
         rig = RigNodes(config, params, writer, context=ctx)
         try:
