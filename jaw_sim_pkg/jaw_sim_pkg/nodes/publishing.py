@@ -127,11 +127,13 @@ class RigPublisher:
         ``t_ns`` is the simulated time the bag logs it at (None: the latest one, for the
         unstamped lockstep messages).  Recorded first, then sent, as ``publish``.
         """
-        data = self._encoder.encode(values)
-        if self._sink is not None:
-            self._sink.write(self.topic, data, t_ns)
-        if self._send():
-            self._pub.publish(data)
+        send = self._send()
+        if self._sink is not None or send:      # nobody to take it: not even packed
+            data = self._encoder.encode(values)
+            if self._sink is not None:
+                self._sink.write(self.topic, data, t_ns)
+            if send:
+                self._pub.publish(data)
         self.count += 1
 
     def get_subscription_count(self) -> int:
