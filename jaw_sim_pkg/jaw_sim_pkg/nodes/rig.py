@@ -47,6 +47,7 @@ from .simulator_node import SimulatorNode
 
 SETTLE_S = 1.5     # time for DDS discovery to show another rig before this one starts
 MIN_SPIN_S = 0.3   # of which at least this is spent taking the other rigs' announcements
+HAND_OVER_S = 0.01  # wall s of lockstep exchanges between two looks at services and timers
 
 
 def make_executor(context=None):
@@ -161,23 +162,26 @@ class RigNodes:
             executor.spin_once(timeout_sec=0.0 if moved else 0.01)
         return 'done'
 
-    def _hand_over(self, exchanges: int = 20) -> bool:
+    def _hand_over(self, budget_s: float = HAND_OVER_S) -> bool:
         """
         Pass lockstep messages between the nodes in-process; tell if any moved.
 
-        At most ``exchanges`` blocks at a time, so that services, timers and a stop signal
-        are looked at every few milliseconds of simulated time.
+        For at most ``budget_s`` of wall time, so that services, timers and a stop signal are
+        looked at every few milliseconds.  Counted in wall time rather than in blocks: each
+        look (``spin_once``) gives the CPU away, and on a loaded machine getting it back
+        took milliseconds, which at a look every 20 blocks was half of the rig's time.
         """
         sim, dev = self.simulator, self.device
         moved = False
-        for _ in range(exchanges):
-            if not (sim.outbox or dev.outbox):
-                break
+        end = time.monotonic() + budget_s
+        while sim.outbox or dev.outbox:
             moved = True
             while sim.outbox:
                 dev.take_block(sim.outbox.popleft())
             while dev.outbox:
                 sim.take_reply(dev.outbox.popleft())
+            if time.monotonic() > end:
+                break
         return moved
 
     def close(self) -> None:
