@@ -38,6 +38,7 @@ from jaw_interfaces.msg import RigRun
 from ..recording import format as fmt
 from ..recording.mcap_writer import RecordingError
 from ..rig.config import ConfigError
+from ..rig.lockstep import warm_up
 from . import messages as mm
 from .device_node import DeviceNode
 from .publishing import BagSink
@@ -45,9 +46,11 @@ from .recorder_node import open_bag
 from .simulator_node import SimulatorNode
 
 SETTLE_S = 1.5     # time for DDS discovery to show another rig before this one starts
+MIN_SPIN_S = 0.3   # of which at least this is spent taking the other rigs' announcements
+HAND_OVER_S = 0.01  # wall s of lockstep exchanges between two looks at services and timers
 
 
-def _executor(context=None):
+def make_executor(context=None):
     """
     Return rclpy's C++ EventsExecutor where there is one, else the SingleThreadedExecutor.
 
@@ -159,23 +162,26 @@ class RigNodes:
             executor.spin_once(timeout_sec=0.0 if moved else 0.01)
         return 'done'
 
-    def _hand_over(self, exchanges: int = 20) -> bool:
+    def _hand_over(self, budget_s: float = HAND_OVER_S) -> bool:
         """
         Pass lockstep messages between the nodes in-process; tell if any moved.
 
-        At most ``exchanges`` blocks at a time, so that services, timers and a stop signal
-        are looked at every few milliseconds of simulated time.
+        For at most ``budget_s`` of wall time, so that services, timers and a stop signal are
+        looked at every few milliseconds.  Counted in wall time rather than in blocks: each
+        look (``spin_once``) gives the CPU away, and on a loaded machine getting it back
+        took milliseconds, which at a look every 20 blocks was half of the rig's time.
         """
         sim, dev = self.simulator, self.device
         moved = False
-        for _ in range(exchanges):
-            if not (sim.outbox or dev.outbox):
-                break
+        end = time.monotonic() + budget_s
+        while sim.outbox or dev.outbox:
             moved = True
             while sim.outbox:
-                dev.on_block(sim.outbox.popleft())
+                dev.take_block(sim.outbox.popleft())
             while dev.outbox:
-                sim.on_reply(dev.outbox.popleft())
+                sim.take_reply(dev.outbox.popleft())
+            if time.monotonic() > end:
+                break
         return moved
 
     def close(self) -> None:
@@ -189,18 +195,17 @@ class RigNodes:
 def main(args=None):
     argv = sys.argv if args is None else list(args)
     try:
-        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+        ros = rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     except Exception as error:  # a malformed --ros-args line: say so, no traceback
         print(f'rig: the command line is not valid ROS arguments ({error}).'.replace('\n', ' '),
               file=sys.stderr)
         return 2
-    stop = mm.StopFlag()
-    try:
-        return _run(argv, stop)
-    except ExternalShutdownException:
-        return 0
-    finally:
-        rclpy.try_shutdown()
+    with ros:                   # ros2/examples: the context ends with the block
+        stop = mm.StopFlag()
+        try:
+            return _run(argv, stop)
+        except ExternalShutdownException:
+            return 0
 
 
 LIVE_VIEW_DRAIN_S = 1.0   # s the live view may still forward after the last block
@@ -212,12 +217,15 @@ def _run(argv, stop) -> int:
     except ConfigError as error:
         print(f'rig: {error}', file=sys.stderr)
         return 2
-    executor = _executor()
+    executor = make_executor()
     run_id = random.getrandbits(63) | 1
     record = config.bag_path.lower() != 'none'
     guard = RunGuard(run_id, config.bag_path if record else '')
     executor.add_node(guard)
-    conflict = guard.wait(executor, stop)
+    # while DDS discovers the other rigs: load the compiled physics, so that the first
+    # trial runs at full speed (counted in the settle time: discovery runs meanwhile)
+    warm_s = warm_up()
+    conflict = guard.wait(executor, stop, max(SETTLE_S - warm_s, MIN_SPIN_S))
     if conflict is not None:
         print(f'rig: {conflict}', file=sys.stderr)
         return 2
