@@ -18,6 +18,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from ..mechanisms.base import Mechanism, check_tables, fill_tables, table_times
+from ..mechanisms.hooks import apply_sensors, batch_state_hook
 from ..model import sensors, simulate_batch
 from ..model.conditions import FSTART_RANGE_N
 from ..model.parameters import INDEX
@@ -123,9 +124,12 @@ def predict(data: list[ConditionData], params: np.ndarray, mechanism=None,
     conds = release_conditions(data, p)
     t_max = max(cd.t_s[-1] for cd in data) + 1e-3
     dt = float(data[0].t_s[1] - data[0].t_s[0])
+    # plug-in state hooks at the condition means (no trial, no generator)
+    hook, hook_q = batch_state_hook(mechs, values or {}, conds)
     trials = simulate_batch(conds, p, static_s=PRE_S + 2e-3, t_max_s=t_max,
                             after_impact_s=AFTER_IMPACT_S, n_sub=n_sub,
-                            aux_hooks=mechanism_hooks(mechs, values, conds))
+                            aux_hooks=mechanism_hooks(mechs, values, conds),
+                            state_hook=hook, hook_q=hook_q)
     out = []
     for cd, tr in zip(data, trials):
         f_true = tr['f_output_n'].copy()
@@ -133,6 +137,7 @@ def predict(data: list[ConditionData], params: np.ndarray, mechanism=None,
         # before the release the bite is the subject's (the data's held line), in true force
         f_true[held] = true_force(cd.hold_force(tr.t[held]), p)
         f_s, x_s = sensor_view(tr.t, f_true, tr['lower_bar_position_m'], p, dt)
+        f_s, x_s = apply_sensors(mechs, values or {}, cd.condition, tr.t, f_s, x_s)
         x_grid = np.interp(cd.t_s, tr.t, x_s)
         row = {'force_n': np.interp(cd.t_s, tr.t, f_s), 'position_m': x_grid, 'trial': tr}
         if 'velocity_m_s' in signals:

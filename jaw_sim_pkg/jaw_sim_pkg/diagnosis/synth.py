@@ -22,6 +22,7 @@ from ..model.calibration_trial import DEFAULT_FIXTURES, simulate_calibration
 from ..model.parameters import INDEX, REGISTRY, defaults
 from . import variants as variant_mod
 from .dataset import TrialRecord
+from ..mechanisms.hooks import apply_sensors, batch_state_hook
 from .predict import apply_all, mechanism_hooks, sensor_view
 
 DEFAULT_FSTARTS_N = (40.0, 70.0, 100.0)
@@ -180,17 +181,21 @@ def synthesize(mechanism, seed: int, magnitude=None, protocol: Protocol | None =
     t_max = 0.05
     # the recordings are integrated twice as finely as the finder's model (predict.N_SUB), so
     # the finder never profits from sharing the data's discretization
+    # plug-in state hooks per trial: trial i is conds[i], with generators seeded from the seed
+    hook, hook_q = batch_state_hook(mechs, values, conds, seed=seed)
     sims = simulate_batch(conds, np.array(params), static_s=0.01, t_max_s=t_max,
                           after_impact_s=0.01, dt_s=dt, n_sub=SYNTH_N_SUB,
-                          aux_hooks=mechanism_hooks(mechs, values, conds))
+                          aux_hooks=mechanism_hooks(mechs, values, conds),
+                          state_hook=hook, hook_q=hook_q)
     trials = []
-    for c, p, (subj, rep), tr in zip(conds, params, meta, sims):
+    for i, (c, p, (subj, rep), tr) in enumerate(zip(conds, params, meta, sims)):
         f_true = tr['f_output_n'].copy()
         if protocol.ramp_n_s > 0.0:
             # released while still building up the bite (as the rig's auto-trigger does)
             held = tr.t < 0.0
             f_true[held] = c.fstart_n + protocol.ramp_n_s * tr.t[held]
         f, x = sensor_view(tr.t, f_true, tr['lower_bar_position_m'], p, dt)
+        f, x = apply_sensors(mechs, values, c, tr.t, f, x, trial=i, seed=seed)
         if protocol.noise:
             f = f + FORCE_NOISE_N * rng.standard_normal(f.size)
             x = x + POSITION_NOISE_M * rng.standard_normal(x.size)

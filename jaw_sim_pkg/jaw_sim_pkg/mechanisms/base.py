@@ -9,7 +9,11 @@ both of two ways:
   'mechanism' in ``model.parameters`` is zero in the paper's model);
 * ``tables`` returns time tables from the release on (an external force on the mandible, in
   N, opening positive; multipliers of the closer and opener recruitment), which the kernel
-  interpolates.  This is the hook for plug-in mechanisms written by users.
+  interpolates.  This is the simplest hook for plug-in mechanisms written by users.
+
+Plug-ins may also see the model state (``state_hook``, compiled into the kernel, acting in the
+hold too), transform the recorded signals (``sensor``) and vary per trial (``hook_values``);
+``hooks`` checks and runs them.
 
 A plug-in is a Python file that defines a subclass of ``Mechanism`` (or a module-level
 ``MECHANISM`` instance); ``load_plugin(path)`` imports it.
@@ -113,6 +117,35 @@ class Mechanism(abc.ABC):
         """
         return None
 
+    # --- hooks that see the state, the sensors and the trial (contracts: examples/README.md)
+    # state_hook(t_s, y, m, q, out): forces and recruitment multipliers from the model state,
+    # during the hold and after the release (model.state_hook); a plain function (module level
+    # or staticmethod), compiled with numba when the mechanism is loaded
+    state_hook = None
+    state_outputs: tuple = ()        # what state_hook writes: names of model.state_hook.OUTPUTS
+    compile_state_hook: bool = True  # False: run state_hook as plain Python (10-100x slower)
+
+    def hook_values(self, values: dict, condition, trial=None, rng=None):
+        """
+        Return the numbers ``state_hook`` reads as ``q`` (a 1-D float array).
+
+        Default: the parameter values in declaration order.  ``trial`` (the trial's index) and
+        ``rng`` (a numpy Generator seeded for that trial and this mechanism) are given in
+        synthesis; the finder predicts condition means and passes None for both, so return
+        the mean behaviour there (e.g. no random-phase part).
+        """
+        return np.array([values[q.name] for q in self.parameters], dtype=np.float64)
+
+    def sensor(self, values: dict, condition, t_s, force_n, position_m, trial=None, rng=None):
+        """
+        Return what the sensors report of the recorded signals, or None (ideal).
+
+        ``t_s`` [s from release], ``force_n`` [N] and ``position_m`` [m] are one trial's
+        samples after the device's own sensor model; return a dict with ``force_n`` and/or
+        ``position_m`` (same shape).  ``trial`` and ``rng`` as in ``hook_values``.
+        """
+        return None
+
     def describe(self) -> str:
         pars = ', '.join(f'{p.name} [{p.lower:g}-{p.upper:g} {p.unit}]' for p in self.parameters)
         return f'{self.name}: {self.summary} Parameters: {pars}. Literature: {self.literature}'
@@ -186,6 +219,8 @@ def check_class(cls) -> None:
     for k in cls.fixed:
         if k not in INDEX:
             raise PluginError(f'{who}: fixed names {k!r}, which is no registry slot')
+    from .hooks import check_hook_class
+    check_hook_class(cls, who)
 
 
 def registry_parameter(name: str, physiological: tuple, description: str = ''):
@@ -216,7 +251,10 @@ def probe(mech: Mechanism, where: str = '') -> None:
     if np.shape(p) != defaults().shape or not np.all(np.isfinite(p)):
         raise PluginError(f'{who}: apply must return a finite parameter vector of '
                           f'{defaults().size} values')
-    check_tables(mech, values, Condition(100.0, 0.0335, 0.0037), table_times(), who)
+    cond = Condition(100.0, 0.0335, 0.0037)
+    check_tables(mech, values, cond, table_times(), who)
+    from .hooks import probe_hooks
+    probe_hooks(mech, values, cond, who)
 
 
 def check_tables(mech: Mechanism, values: dict, condition, t_s, who: str = '') -> dict | None:

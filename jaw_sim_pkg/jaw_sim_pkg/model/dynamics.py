@@ -48,6 +48,17 @@ _DEA_D, _DEA_T = _P['deactivation_depth'], _P['deactivation_time_constant']
 _SPREAD = _P['sarcomere_length_spread']
 _TS_C = _P['tooth_suspension_damping']
 
+# a plug-in's state hook: off in this module's kernel; ``model.state_hook`` compiles a copy of
+# ``evaluate_into`` with these globals replaced (numba freezes globals at compile time, so the
+# plain kernel keeps no trace of the hook, and the hooked one calls it directly)
+_STATE_HOOK = False
+_HOOK_M, _HOOK_N_M, _HOOK_OUT, _HOOK_Q = L.N_AUX, 9, L.N_AUX + 9, L.N_AUX + 13
+
+
+@njit
+def _state_hook(t_s, y, m, q, out):
+    """Stand-in for a plug-in's state hook (never called: ``_STATE_HOOK`` is False)."""
+
 
 @njit_inline
 def fibre_force(l_fibre, v_fibre, l_static, recruitment, vmax, k, fmax, l_opt, p, flags, out3):
@@ -165,17 +176,12 @@ def evaluate_into(t, y, p, aux, dy, obs, tmp):
         lf_c = lc_mtu - lt_c
         vf_c = -vm
         ltd_c = 0.0
+        ft_c = 0.0      # the fibres' force, below (it depends on the recruitment)
     else:
         lf_c = y[L.CLOSER_FIBRE_LENGTH]
         vf_c = y[L.CLOSER_FIBRE_VELOCITY]
         lt_c = lc_mtu - lf_c
         ltd_c = -vm - vf_c
-    ff_c = fibre_force(lf_c, vf_c, aux[L.CLOSER_FIBRE_STATIC], r_c, aux[L.CLOSER_VMAX],
-                       aux[L.CLOSER_K], p[_C_FMAX], p[_C_LOPT], p, flags, tmp)
-    act_c, pas_c, iso_c = tmp[0], tmp[1], tmp[2]
-    if rigid:
-        ft_c = ff_c
-    else:
         ft_c = tendinous_sheet.force(lt_c, ltd_c, p[_C_LTS], p[_T_EPS], p[_T_SHAPE], p[_C_FMAX],
                                      p[_T_DAMP], p[_T_LIN])
 
@@ -186,9 +192,6 @@ def evaluate_into(t, y, p, aux, dy, obs, tmp):
     vf_o = y[L.OPENER_FIBRE_VELOCITY]
     lt_o = lo_mtu - lf_o
     ltd_o = follow * vm - vf_o
-    ff_o = fibre_force(lf_o, vf_o, aux[L.OPENER_FIBRE_STATIC], r_o, aux[L.OPENER_VMAX],
-                       aux[L.OPENER_K], p[_O_FMAX], p[_O_LOPT], p, flags, tmp)
-    act_o, pas_o, iso_o = tmp[0], tmp[1], tmp[2]
     ft_o = tendinous_sheet.force(lt_o, ltd_o, p[_O_LTS], p[_T_EPS], p[_T_SHAPE], p[_O_FMAX],
                                  p[_T_DAMP], p[_T_LIN])
 
@@ -198,6 +201,44 @@ def evaluate_into(t, y, p, aux, dy, obs, tmp):
     else:
         f_out = tooth_suspension.force(aux[L.SUSPENSION_PRECOMPRESSION] + d - xb, p[_K_TS],
                                        vm - vb, p[_TS_C])
+
+    f_bar = 0.0
+    if _STATE_HOOK:
+        # a plug-in's state hook (model.state_hook): it sees the state, the sheets and the
+        # muscle forces, then adds forces and scales the recruitment (compiled in only when a
+        # hooked kernel is built; this branch is gone from the plain kernel)
+        hm = aux[_HOOK_M:_HOOK_M + _HOOK_N_M]
+        if rigid:
+            ft_c = fibre_force(lf_c, vf_c, aux[L.CLOSER_FIBRE_STATIC], r_c, aux[L.CLOSER_VMAX],
+                               aux[L.CLOSER_K], p[_C_FMAX], p[_C_LOPT], p, flags, tmp)
+        hm[0] = lt_c
+        hm[1] = ltd_c
+        hm[2] = ft_c
+        hm[3] = lt_o
+        hm[4] = ltd_o
+        hm[5] = ft_o
+        hm[6] = f_out
+        hm[7] = aux[L.CLOSER_FIBRE_STATIC]
+        hm[8] = aux[L.OPENER_FIBRE_STATIC]
+        ho = aux[_HOOK_OUT:_HOOK_OUT + 4]
+        ho[0] = 0.0
+        ho[1] = 0.0
+        ho[2] = 1.0
+        ho[3] = 1.0
+        _state_hook(t - aux[L.T_RELEASE], y, hm, aux[_HOOK_Q:], ho)
+        f_ext += ho[0]
+        f_bar = ho[1]
+        r_c *= ho[2]
+        r_o *= ho[3]
+
+    ff_c = fibre_force(lf_c, vf_c, aux[L.CLOSER_FIBRE_STATIC], r_c, aux[L.CLOSER_VMAX],
+                       aux[L.CLOSER_K], p[_C_FMAX], p[_C_LOPT], p, flags, tmp)
+    act_c, pas_c, iso_c = tmp[0], tmp[1], tmp[2]
+    if rigid:
+        ft_c = ff_c
+    ff_o = fibre_force(lf_o, vf_o, aux[L.OPENER_FIBRE_STATIC], r_o, aux[L.OPENER_VMAX],
+                       aux[L.OPENER_K], p[_O_FMAX], p[_O_LOPT], p, flags, tmp)
+    act_o, pas_o, iso_o = tmp[0], tmp[1], tmp[2]
 
     # resistance of the device
     if released and not free_jaw:
@@ -222,7 +263,7 @@ def evaluate_into(t, y, p, aux, dy, obs, tmp):
     dy[L.MANDIBLE_VELOCITY] = a_m
     if released and not free_jaw:
         dy[L.LOWER_BAR_POSITION] = vb
-        dy[L.LOWER_BAR_VELOCITY] = (f_out - f_res) / p[_M_BAR]
+        dy[L.LOWER_BAR_VELOCITY] = (f_out - f_res - f_bar) / p[_M_BAR]
     else:
         dy[L.LOWER_BAR_POSITION] = 0.0
         dy[L.LOWER_BAR_VELOCITY] = 0.0

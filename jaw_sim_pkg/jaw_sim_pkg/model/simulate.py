@@ -30,6 +30,9 @@ from .parameters import INDEX, defaults
 DT_S = 1e-4
 N_SUB = 1   # internal steps per 0.1 ms output row (see above)
 RELEASE_LEVEL = 2   # the first step after the release as 2**RELEASE_LEVEL sub-steps
+# the hold is integrated only in a kernel with a state hook (``model.state_hook`` compiles a
+# copy of ``_run`` with this True): without one the static bite is an exact equilibrium
+_INTEGRATE_HOLD = False
 
 
 @njit
@@ -58,7 +61,7 @@ def _run(p, aux, y, dt, n_sub, n_static, after_impact_s, t_max_s, out, summary):
         if k == n_static:
             aux[L.RELEASED] = 1.0
             invalidate(ws)
-        if k < n_static:
+        if k < n_static and not _INTEGRATE_HOLD:
             # the static bite is an exact equilibrium: nothing moves until the release
             k += 1
             record(t0 + k * dt, y, p, aux, ws, out[row])
@@ -157,7 +160,7 @@ def _kernel(kernel):
 
 def simulate_batch(conditions, params=None, *, static_s=0.005, after_impact_s=0.010,
                    t_max_s=0.2, dt_s=DT_S, n_sub=N_SUB, aux_hooks=None,
-                   kernel=None) -> list[Trial]:
+                   kernel=None, state_hook=None, hook_q=None) -> list[Trial]:
     """
     Simulate many trials in one parallel call.
 
@@ -166,6 +169,9 @@ def simulate_batch(conditions, params=None, *, static_s=0.005, after_impact_s=0.
     the static equilibrium is set (the plug-in mechanisms' time tables).
     ``kernel`` 'scalar' (the reference) or 'simd' (``model.simd``, the same integration with
     one SIMD lane per trial); default: the environment variable JAW_SIM_KERNEL, else scalar.
+    ``state_hook``: a compiled plug-in hook (``model.state_hook``), with ``hook_q`` its
+    numbers per trial (n_trials x n); the hold is then integrated, and the batch runs on the
+    scalar kernel whatever ``kernel`` says (the SIMD kernel has no hooks).
     Raises ConditionError (a ValueError) for a condition the model cannot hold.
     """
     kernel = _kernel(kernel)
@@ -173,10 +179,18 @@ def simulate_batch(conditions, params=None, *, static_s=0.005, after_impact_s=0.
     nb = len(conditions)
     p = defaults() if params is None else np.asarray(params, dtype=np.float64)
     P = np.array(np.broadcast_to(p, (nb, p.shape[-1])), dtype=np.float64)
-    AUX = np.empty((nb, L.N_AUX))
+    if state_hook is not None:
+        from . import state_hook as hooked
+        P = np.ascontiguousarray(P)     # one compiled layout for the hooked kernel
+        Q = np.asarray(hook_q, dtype=np.float64).reshape(nb, -1)
+        AUX = np.zeros((nb, hooked.aux_size(Q.shape[1])))
+        for b in range(nb):
+            hooked.set_q(AUX[b], Q[b])
+    else:
+        AUX = np.empty((nb, L.N_AUX))
     Y = np.empty((nb, L.N_STATE))
     for b, c in enumerate(conditions):
-        Y[b], AUX[b] = static_state(P[b], c)
+        Y[b], AUX[b, :L.N_AUX] = static_state(P[b], c)
         if aux_hooks is not None and aux_hooks[b] is not None:
             aux_hooks[b](AUX[b])
     n_static = int(round(static_s / dt_s))
@@ -188,14 +202,21 @@ def simulate_batch(conditions, params=None, *, static_s=0.005, after_impact_s=0.
         # laws the SIMD kernel does not have yet (the tendon's linear share, the magnet's
         # gap): the reference kernel computes these batches
         kernel = 'scalar'
+    run, run_batch = _run, _run_batch
+    if state_hook is not None:
+        kernel = 'scalar'
+        run, run_batch = hooked.kernels(state_hook)
     if kernel == 'simd':
         from .simd import run_batch
         run_batch(P, AUX, Y, dt_s, n_sub, n_static, after_impact_s, t_max_s, OUT, SUM)
     elif nb == 1:   # one trial: the parallel loop's thread start-up would cost more than it gives
-        _run(P[0], AUX[0], Y[0], dt_s, n_sub, n_static, after_impact_s, t_max_s, OUT[0], SUM[0])
+        run(P[0], AUX[0], Y[0], dt_s, n_sub, n_static, after_impact_s, t_max_s, OUT[0], SUM[0])
+    elif run_batch is None:
+        hooked.run_threads(run, P, AUX, Y, dt_s, n_sub, n_static, after_impact_s, t_max_s, OUT,
+                           SUM, _round_robin(nb, numba.get_num_threads()))
     else:
-        _run_batch(P, AUX, Y, dt_s, n_sub, n_static, after_impact_s, t_max_s, OUT, SUM,
-                   _round_robin(nb, numba.get_num_threads()))
+        run_batch(P, AUX, Y, dt_s, n_sub, n_static, after_impact_s, t_max_s, OUT, SUM,
+                  _round_robin(nb, numba.get_num_threads()))
     trials = []
     for b, c in enumerate(conditions):
         n = int(SUM[b, 0])

@@ -1,0 +1,274 @@
+"""
+The plug-in hooks that see the state, the sensors and the trial: checked, compiled, combined.
+
+``synth`` and the finder's prediction call the same two functions, so a hidden effect and its
+fitted model are one computation:
+
+* ``batch_state_hook``: the mechanisms' state hooks as one compiled hook plus each trial's
+  numbers ``q`` (``Mechanism.hook_values``), for ``model.simulate_batch``;
+* ``apply_sensors``: the mechanisms' ``sensor`` transformations of a trial's recorded force
+  and position, after the device's own sensor model and before the noise.
+
+Per-trial randomness: in synthesis each mechanism's hooks get a numpy Generator seeded by
+(set seed, trial index, mechanism position, hook); the finder passes none (condition means).
+Every output is checked (shape, NaN, infinity, exceptions) with one-line ``PluginError``s.
+"""
+
+from __future__ import annotations
+
+import inspect
+
+import numba
+import numpy as np
+
+from ..model import state_hook as kernel_hook
+from ..model.dynamics import evaluate
+from .base import PluginError
+
+_STATE, _SENSOR = 0, 1      # which hook a per-trial generator is for
+SENSOR_KEYS = ('force_n', 'position_m')
+
+
+def raw_state_hook(mech):
+    """The mechanism's state hook as written (a function or numba dispatcher), or None."""
+    fn = inspect.getattr_static(type(mech), 'state_hook', None)
+    return fn.__func__ if isinstance(fn, staticmethod) else fn
+
+
+def has_sensor(mech) -> bool:
+    return getattr(type(mech), 'sensor', None) is not _base_sensor()
+
+
+def _base_sensor():
+    from .base import Mechanism
+    return Mechanism.sensor
+
+
+def check_hook_class(cls, who: str) -> None:
+    """Static checks of the hook attributes (called by ``base.check_class``)."""
+    fn = inspect.getattr_static(cls, 'state_hook', None)
+    fn = fn.__func__ if isinstance(fn, staticmethod) else fn
+    outs = cls.state_outputs
+    if not isinstance(outs, tuple) or not all(isinstance(o, str) for o in outs):
+        raise PluginError(f'{who}: state_outputs must be a tuple of names')
+    for o in outs:
+        if o not in kernel_hook.OUTPUTS:
+            raise PluginError(f'{who}: state_outputs names the unknown output {o!r}; known: '
+                              f'{", ".join(kernel_hook.OUTPUTS)}')
+    if fn is None:
+        if outs:
+            raise PluginError(f'{who}: state_outputs is set but there is no state_hook')
+        return
+    if not callable(fn):
+        raise PluginError(f'{who}: state_hook must be a function hook(t_s, y, m, q, out)')
+    if not outs:
+        raise PluginError(f'{who}: state_hook needs state_outputs, the names of the outputs it '
+                          f'writes (of {", ".join(kernel_hook.OUTPUTS)})')
+
+
+_COMPILED: dict = {}
+
+
+def compiled_state_hook(mech, who: str = ''):
+    """Return the mechanism's state hook ready for the kernel (compiled once per class)."""
+    fn = raw_state_hook(mech)
+    if fn is None:
+        return None
+    cls = type(mech)
+    if cls not in _COMPILED:
+        if isinstance(fn, numba.core.dispatcher.Dispatcher):
+            _COMPILED[cls] = fn
+        elif mech.compile_state_hook:
+            _COMPILED[cls] = numba.njit(nogil=True, error_model='numpy')(fn)
+        else:
+            _COMPILED[cls] = kernel_hook.python_hook(fn)
+    return _COMPILED[cls]
+
+
+def hook_values(mech, values: dict, condition, trial=None, rng=None, who: str = ''):
+    """Return ``mech.hook_values(...)`` checked: a 1-D finite float array."""
+    who = who or f'mechanism {mech.name}'
+    try:
+        q = mech.hook_values(values, condition, trial, rng)
+    except Exception as e:  # a user's code: report it, never its traceback
+        raise PluginError(f'{who}: hook_values raised {type(e).__name__}: {e} (condition '
+                          f'{condition.label})') from None
+    try:
+        q = np.asarray(q, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise PluginError(f'{who}: hook_values must return numbers (a 1-D array)') from None
+    if q.ndim != 1:
+        raise PluginError(f'{who}: hook_values returned shape {q.shape}; it must be 1-D')
+    if not np.all(np.isfinite(q)):
+        raise PluginError(f'{who}: hook_values returned NaN or infinite values (condition '
+                          f'{condition.label})')
+    return q
+
+
+def trial_rng(seed, trial, position: int, which: int):
+    """The Generator of one mechanism's hook in one trial of a set (None in the finder)."""
+    if seed is None or trial is None:
+        return None
+    return np.random.default_rng([int(seed), int(trial), position, which])
+
+
+_COMBINED: dict = {}
+
+
+def batch_state_hook(mechs, values: dict, conditions, seed=None):
+    """
+    Return (hook, q) for ``simulate_batch``, or (None, None) when no mechanism has one.
+
+    ``seed``: the set's seed in synthesis (trial i is the i-th condition, per-trial
+    generators); None in the finder (condition means: trial and rng None).
+    """
+    hooked = [(k, m) for k, m in enumerate(mechs) if raw_state_hook(m) is not None]
+    if not hooked:
+        return None, None
+    rows = []
+    for i, c in enumerate(conditions):
+        trial = None if seed is None else i
+        rows.append([hook_values(m, values, c, trial, trial_rng(seed, trial, k, _STATE))
+                     for k, m in hooked])
+    sizes = tuple(q.size for q in rows[0])
+    for r, c in zip(rows, conditions):
+        got = tuple(q.size for q in r)
+        if got != sizes:
+            m = hooked[[a != b for a, b in zip(got, sizes)].index(True)][1]
+            raise PluginError(f'mechanism {m.name}: hook_values returned {got} numbers for '
+                              f'condition {c.label} but {sizes} for {conditions[0].label}; '
+                              'it must return as many for every trial')
+    fns = tuple(compiled_state_hook(m) for _, m in hooked)
+    key = (tuple(id(f) for f in fns), sizes)
+    if key not in _COMBINED:
+        _COMBINED[key] = (fns, kernel_hook.combine(fns, sizes))
+    q = np.array([np.concatenate(r) if r else np.zeros(0) for r in rows])
+    return _COMBINED[key][1], q
+
+
+def check_sensor(mech, values, condition, t_s, force_n, position_m, trial=None, rng=None,
+                 who: str = ''):
+    """Return (force, position) after ``mech.sensor``, checked (PluginError otherwise)."""
+    who = who or f'mechanism {mech.name}'
+    try:
+        out = mech.sensor(values, condition, t_s, force_n.copy(), position_m.copy(), trial, rng)
+    except Exception as e:  # a user's code: report it, never its traceback
+        raise PluginError(f'{who}: sensor raised {type(e).__name__}: {e} (condition '
+                          f'{condition.label})') from None
+    if out is None:
+        return force_n, position_m
+    if not isinstance(out, dict):
+        raise PluginError(f'{who}: sensor must return a dict or None, not {type(out).__name__}')
+    res = {'force_n': force_n, 'position_m': position_m}
+    for key, v in out.items():
+        if key not in SENSOR_KEYS:
+            raise PluginError(f'{who}: sensor returned the unknown key {key!r}; known: '
+                              f'{", ".join(SENSOR_KEYS)}')
+        arr = np.asarray(v, dtype=np.float64)
+        if arr.shape != np.shape(t_s):
+            raise PluginError(f'{who}: sensor {key!r} has shape {arr.shape}; it must have one '
+                              f'value per sample {np.shape(t_s)}')
+        if not np.all(np.isfinite(arr)):
+            raise PluginError(f'{who}: sensor {key!r} has NaN or infinite values (condition '
+                              f'{condition.label})')
+        res[key] = arr
+    return res['force_n'], res['position_m']
+
+
+def apply_sensors(mechs, values: dict, condition, t_s, force_n, position_m, trial=None,
+                  seed=None):
+    """A trial's recorded (force, position) through every mechanism's ``sensor``, in order."""
+    for k, m in enumerate(mechs):
+        if has_sensor(m):
+            force_n, position_m = check_sensor(m, values, condition, t_s, force_n, position_m,
+                                               trial, trial_rng(seed, trial, k, _SENSOR))
+    return force_n, position_m
+
+
+# --- the probe call when loading ---------------------------------------------------------
+
+def _probe_points(condition):
+    """(t_s, y, m) at the static bite and in a moving state: what a hook is called with."""
+    from ..model import layout as L
+    from ..model.equilibrium import static_state
+    from ..model.parameters import defaults
+    p = defaults()
+    y0, aux = static_state(p, condition)
+    moving = y0.copy()
+    moving[L.MANDIBLE_POSITION] += 1e-3
+    moving[L.LOWER_BAR_POSITION] += 1e-3
+    moving[L.MANDIBLE_VELOCITY] = moving[L.LOWER_BAR_VELOCITY] = 0.3
+    moving[L.OPENER_FIBRE_LENGTH] += 1e-3
+    dy, obs = np.empty(L.N_STATE), np.empty(L.N_CHANNELS)
+    out = []
+    for t, y in ((-0.003, y0), (0.0, y0), (0.005, moving), (0.03, moving)):
+        aux[L.RELEASED] = 1.0 if t > 0.0 else 0.0
+        evaluate(t, y, p, aux, dy, obs)
+        m = np.array([obs[L.CH[c]] for c in (
+            'closer_tendon_length_m', 'closer_tendon_velocity_m_s', 'closer_tendon_force_n',
+            'opener_tendon_length_m', 'opener_tendon_velocity_m_s', 'opener_tendon_force_n',
+            'f_output_n')] + [aux[L.CLOSER_FIBRE_STATIC], aux[L.OPENER_FIBRE_STATIC]])
+        out.append((t, y.copy(), m))
+    return out
+
+
+def _call_hook(fn, t, y, m, q, who, what):
+    out = np.array(kernel_hook.OUTPUT_DEFAULTS)
+    try:
+        fn(t, y.copy(), m.copy(), q.copy(), out)
+    except numba.core.errors.NumbaError as e:
+        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        raise PluginError(f'{who}: state_hook does not compile with numba ({first}); fix it, '
+                          'or set compile_state_hook = False to run it as plain Python '
+                          '(slower)') from None
+    except Exception as e:  # a user's code: report it, never its traceback
+        msg = str(e).strip().splitlines()[0] if str(e).strip() else ''
+        raise PluginError(f'{who}: state_hook raised {type(e).__name__}: {msg} ({what})') \
+            from None
+    return out
+
+
+def probe_state_hook(mech, values, condition, who):
+    """Call the state hook as Python and compiled at probe states; check what it writes."""
+    fn = raw_state_hook(mech)
+    if fn is None:
+        return
+    py = getattr(fn, 'py_func', fn)
+    rng = np.random.default_rng(0)
+    for trial, g in ((None, None), (0, rng)):
+        q = hook_values(mech, values, condition, trial, g, who)
+        for t, y, m in _probe_points(condition):
+            what = f'probe call at t = {t * 1e3:g} ms, condition {condition.label}'
+            out = _call_hook(py, t, y, m, q, who, what)
+            for name, v, d in zip(kernel_hook.OUTPUTS, out, kernel_hook.OUTPUT_DEFAULTS):
+                if not np.isfinite(v):
+                    raise PluginError(f'{who}: state_hook output {name!r} is NaN or infinite '
+                                      f'({what})')
+                if name not in mech.state_outputs and v != d:
+                    raise PluginError(f'{who}: state_hook wrote {name!r}, which state_outputs '
+                                      f'does not declare ({", ".join(mech.state_outputs)})')
+                if name.endswith('_gain') and v < 0.0:
+                    raise PluginError(f'{who}: state_hook output {name!r} = {v:g} is '
+                                      f'negative; a recruitment multiplier must be >= 0 ({what})')
+            comp = _call_hook(compiled_state_hook(mech), t, y, m, q, who, what)
+            if not np.allclose(comp, out, rtol=1e-9, atol=1e-12):
+                raise PluginError(f'{who}: state_hook gives {comp.tolist()} compiled and '
+                                  f'{out.tolist()} as Python ({what}); it must be the same '
+                                  'function of its arguments')
+
+
+def probe_sensor(mech, values, condition, who):
+    """Call ``sensor`` once on a typical trial's signals and check what it returns."""
+    if not has_sensor(mech):
+        return
+    t = np.arange(-30, 400) * 1e-4
+    f = np.where(t < 0.0, condition.fstart_n, condition.fstart_n * np.exp(-np.maximum(t, 0) / 5e-3))
+    x = np.clip(t, 0.0, None) * 0.2
+    for trial, g in ((None, None), (0, np.random.default_rng(0))):
+        check_sensor(mech, values, condition, t, f, x, trial, g, who)
+
+
+def probe_hooks(mech, values, condition, who):
+    """The probe calls of the state, per-trial and sensor hooks (``base.probe``)."""
+    probe_state_hook(mech, values, condition, who)
+    probe_sensor(mech, values, condition, who)

@@ -1,0 +1,288 @@
+"""
+Plug-in hooks that see the state, the sensors and the hold (issue 12).
+
+The state hook is compiled into the scalar kernel and changes the simulated signals as its
+physics says; it acts in the hold too; the sensor hook transforms the recordings; synthesis
+gives each trial its own generator, the finder's prediction the condition means; synthesis
+and prediction are one computation (the truth is the prediction's optimum); every bad hook is
+refused with one line before any fit.
+"""
+
+import dataclasses
+import pathlib
+import subprocess
+import textwrap
+
+import numba
+import numpy as np
+import pytest
+
+from jaw_sim_pkg.diagnosis import refit
+from jaw_sim_pkg.diagnosis.dataset import group
+from jaw_sim_pkg.diagnosis.synth import Protocol, synthesize
+from jaw_sim_pkg.mechanisms import PluginError, load_plugin
+from jaw_sim_pkg.mechanisms.hooks import batch_state_hook
+from jaw_sim_pkg.mechanisms.base import fill_tables, table_times
+from jaw_sim_pkg.model import Condition, layout as L
+from jaw_sim_pkg.model.parameters import INDEX, defaults
+from jaw_sim_pkg.model.simulate import simulate_batch
+
+pytestmark = pytest.mark.timeout(900)
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+EXAMPLES = ROOT / 'examples'
+COND = Condition(100.0, 0.0335, 0.0037)
+NOISE_FREE = Protocol(fstarts_n=(40.0, 100.0), mouth_openings_m=(0.0245, 0.0335),
+                      travels_m=(0.0037,), subjects=1, repeats=1, noise=False,
+                      subject_spread=False, calibration_repeats=0)
+
+
+def _example(name):
+    return load_plugin(EXAMPLES / f'{name}.py')
+
+
+def _run(mech, values, conds=(COND,), **kw):
+    hook, q = batch_state_hook([mech], values, list(conds))
+    return simulate_batch(list(conds), defaults(), state_hook=hook, hook_q=q, n_sub=2, **kw)
+
+
+@numba.njit
+def _constant_force(t_s, y, m, q, out):
+    if t_s > 0.0:
+        out[0] = q[0]
+
+
+def test_a_state_hook_force_is_the_same_force_as_a_table():
+    """The hooked kernel integrates what the plain one does: a constant force both ways."""
+    tab = np.full(table_times().size, 3.0)
+    plain = simulate_batch([COND], n_sub=2,
+                           aux_hooks=[lambda aux: fill_tables(aux, {'force_n': tab})])[0]
+    hooked = simulate_batch([COND], n_sub=2, state_hook=_constant_force,
+                            hook_q=np.array([[3.0]]))[0]
+    assert hooked.data.shape == plain.data.shape
+    # the hold is integrated with a hook (an exact equilibrium: rounding only); per channel,
+    # relative to its scale
+    scale = 1.0 + np.max(np.abs(plain.data), axis=0)
+    assert np.max(np.abs(hooked.data - plain.data) / scale) < 1e-9
+    assert hooked.impact_velocity_m_s == pytest.approx(plain.impact_velocity_m_s, abs=1e-9)
+
+
+def test_the_simd_kernel_falls_back_to_the_scalar_one_for_a_hook():
+    q = np.array([[3.0], [1.0]])
+    conds = [COND, Condition(40.0, 0.0245, 0.0037)]
+    a = simulate_batch(conds, state_hook=_constant_force, hook_q=q, kernel='simd')
+    b = simulate_batch(conds, state_hook=_constant_force, hook_q=q, kernel='scalar')
+    for x, y in zip(a, b):
+        assert np.array_equal(x.data, y.data)
+
+
+def test_viscous_hinge_friction_brakes_the_bar_by_c_times_its_velocity():
+    mech = _example('hinge_viscous_friction')
+    c = 30.0
+    free = _run(mech, {'hinge_damping_n_s_m': 0.0})[0]
+    tr = _run(mech, {'hinge_damping_n_s_m': c})[0]
+    assert tr.impact_velocity_m_s < free.impact_velocity_m_s - 0.01
+    # the bar's momentum balance with the hinge's force: m dv/dt = Fout - Fres - c v
+    t, v = tr.t, tr['lower_bar_velocity_m_s']
+    moving = (t > 1e-3) & (t < tr.impact_time_s - 1e-3)
+    dvdt = np.gradient(v, t)
+    m_bar = defaults()[INDEX['lower_bar_mass']]
+    rhs = (tr['f_output_n'] - tr['f_resistance_n'] - c * v) / m_bar
+    err = np.abs(dvdt - rhs)[moving]
+    assert np.median(err) < 0.02 * np.median(np.abs(c * v / m_bar)[moving]), np.median(err)
+
+
+def test_the_stretch_reflex_follows_the_openers_actual_stretch():
+    mech = _example('opener_stretch_reflex')
+    g = 0.8
+    tr = _run(mech, {'opener_stretch_gain_per_mm': g})[0]
+    r0 = tr.recruitment[1]
+    released = tr.t > 0.0
+    stretch_mm = np.maximum(
+        (tr['opener_fibre_length_m'] - tr['opener_fibre_length_m'][0]) * 1e3, 0.0)
+    expect = r0 * (1.0 + g * stretch_mm)
+    assert np.max(stretch_mm[released]) > 0.5          # the openers are stretched
+    assert np.allclose(tr['opener_recruitment'][released], expect[released], rtol=1e-12)
+
+
+def test_tremor_acts_during_the_hold_and_the_held_state_is_what_it_makes():
+    mech = _example('physiological_tremor')
+    vals = {'tremor_force_n': 2.0, 'tremor_frequency_hz': 10.0}
+    q_mean = mech.hook_values(vals, COND)
+    q_trial = mech.hook_values(vals, COND, 0, np.random.default_rng(1))
+    assert q_mean[2] == 0.0 and q_trial[2] == 2.0      # the finder's mean has no hold part
+    hook, _ = batch_state_hook([mech], vals, [COND])
+    tr = simulate_batch([COND], static_s=0.02, n_sub=2, state_hook=hook,
+                        hook_q=q_trial[None, :])[0]
+    still = simulate_batch([COND], static_s=0.02, n_sub=2, state_hook=hook,
+                           hook_q=q_mean[None, :])[0]
+    hold = tr.t < 0.0
+    # the bite force oscillates by about the tremor force while held; the mean one is still
+    assert 1.0 < np.ptp(tr['f_output_n'][hold]) < 6.0
+    assert np.ptp(still['f_output_n'][hold]) < 1e-6
+    # the release starts from the state the tremor left
+    i0 = np.searchsorted(tr.t, 0.0)
+    assert abs(tr['mandible_position_m'][i0] - still['mandible_position_m'][i0]) > 1e-8
+
+
+def test_each_trial_gets_its_own_generator_seeded_from_the_set():
+    mech = _example('physiological_tremor')
+    vals = {'tremor_force_n': 2.0, 'tremor_frequency_hz': 10.0}
+    _, q1 = batch_state_hook([mech], vals, [COND] * 3, seed=4)
+    _, q2 = batch_state_hook([mech], vals, [COND] * 3, seed=4)
+    _, q3 = batch_state_hook([mech], vals, [COND] * 3, seed=5)
+    _, qm = batch_state_hook([mech], vals, [COND] * 3)
+    assert np.array_equal(q1, q2)                       # reproducible
+    assert len(set(q1[:, 3])) == 3                      # one phase per trial
+    assert not np.array_equal(q1[:, 3], q3[:, 3])       # another set, other phases
+    assert np.all(qm[:, 2:] == 0.0)                     # the finder: condition means
+
+
+def test_gauge_drift_scales_the_recorded_force_only():
+    mech = _example('strain_gauge_drift')
+    trials, ans = synthesize(mech.name, 2, 0.5, NOISE_FREE, mech)
+    null, _ = synthesize('none', 2, 0.5, NOISE_FREE)
+    rate = ans['hidden_parameters']['gauge_drift_per_s']
+    key = lambda r: r.condition.label        # noqa: E731
+    for a, b in zip(sorted(trials, key=key), sorted(null, key=key)):
+        assert np.array_equal(a.position_m, b.position_m)
+        gain = 1.0 + rate * np.clip(a.t_s, 0.0, None)
+        assert np.allclose(a.force_n, b.force_n * gain, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize('name', ['hinge_viscous_friction', 'opener_stretch_reflex',
+                                  'physiological_tremor', 'strain_gauge_drift'])
+def test_synthesis_and_prediction_agree_on_the_hook(name):
+    """Noise-free: the finder's prediction at the hidden values is the set (no bias)."""
+    mech = _example(name)
+    if name == 'physiological_tremor':
+        # the finder predicts condition means; a set without the random hold part is one
+        mech.hook_values = lambda values, condition, trial=None, rng=None: type(
+            mech).hook_values(mech, values, condition)
+    trials, answer = synthesize(name, 3, 0.8, NOISE_FREE, mech)
+    data = group(trials)
+    hidden = answer['hidden_parameters']
+    prob = refit.Problem(data, [mech], defaults())
+    r = prob.residuals(prob.start_unit(hidden))[:prob.n_data]
+    off = {k: (v if k == 'tremor_frequency_hz' else 0.0) for k, v in hidden.items()}
+    r_off = prob.residuals(prob.start_unit(off))[:prob.n_data]
+    # within half a noise floor everywhere at the truth, far outside it with the effect off
+    assert np.max(np.abs(r)) < 0.5, np.max(np.abs(r))
+    assert np.max(np.abs(r_off)) > 5.0, np.max(np.abs(r_off))
+
+
+# --- bad hooks are refused with one line -----------------------------------------------------
+
+HEAD = '''
+import math
+import numpy as np
+from jaw_sim_pkg.mechanisms.base import Mechanism, MechanismParameter
+
+
+def hook(t_s, y, m, q, out):
+    {hook}
+
+
+class P(Mechanism):
+    name = 'p_hook'
+    summary = 'test'
+    parameters = (MechanismParameter('p_size', '1', 0.0, 5.0, (1.0, 2.0)),)
+    state_hook = staticmethod(hook)
+    state_outputs = {outputs}
+{extra}
+'''
+
+BAD = [
+    (dict(outputs="('tongue_force_n',)"), "state_outputs names the unknown output "
+     "'tongue_force_n'"),
+    (dict(outputs='()'), 'state_hook needs state_outputs'),
+    (dict(hook='out[5] = q[0]'), 'state_hook raised IndexError'),
+    (dict(hook="raise KeyError('spindle')"), "state_hook raised KeyError: 'spindle'"),
+    (dict(hook='out[0] = q[0] * np.inf'), "state_hook output 'mandible_force_n' is NaN or "
+     'infinite'),
+    (dict(hook='out[1] = q[0]'), "state_hook wrote 'bar_force_n', which state_outputs does "
+     'not declare'),
+    (dict(hook='out[3] = -q[0]', outputs="('opener_gain',)"), "'opener_gain' = -1.5 is "
+     'negative'),
+    (dict(hook='out[0] = float(np.format_float_positional(q[0]))'),
+     'state_hook does not compile with numba'),
+    (dict(extra='    def hook_values(self, values, condition, trial=None, rng=None):\n'
+          '        return np.array([np.nan])\n'), 'hook_values returned NaN or infinite'),
+    (dict(extra='    def hook_values(self, values, condition, trial=None, rng=None):\n'
+          '        return np.ones((2, 2))\n'), 'hook_values returned shape (2, 2)'),
+    (dict(extra='    def sensor(self, values, condition, t_s, force_n, position_m, trial=None,'
+          ' rng=None):\n        return {"hum_n": force_n}\n'), "sensor returned the unknown "
+     "key 'hum_n'"),
+    (dict(extra='    def sensor(self, values, condition, t_s, force_n, position_m, trial=None,'
+          ' rng=None):\n        return {"force_n": force_n[:10]}\n'), "sensor 'force_n' has "
+     'shape (10,)'),
+    (dict(extra='    def sensor(self, values, condition, t_s, force_n, position_m, trial=None,'
+          ' rng=None):\n        return {"force_n": force_n * np.inf}\n'), "sensor 'force_n' has "
+     'NaN or infinite'),
+    (dict(extra='    def sensor(self, values, condition, t_s, force_n, position_m, trial=None,'
+          ' rng=None):\n        raise ValueError("no gauge")\n'), 'sensor raised ValueError: '
+     'no gauge'),
+]
+
+
+def _plugin(tmp_path, hook='out[0] = q[0]', outputs="('mandible_force_n',)", extra=''):
+    f = tmp_path / 'p_hook.py'
+    f.write_text(textwrap.dedent(HEAD).format(hook=hook, outputs=outputs, extra=extra))
+    return f
+
+
+@pytest.mark.parametrize('kwargs, expect', BAD)
+def test_a_bad_hook_is_refused_with_one_line_naming_it(tmp_path, kwargs, expect):
+    f = _plugin(tmp_path, **kwargs)
+    with pytest.raises(PluginError) as err:
+        load_plugin(f)
+    msg = str(err.value)
+    assert expect in msg and str(f) in msg and 'p_hook' in msg and '\n' not in msg, msg
+
+
+@pytest.mark.parametrize('kwargs, expect', [BAD[2], BAD[7], BAD[10]])
+def test_the_command_line_exits_2_on_a_bad_hook(tmp_path, kwargs, expect):
+    f = _plugin(tmp_path, **kwargs)
+    r = subprocess.run(['diagnose', '--list-mechanisms', '--mechanism-file', str(f)],
+                       capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert r.returncode == 2 and expect in r.stderr and 'Traceback' not in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1, r.stderr
+
+
+def test_a_good_hook_loads_and_a_plain_python_one_may_opt_out_of_numba(tmp_path):
+    f = _plugin(tmp_path, hook='out[0] = float(np.format_float_positional(q[0])) * (t_s > 0)',
+                extra='    compile_state_hook = False\n')
+    mech = load_plugin(f)
+    hook, q = batch_state_hook([mech], {'p_size': 1.5}, [COND])
+    tr = simulate_batch([COND], state_hook=hook, hook_q=q)[0]
+    ref = simulate_batch([COND], state_hook=_constant_force, hook_q=np.array([[1.5]]))[0]
+    # the same force as the compiled hook's, run through the interpreter
+    scale = 1.0 + np.max(np.abs(ref.data), axis=0)
+    assert tr.converged and np.max(np.abs(tr.data - ref.data) / scale) < 1e-12
+
+
+def test_plain_kernel_is_the_paper_one_when_no_hook_is_given():
+    """No hook: the hold is not integrated and nothing is added (bit-identical outputs)."""
+    a = simulate_batch([COND])[0]
+    b = simulate_batch([COND], state_hook=None, hook_q=None)[0]
+    assert np.array_equal(a.data, b.data)
+    hold = a.t < 0.0
+    assert np.all(a['mandible_position_m'][hold] == 0.0)
+
+
+def test_several_hooks_combine_forces_add_gains_multiply():
+    fr = _example('hinge_viscous_friction')
+    rf = _example('opener_stretch_reflex')
+    vals = {'hinge_damping_n_s_m': 20.0, 'opener_stretch_gain_per_mm': 0.5}
+    hook, q = batch_state_hook([fr, rf], vals, [COND])
+    assert q.shape == (1, 2)
+    both = simulate_batch([COND], n_sub=2, state_hook=hook, hook_q=q)[0]
+    r0 = both.recruitment[1]
+    stretch = np.maximum((both['opener_fibre_length_m'] - both['opener_fibre_length_m'][0])
+                         * 1e3, 0.0)
+    rel = both.t > 0.0
+    assert np.allclose(both['opener_recruitment'][rel], (r0 * (1 + 0.5 * stretch))[rel],
+                       rtol=1e-12)
+    only = _run(rf, vals)[0]
+    assert both.impact_velocity_m_s < only.impact_velocity_m_s - 1e-3   # the hinge brakes
+    assert dataclasses.is_dataclass(both)
