@@ -33,7 +33,7 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / 'examples'
 COND = Condition(100.0, 0.0335, 0.0037)
 NOISE_FREE = Protocol(fstarts_n=(40.0, 100.0), mouth_openings_m=(0.0245, 0.0335),
-                      travels_m=(0.0037,), subjects=1, repeats=1, noise=False,
+                      travels_m=(0.0037,), subjects=1, repeats=2, noise=False,
                       subject_spread=False, calibration_repeats=0)
 
 
@@ -117,9 +117,16 @@ def test_tremor_acts_during_the_hold_and_the_held_state_is_what_it_makes():
     still = simulate_batch([COND], static_s=0.02, n_sub=2, state_hook=hook,
                            hook_q=q_mean[None, :])[0]
     hold = tr.t < 0.0
-    # the bite force oscillates by about the tremor force while held; the mean one is still
-    assert 1.0 < np.ptp(tr['f_output_n'][hold]) < 6.0
-    assert np.ptp(still['f_output_n'][hold]) < 1e-6
+    # while held, the bite force follows the tremor force (opening positive: it unloads the
+    # teeth), shared between the suspension and the muscles the mandible's movement stretches
+    t = tr.t[hold]
+    w = np.clip((t + 0.009) / 0.003, 0.0, 1.0)
+    force = w * 2.0 * np.sin(2.0 * np.pi * 10.0 * t + q_trial[3])
+    change = tr['f_output_n'][hold] - COND.fstart_n
+    assert np.ptp(force) > 0.3
+    assert np.corrcoef(change, -force)[0, 1] > 0.9
+    assert 0.2 < np.ptp(change) / np.ptp(force) < 1.5
+    assert np.ptp(still['f_output_n'][hold]) < 1e-6     # the mean one is still
     # the release starts from the state the tremor left
     i0 = np.searchsorted(tr.t, 0.0)
     assert abs(tr['mandible_position_m'][i0] - still['mandible_position_m'][i0]) > 1e-8
