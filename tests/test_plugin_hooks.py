@@ -23,7 +23,7 @@ from jaw_sim_pkg.diagnosis.synth import Protocol, synthesize
 from jaw_sim_pkg.mechanisms import PluginError, load_plugin
 from jaw_sim_pkg.mechanisms.hooks import batch_state_hook
 from jaw_sim_pkg.mechanisms.base import fill_tables, table_times
-from jaw_sim_pkg.model import Condition, layout as L
+from jaw_sim_pkg.model import Condition
 from jaw_sim_pkg.model.parameters import INDEX, defaults
 from jaw_sim_pkg.model.simulate import simulate_batch
 

@@ -30,7 +30,7 @@ SENSOR_KEYS = ('force_n', 'position_m')
 
 
 def raw_state_hook(mech):
-    """The mechanism's state hook as written (a function or numba dispatcher), or None."""
+    """Return the mechanism's state hook as written (a function or numba dispatcher), or None."""
     fn = inspect.getattr_static(type(mech), 'state_hook', None)
     return fn.__func__ if isinstance(fn, staticmethod) else fn
 
@@ -45,7 +45,7 @@ def _base_sensor():
 
 
 def check_hook_class(cls, who: str) -> None:
-    """Static checks of the hook attributes (called by ``base.check_class``)."""
+    """Check the hook attributes statically (called by ``base.check_class``)."""
     fn = inspect.getattr_static(cls, 'state_hook', None)
     fn = fn.__func__ if isinstance(fn, staticmethod) else fn
     outs = cls.state_outputs
@@ -86,7 +86,7 @@ def compiled_state_hook(mech, who: str = ''):
 
 
 def hook_values(mech, values: dict, condition, trial=None, rng=None, who: str = ''):
-    """Return ``mech.hook_values(...)`` checked: a 1-D finite float array."""
+    """Return the mechanism's hook values checked: a 1-D finite float array."""
     who = who or f'mechanism {mech.name}'
     try:
         q = mech.hook_values(values, condition, trial, rng)
@@ -106,7 +106,7 @@ def hook_values(mech, values: dict, condition, trial=None, rng=None, who: str = 
 
 
 def trial_rng(seed, trial, position: int, which: int):
-    """The Generator of one mechanism's hook in one trial of a set (None in the finder)."""
+    """Return the Generator of one mechanism's hook in one trial of a set (None: the finder)."""
     if seed is None or trial is None:
         return None
     return np.random.default_rng([int(seed), int(trial), position, which])
@@ -177,7 +177,7 @@ def check_sensor(mech, values, condition, t_s, force_n, position_m, trial=None, 
 
 def apply_sensors(mechs, values: dict, condition, t_s, force_n, position_m, trial=None,
                   seed=None):
-    """A trial's recorded (force, position) through every mechanism's ``sensor``, in order."""
+    """Return a trial's (force, position) through every mechanism's ``sensor``, in order."""
     for k, m in enumerate(mechs):
         if has_sensor(m):
             force_n, position_m = check_sensor(m, values, condition, t_s, force_n, position_m,
@@ -262,13 +262,13 @@ def probe_sensor(mech, values, condition, who):
     if not has_sensor(mech):
         return
     t = np.arange(-30, 400) * 1e-4
-    f = np.where(t < 0.0, condition.fstart_n, condition.fstart_n * np.exp(-np.maximum(t, 0) / 5e-3))
+    f = condition.fstart_n * np.exp(-np.maximum(t, 0.0) / 5e-3)
     x = np.clip(t, 0.0, None) * 0.2
     for trial, g in ((None, None), (0, np.random.default_rng(0))):
         check_sensor(mech, values, condition, t, f, x, trial, g, who)
 
 
 def probe_hooks(mech, values, condition, who):
-    """The probe calls of the state, per-trial and sensor hooks (``base.probe``)."""
+    """Make the probe calls of the state, per-trial and sensor hooks (``base.probe``)."""
     probe_state_hook(mech, values, condition, who)
     probe_sensor(mech, values, condition, who)

@@ -63,7 +63,7 @@ def set_q(aux: np.ndarray, q) -> None:
 
 
 def _copy(disp, glb: dict, **override):
-    """A fresh numba function of ``disp``'s Python body with the globals ``glb``."""
+    """Return a fresh numba function of ``disp``'s Python body with the globals ``glb``."""
     py = disp.py_func
     fn = types.FunctionType(py.__code__, glb, py.__name__, py.__defaults__, py.__closure__)
     fn.__qualname__ = py.__qualname__ + '_hooked'
@@ -78,8 +78,10 @@ _KERNELS: dict = {}
 
 def kernels(hook):
     """
-    Return (run, None): ``simulate._run`` with ``hook`` compiled in (the same signature; the
-    hold is integrated, not held).  Batches run it on threads (``run_threads``).
+    Return (run, None): ``simulate._run`` with ``hook`` compiled in.
+
+    The same signature; the hold is integrated, not held.  Batches run it on threads
+    (``run_threads``).
     """
     key = id(hook)
     if key in _KERNELS and _KERNELS[key][0] is hook:
