@@ -39,7 +39,7 @@ class PhysiologicalTremor(Mechanism):
     literature = ('Junge et al. (1998) on jaw tremor; Lakie et al. on tremor phase reset; '
                   'illustrative plug-in (issue 12)')
     parameters = (
-        MechanismParameter('tremor_force_n', 'N', 0.0, 6.0, (0.5, 3.0), 'force amplitude'),
+        MechanismParameter('tremor_force_n', 'N', 0.0, 3.0, (0.2, 1.0), 'force amplitude'),
         MechanismParameter('tremor_frequency_hz', 'Hz', 6.0, 14.0, (10.0, 10.0), 'frequency'),
     )
     state_hook = staticmethod(tremor)

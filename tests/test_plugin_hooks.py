@@ -293,3 +293,18 @@ def test_several_hooks_combine_forces_add_gains_multiply():
     only = _run(rf, vals)[0]
     assert both.impact_velocity_m_s < only.impact_velocity_m_s - 1e-3   # the hinge brakes
     assert dataclasses.is_dataclass(both)
+
+
+def test_a_hook_that_turns_nan_at_another_value_stops_synth_without_a_set(tmp_path):
+    """Finite at the probe's mid-range, NaN at the synthesized magnitude."""
+    f = _plugin(tmp_path, hook='out[0] = q[0] if q[0] < 1.8 else math.nan')
+    out = tmp_path / 'set'
+    r = subprocess.run(['synth', '--mechanism', 'p_hook', '--mechanism-file', str(f),
+                        '--seed', '1', '--magnitude', '0.95', '--out', str(out), '--subjects',
+                        '1', '--repeats', '2', '--grid', 'small'], capture_output=True,
+                       text=True, timeout=600, cwd=ROOT)
+    assert r.returncode == 2, r.stderr
+    assert 'mechanism p_hook: state_hook made the simulation NaN or infinite' in r.stderr
+    assert 'Traceback' not in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    assert not out.exists() or not any(out.iterdir())
+    assert not (tmp_path / 'set.answer.json').exists()

@@ -18,7 +18,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from ..mechanisms.base import Mechanism, check_tables, fill_tables, table_times
-from ..mechanisms.hooks import apply_sensors, batch_state_hook
+from ..mechanisms.hooks import apply_sensors, batch_state_hook, check_hooked_trials
 from ..model import sensors, simulate_batch
 from ..model.conditions import FSTART_RANGE_N
 from ..model.parameters import INDEX
@@ -130,6 +130,7 @@ def predict(data: list[ConditionData], params: np.ndarray, mechanism=None,
                             after_impact_s=AFTER_IMPACT_S, n_sub=n_sub,
                             aux_hooks=mechanism_hooks(mechs, values, conds),
                             state_hook=hook, hook_q=hook_q)
+    check_hooked_trials(mechs, trials)
     out = []
     for cd, tr in zip(data, trials):
         f_true = tr['f_output_n'].copy()

@@ -22,7 +22,7 @@ from ..model.calibration_trial import DEFAULT_FIXTURES, simulate_calibration
 from ..model.parameters import INDEX, REGISTRY, defaults
 from . import variants as variant_mod
 from .dataset import TrialRecord
-from ..mechanisms.hooks import apply_sensors, batch_state_hook
+from ..mechanisms.hooks import apply_sensors, batch_state_hook, check_hooked_trials
 from .predict import apply_all, mechanism_hooks, sensor_view
 
 DEFAULT_FSTARTS_N = (40.0, 70.0, 100.0)
@@ -187,6 +187,7 @@ def synthesize(mechanism, seed: int, magnitude=None, protocol: Protocol | None =
                           after_impact_s=0.01, dt_s=dt, n_sub=SYNTH_N_SUB,
                           aux_hooks=mechanism_hooks(mechs, values, conds),
                           state_hook=hook, hook_q=hook_q)
+    check_hooked_trials(mechs, sims, converged=True)
     trials = []
     for i, (c, p, (subj, rep), tr) in enumerate(zip(conds, params, meta, sims)):
         f_true = tr['f_output_n'].copy()

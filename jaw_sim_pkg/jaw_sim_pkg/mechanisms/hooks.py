@@ -146,6 +146,31 @@ def batch_state_hook(mechs, values: dict, conditions, seed=None):
     return _COMBINED[key][1], q
 
 
+def check_hooked_trials(mechs, trials, converged: bool = False) -> None:
+    """
+    Raise PluginError when a trial integrated with state hooks holds NaN or infinite values.
+
+    The probe calls see a few states only; this checks every state a fit or a set reached
+    (the plain kernel's channels are finite, so a non-finite one comes from a hook).
+    ``converged``: also refuse a trial whose integration failed (synthesis: a NaN output
+    stops the Newton iterations before it reaches a recorded row).
+    """
+    names = [m.name for m in mechs if raw_state_hook(m) is not None]
+    if not names:
+        return
+    who = ', '.join(names)
+    for tr in trials:
+        if not np.all(np.isfinite(tr.data)):
+            raise PluginError(f'mechanism {who}: state_hook made the simulation NaN or '
+                              f'infinite (condition {tr.condition.label}); its outputs must be '
+                              'finite at every state')
+        if converged and not tr.converged:
+            raise PluginError(f'mechanism {who}: the simulation with its state_hook failed to '
+                              f'converge at {tr.t[-1] * 1e3:.1f} ms (condition '
+                              f'{tr.condition.label}); are its outputs finite and bounded at '
+                              'every state?')
+
+
 def check_sensor(mech, values, condition, t_s, force_n, position_m, trial=None, rng=None,
                  who: str = ''):
     """Return (force, position) after ``mech.sensor``, checked (PluginError otherwise)."""
