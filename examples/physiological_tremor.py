@@ -40,14 +40,16 @@ class PhysiologicalTremor(Mechanism):
                   'illustrative plug-in (issue 12)')
     parameters = (
         MechanismParameter('tremor_force_n', 'N', 0.0, 3.0, (0.2, 1.0), 'force amplitude'),
-        MechanismParameter('tremor_frequency_hz', 'Hz', 6.0, 14.0, (10.0, 10.0), 'frequency'),
     )
+    # not fitted: over the 10-20 ms of a movement a 6-14 Hz sine is nearly a ramp, whose
+    # slope amplitude and frequency would share (a fit could not tell them apart)
+    frequency_hz = 10.0
     state_hook = staticmethod(tremor)
     state_outputs = ('mandible_force_n',)
 
     def hook_values(self, values, condition, trial=None, rng=None):
         """(A, f, hold amplitude, hold phase): the hold's phase drawn per trial, else no hold."""
-        a, f = values['tremor_force_n'], values['tremor_frequency_hz']
+        a, f = values['tremor_force_n'], self.frequency_hz
         if rng is None:         # condition means: a random-phase oscillation averages to zero
             return np.array([a, f, 0.0, 0.0])
         return np.array([a, f, a, rng.uniform(0.0, 2.0 * math.pi)])

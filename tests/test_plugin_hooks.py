@@ -107,7 +107,7 @@ def test_the_stretch_reflex_follows_the_openers_actual_stretch():
 
 def test_tremor_acts_during_the_hold_and_the_held_state_is_what_it_makes():
     mech = _example('physiological_tremor')
-    vals = {'tremor_force_n': 2.0, 'tremor_frequency_hz': 10.0}
+    vals = {'tremor_force_n': 2.0}
     q_mean = mech.hook_values(vals, COND)
     q_trial = mech.hook_values(vals, COND, 0, np.random.default_rng(1))
     assert q_mean[2] == 0.0 and q_trial[2] == 2.0      # the finder's mean has no hold part
@@ -134,7 +134,7 @@ def test_tremor_acts_during_the_hold_and_the_held_state_is_what_it_makes():
 
 def test_each_trial_gets_its_own_generator_seeded_from_the_set():
     mech = _example('physiological_tremor')
-    vals = {'tremor_force_n': 2.0, 'tremor_frequency_hz': 10.0}
+    vals = {'tremor_force_n': 2.0}
     _, q1 = batch_state_hook([mech], vals, [COND] * 3, seed=4)
     _, q2 = batch_state_hook([mech], vals, [COND] * 3, seed=4)
     _, q3 = batch_state_hook([mech], vals, [COND] * 3, seed=5)
@@ -171,11 +171,39 @@ def test_synthesis_and_prediction_agree_on_the_hook(name):
     hidden = answer['hidden_parameters']
     prob = refit.Problem(data, [mech], defaults())
     r = prob.residuals(prob.start_unit(hidden))[:prob.n_data]
-    off = {k: (v if k == 'tremor_frequency_hz' else 0.0) for k, v in hidden.items()}
+    off = {k: 0.0 for k in hidden}
     r_off = prob.residuals(prob.start_unit(off))[:prob.n_data]
     # within half a noise floor everywhere at the truth, far outside it with the effect off
     assert np.max(np.abs(r)) < 0.5, np.max(np.abs(r))
     assert np.max(np.abs(r_off)) > 5.0, np.max(np.abs(r_off))
+
+
+# --- the finder, given the example's file ---------------------------------------------------
+
+SMALL = Protocol(fstarts_n=(40.0, 100.0), mouth_openings_m=(0.0245, 0.0335),
+                 travels_m=(0.0037,), subjects=2, repeats=2)
+
+
+@pytest.mark.parametrize('name, rel', [('hinge_viscous_friction', 0.15),
+                                       ('opener_stretch_reflex', None),
+                                       ('strain_gauge_drift', 0.15)])
+def test_the_finder_names_the_hidden_example_given_its_file(name, rel):
+    """
+    Hidden at magnitude 0.8 in the small protocol, diagnosed with only its file as candidate.
+
+    (The full library beside it, and the library without it, take several minutes per set:
+    measured by hand, see examples/README.md.  The stretch reflex's gain comes out at about
+    half the hidden one: the baseline's tuned parameters share its effect.)
+    """
+    from jaw_sim_pkg.diagnosis import explain
+    mech = _example(name)
+    trials, answer = synthesize(name, 5, 0.8, SMALL, mech)
+    d = explain.diagnose(group(trials), [mech])
+    assert d.verdict == 'missing_physics' and d.chosen.mechanism.name == name, d.verdict
+    if rel is not None:
+        size = mech.parameters[0].name
+        assert d.chosen.fit.values[size] == pytest.approx(answer['hidden_parameters'][size],
+                                                          rel=rel)
 
 
 # --- bad hooks are refused with one line -----------------------------------------------------
