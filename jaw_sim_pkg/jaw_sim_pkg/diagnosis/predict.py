@@ -18,6 +18,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from ..mechanisms.base import Mechanism, check_tables, fill_tables, table_times
+from ..mechanisms.hooks import apply_sensors, batch_state_hook, check_hooked_trials
 from ..model import sensors, simulate_batch
 from ..model.conditions import FSTART_RANGE_N
 from ..model.parameters import INDEX
@@ -138,18 +139,23 @@ def predict_many(data: list[ConditionData], points, mechanism=None, signals=SIGN
     mechs = as_list(mechanism)
     t_max = max(cd.t_s[-1] for cd in data) + 1e-3
     dt = float(data[0].t_s[1] - data[0].t_s[0])
-    ps, conds, hooks = [], [], []
+    ps, conds, hooks, hook_q = [], [], [], []
     for params, values in points:
         p = apply_all(params, mechs, values)
         ps.append(p)
         cs = release_conditions(data, p)
         conds += cs
         hooks += mechanism_hooks(mechs, values, cs) or [None] * len(cs)
+        # plug-in state hooks at the condition means (no trial, no generator)
+        state_hook, q = batch_state_hook(mechs, values or {}, cs)
+        hook_q.append(q)
     P = np.repeat(np.array(ps), len(data), axis=0)
     trials = simulate_batch(conds, P, static_s=PRE_S + 2e-3, t_max_s=t_max,
                             after_impact_s=AFTER_IMPACT_S, n_sub=n_sub,
                             aux_hooks=hooks if any(h is not None for h in hooks) else None,
-                            kernel=KERNEL)
+                            kernel=KERNEL, state_hook=state_hook,
+                            hook_q=None if state_hook is None else np.concatenate(hook_q))
+    check_hooked_trials(mechs, trials)
     out = []
     for k, p in enumerate(ps):
         rows = []
@@ -160,6 +166,7 @@ def predict_many(data: list[ConditionData], points, mechanism=None, signals=SIGN
             # force
             f_true[held] = true_force(cd.hold_force(tr.t[held]), p)
             f_s, x_s = sensor_view(tr.t, f_true, tr['lower_bar_position_m'], p, dt)
+            f_s, x_s = apply_sensors(mechs, points[k][1] or {}, cd.condition, tr.t, f_s, x_s)
             x_grid = np.interp(cd.t_s, tr.t, x_s)
             row = {'force_n': np.interp(cd.t_s, tr.t, f_s), 'position_m': x_grid, 'trial': tr}
             if 'velocity_m_s' in signals:
