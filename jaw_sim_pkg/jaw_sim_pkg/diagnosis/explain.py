@@ -275,7 +275,7 @@ def polish(data, current: FitResult, budget) -> FitResult:
 
 def refit_candidate(data, current: FitResult, s: Screen, budget) -> FitResult:
     """
-    The full refit of a screened candidate: the better of two starts, each with ``budget``.
+    Refit a screened candidate in full: the better of two starts, each with ``budget``.
 
     From the current model's optimum (with the screened values), the path is long: the
     current model has bent its parameters to absorb what the candidate explains, and a

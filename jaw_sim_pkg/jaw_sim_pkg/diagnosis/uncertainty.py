@@ -49,8 +49,9 @@ def _clusters(cd) -> list[np.ndarray]:
 
 def resampled_residual_shifts(data, n_boot: int, rng) -> tuple[np.ndarray, float]:
     """
-    Return the change of the data residual vector per resample (n_boot x n_data) and the
-    variance correction factor S / (S - 1).
+    Return the data residuals' change per resample, and the variance correction.
+
+    The first is n_boot x n_data (noise units, the fit's samples); the second S / (S - 1).
     """
     subject_sets = [sorted(set(getattr(cd, 'subjects', ()) or ())) for cd in data]
     labels = sorted({s for ss in subject_sets for s in ss})
@@ -118,5 +119,5 @@ def with_bootstrap(data, f: FitResult | None, n_boot: int = N_BOOTSTRAP) -> FitR
 
 
 def method(n_boot: int = N_BOOTSTRAP) -> str:
-    """The report's ``uncertainty_method``."""
+    """Return the report's ``uncertainty_method``."""
     return METHOD.format(n=n_boot)

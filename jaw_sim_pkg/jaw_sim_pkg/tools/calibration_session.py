@@ -1,6 +1,8 @@
 """
-The device's calibration session of an experiment: the lower bar released against known
-springs, no subject, before the subject bites (as a lab characterises its device).
+The device's calibration session of an experiment.
+
+The lower bar released against known springs, no subject, before the subject bites (as a lab
+characterises its device).
 
 Each fixture of ``model.calibration_trial.DEFAULT_FIXTURES`` is released ``repeats`` times
 through the experiment's device (the registry's constants) and its sensors (the rig's
@@ -30,7 +32,7 @@ SAMPLE_DT_S = 1e-4
 
 
 def sensor_parameters(cfg) -> np.ndarray:
-    """The registry vector with the rig's sensors (``RigConfig.sensors``) in its slots."""
+    """Return the registry vector with the rig's sensors (``RigConfig.sensors``) in its slots."""
     p = defaults()
     s = cfg.sensors
     if cfg.noise:
@@ -47,7 +49,7 @@ def sensor_parameters(cfg) -> np.ndarray:
 
 
 def calibration_trials(cfg, repeats: int, seed: int) -> list[TrialRecord]:
-    """The session's trials, seeded per fixture and repeat (the same on every rerun)."""
+    """Return the session's trials, seeded per fixture and repeat (the same on every rerun)."""
     p = sensor_parameters(cfg)
     s = cfg.sensors
     out = []
@@ -68,7 +70,7 @@ def calibration_trials(cfg, repeats: int, seed: int) -> list[TrialRecord]:
 
 
 def bag_name(trial: TrialRecord) -> str:
-    """calibration_<fixture label>_<repeat>.mcap"""
+    """Return the bag's file name: calibration_<fixture label>_<repeat>.mcap."""
     return f'calibration_{trial.fixture.label}_{trial.repeat}.mcap'
 
 
