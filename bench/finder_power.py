@@ -127,22 +127,25 @@ def run_one(spec: dict, proto: Protocol) -> dict:
     d = explain.diagnose(data)
     named = [c.mechanism.name for c in d.accepted]
     truth = [h['name'] for h in hidden if h['name'] in LIBRARY]
-    covered, n_values = 0, 0
+    covered, n_values, sizes = 0, 0, []
     for c in d.accepted:
         h = next((h for h in hidden if h['name'] == c.mechanism.name), None)
         if h is None:
             continue
+        # the final model's values (every accepted effect in it), as the report gives them
+        f = d.final if d.final is not None and c.mechanism in d.final.mechanisms else c.fit
         for k, v in h['values'].items():
-            sd = c.fit.uncertainty.get(k, np.nan)
+            sd = f.uncertainty.get(k, np.nan)
             if np.isfinite(sd) and c.mechanism.parameters[0].name == k:
                 n_values += 1
-                covered += abs(c.fit.values[k] - v) <= sd
+                covered += abs(f.values[k] - v) <= sd
+                sizes.append({'name': k, 'truth': v, 'fitted': f.values[k], 'sd': sd})
     ratios = [c.window_rms / c.window_floor for c in d.accepted if c.window_floor > 0]
     return {**spec, 'verdict': d.verdict, 'named': named, 'truth': truth,
             'identified': bool(truth) and set(truth) <= set(named)
             and not (set(named) - set(truth)) & PHYSIOLOGY,
             'wrong_physiology': sorted((set(named) - set(truth)) & PHYSIOLOGY),
-            'covered': covered, 'n_values': n_values, 'window_ratios': ratios,
+            'covered': covered, 'n_values': n_values, 'sizes': sizes, 'window_ratios': ratios,
             'seconds': time.time() - t0}
 
 

@@ -80,7 +80,7 @@ def as_dict(d: Diagnosis) -> dict:
                        for c in d.candidates],
         'conditions': [cd.condition.label for cd in d.data],
         'trials': int(sum(cd.n for cd in d.data)),
-        'mechanisms': [_effect(c) for c in d.accepted],
+        'mechanisms': [_effect(c, d.final) for c in d.accepted],
         'look_alikes': list(d.look_alikes),
         'removed_by_elimination': list(d.removed),
         'remaining': d.remaining.as_dict() if d.remaining is not None else None,
@@ -97,13 +97,18 @@ def as_dict(d: Diagnosis) -> dict:
     }
 
 
-def _effect(c) -> dict:
-    """One accepted mechanism of the report's ``mechanisms`` list (SI units)."""
+def _effect(c, final=None) -> dict:
+    """
+    Return one accepted mechanism of the report's ``mechanisms`` list (SI units).
+
+    Its values are the final model's (every accepted mechanism in it), where it is there.
+    """
     names = {q.name for q in c.mechanism.parameters}
+    f = final if final is not None and c.mechanism in final.mechanisms else c.fit
     return {'name': c.mechanism.name, 'kind': c.mechanism.kind,
             'located': c.location.as_dict() if c.location is not None else None,
-            'values': {k: {'value': float(v), 'sd': _finite(c.fit.uncertainty.get(k, np.nan))}
-                       for k, v in c.fit.values.items() if k in names},
+            'values': {k: {'value': float(v), 'sd': _finite(f.uncertainty.get(k, np.nan))}
+                       for k, v in f.values.items() if k in names},
             'delta_bic': float(c.delta_bic), 'cv_gain': _finite(c.cv_gain),
             'window_rms_after': _finite(c.window_rms), 'window_noise_floor':
             _finite(c.window_floor)}
