@@ -18,11 +18,18 @@ physiological names, false alarms, coverage, time per set.  Not a test: minutes 
 
     python bench/finder_power.py [--families a,b,c,d,e,f] [--seeds 2] [--items N]
                                  [--protocol small|standard] [--out bench/out/finder.json]
+                                 [--scheduler ADDRESS|local|none] [--workers 2]
+
+The sets run as a sweep (``jaw_sim_pkg.sweep``): on a local cluster of ``--workers``
+processes by default, on a running dask scheduler, or serially (``--scheduler none``); each
+set's result is kept in ``<out>.tasks/`` as it completes, so a rerun of the same command
+resumes.
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import pathlib
 import subprocess
@@ -32,6 +39,7 @@ import time
 
 import numpy as np
 
+from jaw_sim_pkg import sweep
 from jaw_sim_pkg.diagnosis import explain
 from jaw_sim_pkg.diagnosis.dataset import group
 from jaw_sim_pkg.diagnosis.synth import Protocol, synthesize
@@ -102,7 +110,8 @@ def _experiment_data(seed: int, proto: Protocol):
                str(proto.repeats), '--seed', str(seed), '--quiet',
                '--fstart', *[f'{f:g}' for f in proto.fstarts_n],
                '--mouth-opening', *[f'{m * 1e3:g}' for m in proto.mouth_openings_m],
-               '--travel', *[f'{t * 1e3:g}' for t in proto.travels_m]]
+               '--travel', *[f'{t * 1e3:g}' for t in proto.travels_m],
+               '--scheduler', 'none']      # this set is one task of the sweep already
         r = subprocess.run(cmd, capture_output=True, text=True)
         if r.returncode != 0:
             raise RuntimeError(f'experiment failed: {r.stderr.strip()[-300:]}')
@@ -143,6 +152,12 @@ def run_one(spec: dict, proto: Protocol) -> dict:
             'wrong_physiology': sorted((set(named) - set(truth)) & PHYSIOLOGY),
             'covered': covered, 'n_values': n_values, 'window_ratios': ratios,
             'seconds': time.time() - t0}
+
+
+def set_id(spec: dict, protocol: str) -> str:
+    """Task id of one set: its family and seed, and a digest of what it runs (resume key)."""
+    digest = hashlib.sha256(json.dumps([spec, protocol], sort_keys=True).encode()).hexdigest()
+    return f'{spec["family"]}-{spec["seed"]}-{digest[:10]}'
 
 
 def _upper95(k, n):
@@ -209,6 +224,7 @@ def main(argv=None) -> int:
                     help='at most this many items (effects, pairs, variants...) per family')
     ap.add_argument('--protocol', choices=list(PROTOCOLS), default='small')
     ap.add_argument('--out', default='bench/out/finder.json')
+    sweep.add_scheduler_argument(ap)
     a = ap.parse_args(argv)
     proto = PROTOCOLS[a.protocol]
     fams = [f.strip() for f in a.families.split(',') if f.strip()]
@@ -218,15 +234,24 @@ def main(argv=None) -> int:
               file=sys.stderr)
         return 2
     runs = [r for f in fams for r in runs_of(f, a.seeds, a.items)]
-    results = []
-    t_start = time.time()
-    for k, spec in enumerate(runs):
-        r = run_one(spec, proto)
-        results.append(r)
-        print(f'[{k + 1}/{len(runs)}] ({r["family"]}) hidden {r["truth"] or "-"} '
+    out = pathlib.Path(a.out)
+    store = sweep.PickleStore(out.with_name(out.name + '.tasks'))
+    sweep.ship_by_value(sys.modules[__name__])
+
+    def said(done, total, task_id):
+        r = store.load(task_id)
+        print(f'[{done}/{total}] ({r["family"]}) hidden {r["truth"] or "-"} '
               f'{r["variants"] or ""} -> {r["verdict"]} {r["named"]} ({r["seconds"]:.0f} s)',
               flush=True)
-    out = pathlib.Path(a.out)
+    t_start = time.time()
+    try:
+        done = sweep.run([sweep.Task(set_id(spec, a.protocol), run_one,
+                                     {'spec': spec, 'proto': proto}) for spec in runs],
+                         store, scheduler=a.scheduler, workers=a.workers, progress=said)
+    except sweep.SweepError as error:
+        print(f'finder_power: {error}', file=sys.stderr)
+        return 2
+    results = list(done.values())
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(results, indent=1, default=float))
     print(report(results))

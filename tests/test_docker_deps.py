@@ -8,8 +8,8 @@ tests check, statically:
 - the Dockerfile installs that section from the lock and nothing else (no apt python3-<lib>,
   no second pip line);
 - the image's set (the closure of that section under CPython 3.12, the image's Python) is the
-  lock's runtime set (the same closure under this venv's CPython 3.11), and the lock pins
-  every member at the version installed here;
+  lock's runtime set (the same closure under this venv's CPython 3.11) less the backports
+  only Python < 3.12 needs, and the lock pins every member at the version installed here;
 - every module that the executables of setup.py import, directly or through the package, is
   the standard library's, the image's ROS 2's (declared in package.xml), or comes from a
   distribution of that set;
@@ -37,7 +37,7 @@ ROSDEP_KEYS = {
     'numpy': 'python3-numpy', 'scipy': 'python3-scipy', 'numba': 'python3-numba',
     'mcap': None, 'mcap-ros2-support': 'mcap-ros2-support', 'pandas': 'python3-pandas',
     'matplotlib': 'python3-matplotlib', 'tqdm': 'python3-tqdm', 'foxglove-sdk': None,
-    'emcee': None,
+    'emcee': None, 'distributed': None, 'dask': None,
 }
 # modules that the image's ROS 2 provides (apt), each with its package.xml key
 ROS_MODULES = {
@@ -48,6 +48,9 @@ ROS_MODULES = {
 }
 # modules found in the package that are not imports of a library
 OWN = {'jaw_sim_pkg', '__future__'}
+# pulled in only under Python < 3.12 (dask: importlib_metadata; python_version < "3.12", and
+# what it pulls in), so in this venv's runtime set and not in the image's
+BACKPORTS = {'importlib-metadata', 'zipp', 'lazy-importer'}
 
 
 def _runtime_names():
@@ -111,7 +114,7 @@ def test_image_set_equals_the_lock_runtime_set_and_the_lock_pins_it():
     assert set(names) == set(ROSDEP_KEYS), 'map each runtime requirement to its rosdep key'
     image = _closure(names, '3.12')
     here = _closure(names, f'{sys.version_info.major}.{sys.version_info.minor}')
-    assert image == here
+    assert image <= here and here - image <= BACKPORTS, (here - image, image - here)
     lock = _lock()
     missing = sorted(image - set(lock))
     assert not missing, f'pulled in but not pinned by requirements.lock: {missing}'

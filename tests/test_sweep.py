@@ -113,3 +113,90 @@ def test_bad_input_is_one_clear_error(tmp_path):
     assert parser.parse_args([]).scheduler == 'local'
     with pytest.raises(SystemExit):
         parser.parse_args(['--workers', '0'])
+
+
+# --- the three callers: experiment, the reconstruction's restarts, bench/finder_power.py ----
+EXPERIMENT = ['--conditions', 'F40_MO24.5_TD1.1,F100_MO33.5_TD3.7', '--subjects', '2',
+              '--repeats', '1', '--seed', '3', '--rig-param', 'ramp_rate=5000', '--quiet']
+
+
+def _experiment_folder(out):
+    """Every bag's messages (decoded, with log times) and metadata; index rows; protocol."""
+    import csv
+
+    from jaw_sim_pkg.analysis import bags
+    out = pathlib.Path(out)
+    with open(out / 'index.csv', newline='') as f:
+        # the SHA-256 differs between any two runs, serial too: rclpy leaves the CDR
+        # alignment padding of a message uninitialized; the decoded messages are compared
+        index = [{k: v for k, v in row.items() if k != 'sha256'} for row in csv.DictReader(f)]
+    return ({p.name: (bags.payloads(p), bags.scan(p).metadata) for p in sorted(out.glob('*'))
+             if p.suffix == '.mcap'}, index, (out / 'experiment.json').read_text(),
+            sorted(p.name for p in out.iterdir()))
+
+
+@pytest.mark.timeout(300)
+def test_experiment_on_two_workers_equals_serial(tmp_path):
+    from jaw_sim_pkg.tools import experiment as E
+    out = tmp_path / 'exp'
+    # the same folder for both (the bags' metadata name their path), one after the other
+    assert E.main(['--out', str(out), '--scheduler', 'none'] + EXPERIMENT) == 0
+    serial = _experiment_folder(out)
+    out.rename(tmp_path / 'serial')
+    assert E.main(['--out', str(out), '--workers', '2'] + EXPERIMENT) == 0
+    parallel = _experiment_folder(out)
+    assert serial[3] == parallel[3] == sorted(
+        ['experiment.json', 'index.csv', 'F40_MO24.5_TD1.1_S01_R1.mcap',
+         'F40_MO24.5_TD1.1_S02_R1.mcap', 'F100_MO33.5_TD3.7_S01_R1.mcap',
+         'F100_MO33.5_TD3.7_S02_R1.mcap'])
+    for name in serial[0]:
+        # every message, field by field, with its log time, in recording order
+        assert serial[0][name] == parallel[0][name], name
+    assert serial[1:] == parallel[1:]
+    assert len(serial[1]) == 4
+    # the two subjects differ (the seeds travel with the tasks)
+    assert serial[0]['F40_MO24.5_TD1.1_S01_R1.mcap'] != serial[0]['F40_MO24.5_TD1.1_S02_R1.mcap']
+
+
+@pytest.mark.timeout(300)
+def test_reconstruction_restarts_on_two_workers_equal_serial():
+    from jaw_sim_pkg.fitting import reconstruct
+    serial = reconstruct.fit('paper', maxfev=30, seed=4, restarts=2, verbose=False,
+                             scheduler='none')
+    parallel = reconstruct.fit('paper', maxfev=30, seed=4, restarts=2, verbose=False,
+                               scheduler='local', workers=2)
+    np.testing.assert_array_equal(serial[0], parallel[0])
+    assert serial[1:] == parallel[1:]
+    # all three rounds ran: the start, then 10 evaluations or so each
+    assert serial[2] > 25
+
+
+@pytest.mark.parametrize('address, words', [
+    ('tcp//nowhere', 'is not allowed'),
+    ('tcp://127.0.0.1:9', 'no dask scheduler answers there'),
+])
+def test_bad_scheduler_gives_one_line_and_exit_2(address, words, tmp_path, capsys):
+    from jaw_sim_pkg.fitting import reconstruct
+    from jaw_sim_pkg.tools import experiment as E
+    out = tmp_path / 'exp'
+    assert E.main(['--out', str(out), '--scheduler', address] + EXPERIMENT) == 2
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1 and words in err and 'Traceback' not in err
+    assert not out.exists()
+    fit_out = tmp_path / 'fit.json'
+    assert reconstruct.main(['--maxfev', '3', '--restarts', '1', '--out', str(fit_out),
+                             '--scheduler', address]) == 2
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1 and words in err and not fit_out.exists()
+
+
+def test_finder_power_refuses_a_bad_scheduler(tmp_path):
+    import subprocess
+    bench = pathlib.Path(__file__).resolve().parents[1] / 'bench' / 'finder_power.py'
+    r = subprocess.run([sys.executable, str(bench), '--families', 'a', '--seeds', '1',
+                        '--items', '1', '--out', str(tmp_path / 'f.json'),
+                        '--scheduler', 'tcp//nowhere'], capture_output=True, text=True,
+                       timeout=120)
+    assert r.returncode == 2
+    assert r.stderr.count('\n') == 1 and 'is not allowed' in r.stderr, r.stderr
+    assert not (tmp_path / 'f.json').exists()

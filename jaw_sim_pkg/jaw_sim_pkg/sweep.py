@@ -1,16 +1,19 @@
 """
 Sweeps of seeded tasks on dask distributed, a local cluster of processes, or serially.
 
-A sweep is a list of ``Task`` (an id, an importable function, its keyword arguments).  Each
-task's result is written to ``OUT_DIR/<id>.pkl`` atomically (a temporary file renamed), so:
+The one engine of the project's sweeps (``experiment``, ``bench/finder_power.py``, the
+reconstruction's restarts).  A sweep is a list of ``Task`` (an id, a function, its keyword
+arguments).  Each task's result is stored under its id as soon as it completes, on the
+client (so the output folder needs no file system shared with the workers), atomically (a
+temporary file renamed), so:
 
 * results are identical to a serial run: a task's randomness comes from its own arguments
   (pass the seed there), and before each task numpy's and Python's global generators are
   seeded from the task id, so no result depends on which worker ran it or what ran before;
 * a worker lost mid-sweep loses nothing: dask reschedules the tasks it held on the other
-  workers (``distributed.scheduler.allowed-failures``, 3 by default), and a task that ends
-  twice writes the same file twice; the folder holds each task once, and no partial file;
-* a sweep run again skips the tasks whose result is already in the folder (resume).
+  workers (``distributed.scheduler.allowed-failures``, 3 by default), the client stores each
+  task once, when its first result arrives, and a kill never leaves a partial file;
+* a sweep run again skips the tasks whose result is stored (resume).
 
 API::
 
@@ -23,13 +26,23 @@ API::
     results = sweep.run(tasks, 'out/power', scheduler=args.scheduler, workers=args.workers)
     results['set-0003']                            # what run_set(seed=3, magnitude=0.5) returned
 
+    with sweep.Engine(args.scheduler, args.workers) as engine:   # one cluster, several sweeps
+        first = engine.run(tasks, 'out/a')
+        ...
+
 ``scheduler``: ``local`` (default) starts a ``distributed.LocalCluster`` of ``workers``
-processes (one thread each) on 127.0.0.1 for the sweep; ``none`` runs the tasks one after
-the other in this process (for debugging: tracebacks as usual); anything else is the
-address of a running scheduler (``tcp://HOST:8786``), see the README, "Sweeps on Dask".
-Progress: ``progress(done, total, task_id)`` after each completed task (default: one line
-on stderr).  The function of a task must be importable on the workers (a module function
-of an installed package, not a lambda).
+processes (default 2, one thread each) on 127.0.0.1; ``none`` runs the tasks one after the
+other in this process (for debugging: tracebacks as usual); anything else is the address of
+a running scheduler (``tcp://HOST:8786``), see the README, "Sweeps on Dask".  A bad address
+raises ``SweepError`` (one sentence; the executables print it and exit with 2).
+
+Where results go: a folder (one ``<task id>.pkl`` each, ``PickleStore``) or any object with
+``prepare()``, ``has(task_id)``, ``save(task_id, result)`` and ``load(task_id)`` (the
+experiment's bags and index, ``tools/experiment.py``).  Progress: a tqdm bar of completed
+tasks on stderr, or ``progress(done, total, task_id)`` after each completed task.  The
+function of a task must be importable on the workers or defined in a module that the
+client registers with ``cloudpickle.register_pickle_by_value`` (a script's functions in
+``__main__`` travel by value anyway).
 """
 
 from __future__ import annotations
@@ -44,6 +57,7 @@ import random
 import re
 import sys
 import tempfile
+import uuid
 from typing import Any, Callable, Mapping
 
 import numpy as np
@@ -51,7 +65,13 @@ import numpy as np
 SUFFIX = '.pkl'
 LOCAL = 'local'
 SERIAL = 'none'
+DEFAULT_WORKERS = 2
+CONNECT_TIMEOUT_S = 10.0
+BAR = 'bar'                  # progress=BAR: a tqdm bar of completed tasks on stderr
 _ID = re.compile(r'[A-Za-z0-9][A-Za-z0-9_.-]*\Z')
+# what distributed accepts as a scheduler address: [protocol://]host:port
+_ADDRESS = re.compile(r'((tcp|tls|ws|wss|ucx|inproc)://)?(\[[0-9A-Fa-f:]+\]|[A-Za-z0-9_.-]+)'
+                      r':[0-9]{1,5}\Z')
 
 
 class SweepError(ValueError):
@@ -75,8 +95,8 @@ def add_scheduler_argument(parser: argparse.ArgumentParser) -> None:
              '(tcp://HOST:8786), "local" (default: a LocalCluster of processes on this '
              'machine) or "none" (serially in this process)')
     parser.add_argument(
-        '--workers', type=_positive_int, default=os.cpu_count() or 1, metavar='N',
-        help='worker processes of the local cluster (default: one per core)')
+        '--workers', type=_positive_int, default=DEFAULT_WORKERS, metavar='N',
+        help=f'worker processes of the local cluster (default {DEFAULT_WORKERS})')
 
 
 def _positive_int(text: str) -> int:
@@ -87,6 +107,16 @@ def _positive_int(text: str) -> int:
     if n < 1:
         raise argparse.ArgumentTypeError(f'--workers {text!r}: a positive integer is allowed')
     return n
+
+
+def check_scheduler(scheduler: str) -> None:
+    """Raise SweepError unless ``scheduler`` is local, none or a [tcp://]HOST:PORT address."""
+    if scheduler in (LOCAL, SERIAL) or (isinstance(scheduler, str)
+                                        and _ADDRESS.match(scheduler)):
+        return
+    raise SweepError(f'--scheduler {scheduler!r} is not allowed: give tcp://HOST:PORT of a '
+                     f'running dask scheduler, "{LOCAL}" (a cluster on this machine) or '
+                     f'"{SERIAL}" (serially)')
 
 
 def task_seed(task_id: str) -> int:
@@ -107,22 +137,65 @@ def execute(fn, kwargs, task_id):
     return fn(**kwargs)
 
 
-def _write(out_dir: pathlib.Path, task_id: str, result) -> None:
-    """Write one result atomically: a temporary file in the folder, then renamed."""
-    fd, tmp = tempfile.mkstemp(prefix=f'.{task_id}.', suffix='.tmp', dir=out_dir)
+def ship_by_value(module) -> None:
+    """
+    Let the workers run tasks defined in ``module`` though they cannot import it.
+
+    For scripts outside the package (bench/): cloudpickle sends such a module's functions
+    with their code instead of by name.  ``__main__`` travels by value anyway.
+    """
+    if module.__name__ == '__main__':
+        return
+    try:
+        import cloudpickle
+    except ImportError:        # no dask here: only serial sweeps, nothing is pickled
+        return
+    cloudpickle.register_pickle_by_value(module)
+
+
+def write_atomic(path, data: bytes) -> None:
+    """Write ``data`` to ``path`` through a temporary file in its folder, then renamed."""
+    path = pathlib.Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f'.{path.name}.', suffix='.tmp', dir=path.parent)
     try:
         with os.fdopen(fd, 'wb') as f:
-            pickle.dump(result, f, protocol=pickle.HIGHEST_PROTOCOL)
+            f.write(data)
             f.flush()
             os.fsync(f.fileno())
-        os.replace(tmp, result_path(out_dir, task_id))
+        os.replace(tmp, path)
     except BaseException:
         pathlib.Path(tmp).unlink(missing_ok=True)
         raise
 
 
+class PickleStore:
+    """A sweep's results as one pickle per task id in a folder."""
+
+    def __init__(self, out_dir):
+        self.out = pathlib.Path(out_dir)
+
+    def prepare(self) -> None:
+        """Create the folder; remove temporary files a kill left while writing."""
+        self.out.mkdir(parents=True, exist_ok=True)
+        for stale in self.out.glob('.*.tmp'):
+            stale.unlink(missing_ok=True)
+
+    def has(self, task_id: str) -> bool:
+        """Return whether the result of ``task_id`` is stored."""
+        return result_path(self.out, task_id).exists()
+
+    def save(self, task_id: str, result) -> None:
+        """Store one result atomically."""
+        write_atomic(result_path(self.out, task_id),
+                     pickle.dumps(result, protocol=pickle.HIGHEST_PROTOCOL))
+
+    def load(self, task_id: str):
+        """Return the stored result of ``task_id``."""
+        return load(self.out, task_id)
+
+
 def load(out_dir, task_id: str):
-    """Return the stored result of ``task_id``."""
+    """Return the stored result of ``task_id`` in the folder ``out_dir``."""
     with open(result_path(out_dir, task_id), 'rb') as f:
         return pickle.load(f)
 
@@ -142,65 +215,114 @@ def _say(done: int, total: int, task_id: str) -> None:
     print(f'sweep: {done}/{total} tasks done ({task_id})', file=sys.stderr, flush=True)
 
 
-def run(tasks, out_dir, *, scheduler: str = LOCAL, workers: int | None = None,
-        progress: Callable[[int, int, str], None] | None = _say) -> dict:
+class Engine:
     """
-    Run ``tasks`` (not already in ``out_dir``), write each result there, return all results.
+    Where the tasks run: a connected client (local cluster or scheduler) or this process.
 
-    Returns {task_id: result} in the order of ``tasks``, read back from ``out_dir`` (so
-    results of an earlier, interrupted run of the same sweep are included).
+    Use as a context manager; entering connects to a scheduler, so a bad address fails
+    before any work; the local cluster starts with the first sweep that has tasks to run.
+    ``run`` may be called several times.
     """
-    tasks = list(tasks)
-    _check(tasks)
-    out = pathlib.Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    for stale in out.glob('.*.tmp'):        # left by a process killed while writing
-        stale.unlink(missing_ok=True)
-    todo = [t for t in tasks if not result_path(out, t.task_id).exists()]
-    total = len(tasks)
-    done = total - len(todo)
-    report = progress or (lambda *a: None)
 
-    def finished(task_id):
-        nonlocal done
-        done += 1
-        report(done, total, task_id)
+    def __init__(self, scheduler: str = LOCAL, workers: int | None = None):
+        check_scheduler(scheduler)
+        self.scheduler = scheduler
+        self.workers = workers or DEFAULT_WORKERS
+        self.client = None
+        self.cluster = None
 
-    if todo and scheduler == SERIAL:
-        for t in todo:
-            _write(out, t.task_id, execute(t.fn, t.kwargs, t.task_id))
-            finished(t.task_id)
-    elif todo:
-        _run_dask(todo, out, scheduler, workers, finished)
-    return {t.task_id: load(out, t.task_id) for t in tasks}
-
-
-def _run_dask(todo, out, scheduler, workers, on_done) -> None:
-    import distributed
-
-    if scheduler == LOCAL:
-        n = workers or os.cpu_count() or 1
-        cluster = distributed.LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                           host='127.0.0.1', dashboard_address=None)
-        client = distributed.Client(cluster)
-    else:
-        cluster = None
+    def __enter__(self) -> 'Engine':
+        if self.scheduler in (SERIAL, LOCAL):
+            return self            # the local cluster starts when a sweep has work for it
+        import distributed
         try:
-            client = distributed.Client(scheduler, timeout='20s')
+            self.client = distributed.Client(self.scheduler, timeout=CONNECT_TIMEOUT_S)
         except (OSError, TimeoutError, ValueError) as e:
-            raise SweepError(f'--scheduler {scheduler!r}: no dask scheduler answers there '
-                             f'({e}); give tcp://HOST:PORT of a running scheduler, '
-                             f'"{LOCAL}" or "{SERIAL}"') from None
-    try:
-        futures = {client.submit(execute, t.fn, dict(t.kwargs), t.task_id,
-                                 key=f'sweep-{t.task_id}', pure=False): t.task_id
+            reason = str(e).split('\n')[0][:160] or type(e).__name__
+            raise SweepError(f'--scheduler {self.scheduler!r}: no dask scheduler answers '
+                             f'there ({reason}); give tcp://HOST:PORT of a running '
+                             f'scheduler, "{LOCAL}" or "{SERIAL}"') from None
+        return self
+
+    def _start_local(self) -> None:
+        import distributed
+        # the cores shared out: numba's threads per worker, so n workers do not
+        # oversubscribe the machine (results do not depend on the thread count)
+        threads = max(1, (os.cpu_count() or 1) // self.workers)
+        self.cluster = distributed.LocalCluster(
+            n_workers=self.workers, threads_per_worker=1, processes=True, host='127.0.0.1',
+            dashboard_address=None,
+            env={'NUMBA_NUM_THREADS': str(threads), 'OMP_NUM_THREADS': '1'})
+        self.client = distributed.Client(self.cluster)
+
+    def __exit__(self, *exc) -> None:
+        if self.client is not None:
+            self.client.close()
+        if self.cluster is not None:
+            self.cluster.close()
+        self.client = self.cluster = None
+
+    def run(self, tasks, out, progress=BAR, desc: str = 'sweep') -> dict:
+        """
+        Run ``tasks`` not yet stored in ``out`` (a folder or a store), return all results.
+
+        Returns {task_id: result} in the order of ``tasks``, read back from the store (so
+        results of an earlier, interrupted run of the same sweep are included).
+        """
+        tasks = list(tasks)
+        _check(tasks)
+        store = out if hasattr(out, 'save') else PickleStore(out)
+        store.prepare()
+        todo = [t for t in tasks if not store.has(t.task_id)]
+        total = len(tasks)
+        done = total - len(todo)
+        bar = None
+        if progress == BAR:
+            from tqdm import tqdm
+            bar = tqdm(total=total, initial=done, unit='task', desc=desc, file=sys.stderr,
+                       dynamic_ncols=True, disable=not todo)
+            report = lambda d, n, tid: (bar.set_postfix_str(tid, refresh=False),  # noqa: E731
+                                        bar.update(1))
+        else:
+            report = progress or (lambda *a: None)
+
+        def finished(task_id, result):
+            nonlocal done
+            store.save(task_id, result)
+            done += 1
+            report(done, total, task_id)
+
+        try:
+            if todo and self.scheduler == LOCAL and self.client is None:
+                self._start_local()
+            if todo and self.client is None:
+                for t in todo:
+                    finished(t.task_id, execute(t.fn, t.kwargs, t.task_id))
+            elif todo:
+                self._run_dask(todo, finished)
+        finally:
+            if bar is not None:
+                bar.close()
+        return {t.task_id: store.load(t.task_id) for t in tasks}
+
+    def _run_dask(self, todo, finished) -> None:
+        import distributed
+        # keys unique to this run: two sweeps on one scheduler never share a task
+        run_key = uuid.uuid4().hex[:12]
+        futures = {self.client.submit(execute, t.fn, dict(t.kwargs), t.task_id,
+                                      key=f'sweep-{run_key}-{t.task_id}', pure=False): t.task_id
                    for t in todo}
-        for fut in distributed.as_completed(futures):
-            tid = futures[fut]
-            _write(out, tid, fut.result())
-            fut.release()
-            on_done(tid)
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+        try:
+            for fut in distributed.as_completed(futures):
+                finished(futures[fut], fut.result())
+                fut.release()
+        finally:
+            # an error stops the sweep: what is still queued is not left running
+            self.client.cancel(list(futures))
+
+
+def run(tasks, out, *, scheduler: str = LOCAL, workers: int | None = None,
+        progress=_say, desc: str = 'sweep') -> dict:
+    """Run ``tasks`` on a new ``Engine(scheduler, workers)``; see ``Engine.run``."""
+    with Engine(scheduler, workers) as engine:
+        return engine.run(tasks, out, progress=progress, desc=desc)

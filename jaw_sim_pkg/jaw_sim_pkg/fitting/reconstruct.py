@@ -13,7 +13,9 @@ the seed text.  Two parameter sets (``model.parameters.PARAMETER_SETS``):
 Each error is scaled by its claim's tolerance; the run writes model/data/<set>.json with the
 method, seed, evaluations and wall time.  Deterministic for a given seed and start:
 Nelder-Mead from the set's current values (``--from-start``: the starting values in
-parameters.py), then restarts from seeded perturbations of the best point.
+parameters.py), then restarts from seeded perturbations of that first round's point, run as
+a sweep (``jaw_sim_pkg.sweep``: ``--scheduler``, a local cluster by default); the best of
+all rounds is kept, the same whichever worker ran a restart.
 """
 
 from __future__ import annotations
@@ -22,11 +24,13 @@ import argparse
 import datetime
 import json
 import sys
+import tempfile
 import time
 
 import numpy as np
 from scipy.optimize import minimize
 
+from .. import sweep
 from ..model.conditions import ConditionError
 from ..model.parameters import (INDEX, PARAMETER_SETS, REGISTRY, SET_FILES, fitted_in_file,
                                 fitted_names, set_values, starting_values)
@@ -72,8 +76,30 @@ def cost(params, set_name='paper') -> float:
     return float(np.sum(np.minimum(r * r, MAX_TERM)))
 
 
-def fit(set_name='paper', maxfev=3000, seed=0, restarts=2, verbose=True, from_start=False):
-    """Return (parameter vector, cost, evaluations) of the seeded Nelder-Mead fit."""
+def nelder_mead(set_name, base, z0, maxfev):
+    """One round: (point, cost, evaluations) of Nelder-Mead from ``z0`` (a sweep task)."""
+    names = fitted_names(set_name)
+    idx = np.array([INDEX[n] for n in names])
+    lo = np.array([REGISTRY[n].lower for n in names])
+    hi = np.array([REGISTRY[n].upper for n in names])
+
+    def f(z):
+        p = base.copy()
+        p[idx] = to_bounded(z, lo, hi)
+        return cost(p, set_name)
+
+    res = minimize(f, z0, method='Nelder-Mead',
+                   options={'maxfev': maxfev, 'xatol': 1e-4, 'fatol': 1e-6, 'adaptive': True})
+    return res.x, float(res.fun), int(res.nfev)
+
+
+def fit(set_name='paper', maxfev=3000, seed=0, restarts=2, verbose=True, from_start=False,
+        scheduler=sweep.SERIAL, workers=None):
+    """
+    Return (parameter vector, cost, evaluations) of the seeded Nelder-Mead fit.
+
+    ``scheduler``, ``workers``: where the restarts run (``sweep.Engine``; default serially).
+    """
     names = fitted_names(set_name)
     base = starting_values(set_name) if from_start else set_values(set_name)
     # a value the set's file does not hold yet (a new parameter) starts where a fresh fit would
@@ -96,16 +122,32 @@ def fit(set_name='paper', maxfev=3000, seed=0, restarts=2, verbose=True, from_st
     t0 = time.time()
     if verbose:
         print(f'{set_name}: {len(names)} parameters, start cost {c_best:.3f}', flush=True)
+    budget = maxfev // (restarts + 1)
+
+    def task(r, z0):
+        return sweep.Task(f'round-{r}', nelder_mead,
+                          {'set_name': set_name, 'base': base, 'z0': z0, 'maxfev': budget})
+    with sweep.Engine(scheduler, workers) as engine, tempfile.TemporaryDirectory() as tmp:
+        rounds = {}
+
+        def said(done, total, task_id):
+            rounds[task_id] = sweep.load(tmp, task_id)
+            if verbose:
+                print(f'{task_id.replace("-", " ")}: cost {rounds[task_id][1]:.3f}, '
+                      f'{rounds[task_id][2]} evaluations, {time.time() - t0:.0f} s', flush=True)
+        engine.run([task(0, z_best)], tmp, progress=said)
+        # the restarts start from seeded perturbations of round 0's point: independent of
+        # each other, so they run at once and no result depends on which ended first
+        z_first = rounds['round-0'][0]
+        engine.run([task(r, z_first + rng.normal(0.0, 0.3, z_best.size))
+                    for r in range(1, restarts + 1)], tmp, progress=said)
     for r in range(restarts + 1):
-        z0 = z_best if r == 0 else z_best + rng.normal(0.0, 0.3, z_best.size)
-        res = minimize(f, z0, method='Nelder-Mead',
-                       options={'maxfev': maxfev // (restarts + 1), 'xatol': 1e-4,
-                                'fatol': 1e-6, 'adaptive': True})
-        if res.fun < c_best:
-            z_best, c_best = res.x, res.fun
-        if verbose:
-            print(f'round {r}: cost {res.fun:.3f} (best {c_best:.3f}), {res.nfev} evaluations, '
-                  f'{time.time() - t0:.0f} s', flush=True)
+        z, c, nfev = rounds[f'round-{r}']
+        count[0] += nfev
+        if c < c_best:
+            z_best, c_best = z, c
+    if verbose:
+        print(f'best cost {c_best:.3f}', flush=True)
     p = base.copy()
     p[idx] = to_bounded(z_best, lo, hi)
     return p, c_best, count[0]
@@ -139,13 +181,19 @@ def main(argv=None) -> int:
     ap.add_argument('--from-start', action='store_true',
                     help='start from the starting values in parameters.py, not the set\'s file')
     ap.add_argument('--out', help='output file (default: the set\'s file in model/data/)')
+    sweep.add_scheduler_argument(ap)
     a = ap.parse_args(argv)
     out = a.out or str(SET_FILES[a.parameters])
     src = SET_FILES[a.parameters]
     previous = (json.loads(src.read_text()).get('runs', [])
                 if src.exists() and not a.from_start else [])
     t0 = time.time()
-    p, c, nfev = fit(a.parameters, a.maxfev, a.seed, a.restarts, from_start=a.from_start)
+    try:
+        p, c, nfev = fit(a.parameters, a.maxfev, a.seed, a.restarts, from_start=a.from_start,
+                         scheduler=a.scheduler, workers=a.workers)
+    except sweep.SweepError as error:
+        print(f'reconstruct: {error}', file=sys.stderr)
+        return 2
     wall = time.time() - t0
     values = {n: float(p[INDEX[n]]) for n in fitted_names(a.parameters)}
     run = {'seed': a.seed, 'maxfev': a.maxfev, 'restarts': a.restarts,

@@ -16,6 +16,11 @@ Virtual subjects differ in the model's tuned parameters by the physiological spr
 ``diagnosis.synth.SUBJECT_SPREAD`` (seeded per subject); repeats differ in the cocontraction
 (Fopeners, trial-to-trial SD) and in the sensor noise.
 
+The trials run as a sweep (``jaw_sim_pkg.sweep``): on a local cluster of ``--workers``
+processes (default), on a running dask scheduler (``--scheduler tcp://HOST:8786``) or one
+after the other in this process (``--scheduler none``); every bag is the same whichever
+runs it, and only this process writes the output folder (the workers send the bags back).
+
 ``--via offline`` (default) runs ``rig.lockstep.run_offline`` and writes the bag with the
 recorder's writer; ``--via rig`` runs the rig's ROS nodes (simulator, device, recorder) in
 this process for each trial.  Both give the same messages (tests/test_experiment.py).
@@ -322,13 +327,112 @@ def _check_protocol(out: pathlib.Path, proto: dict) -> None:
     os.replace(tmp, path)
 
 
-def run(args) -> int:
-    """Run (or resume) the experiment described by parsed ``args``."""
-    from tqdm import tqdm
+def record_trial(p: TrialPlan, protocol_seed: int, rig_values: dict, via: str,
+                 bag_path: str) -> dict:
+    """
+    Record one trial (a sweep task): {'bag': its bytes, 'counts', 'via'}, or {'failed'}.
+
+    The bag is written in a temporary folder of the process that runs the task and comes
+    back as bytes, so the workers need no access to the output folder; its configuration
+    and metadata name ``bag_path``, where the client stores it.
+    """
+    import tempfile
 
     from ..rig.config import ConfigError
+    params = trial_parameters(subject_parameters(protocol_seed, p.subject), p)
+    try:
+        cfg = rig_config(p, params, rig_values, bag_path)
+    except ConfigError as error:
+        return {'failed': f'skipped, the subject cannot hold this bite ({error})'}
+    md = experiment_metadata(p, params, via, protocol_seed)
+    with tempfile.TemporaryDirectory(prefix='experiment-') as tmp:
+        part = str(pathlib.Path(tmp) / p.name)
+        try:
+            if via == 'rig':
+                counts = _rig_session().record(cfg, params, part, md)
+            else:
+                counts = record_offline(cfg, params, part, md)
+        except (RuntimeError, OSError, ValueError) as error:
+            # one trial's failure must not cost the others; the rerun retries it
+            return {'failed': f'failed ({type(error).__name__}: {error})'}
+        return {'bag': pathlib.Path(part).read_bytes(), 'counts': counts, 'via': via}
+
+
+_SESSION = None
+
+
+def _rig_session() -> RigSession:
+    """This process's RigSession (one rclpy context for all the trials it records)."""
+    global _SESSION
+    if _SESSION is None:
+        import atexit
+        _SESSION = RigSession()
+        atexit.register(_close_rig_session)
+    return _SESSION
+
+
+def _close_rig_session() -> None:
+    global _SESSION
+    if _SESSION is not None:
+        _SESSION.close()
+        _SESSION = None
+
+
+class BagStore:
+    """
+    The sweep's store of an experiment: each trial's bag and its row of index.csv.
+
+    ``save`` writes the bag as ``<bag>.part``, renames it, then rewrites the index (each
+    step atomic), so a kill leaves either the complete bag or none; a failed trial is
+    reported and stays to do.
+    """
+
+    def __init__(self, out: pathlib.Path, rows: dict, order: list, plans: dict, say):
+        self.out, self.rows, self.order, self.plans, self.say = out, rows, order, plans, say
+        self.failed = 0
+
+    def prepare(self) -> None:
+        """Nothing to do: run() has cleaned the folder and read its index."""
+
+    def has(self, task_id: str) -> bool:
+        """Whether the trial's bag is recorded and listed."""
+        return task_id in self.rows
+
+    def save(self, task_id: str, result: dict) -> None:
+        """Store one trial's bag and index row, or report its failure."""
+        if 'failed' in result:
+            self.failed += 1
+            self.say(f'experiment: {task_id}: {result["failed"]}')
+            return
+        part = self.out / (task_id + '.part')
+        part.write_bytes(result['bag'])
+        os.replace(part, self.out / task_id)
+        digest = hashlib.sha256(result['bag']).hexdigest()
+        self.rows[task_id] = _index_row(self.plans[task_id], result['via'], result['counts'],
+                                        digest)
+        write_index(self.out, self.rows, self.order)
+
+    def load(self, task_id: str):
+        """The trial's index row (None for a failed trial)."""
+        return self.rows.get(task_id)
+
+
+def run(args) -> int:
+    """Run (or resume) the experiment described by parsed ``args``."""
+    from .. import sweep
     conditions = parse_conditions(args.conditions, args.fstart, args.mouth_opening,
                                   args.travel)
+    try:
+        with sweep.Engine(args.scheduler, args.workers) as engine:
+            return _record(args, conditions, engine)
+    except sweep.SweepError as error:
+        raise ExperimentError(str(error)) from None
+
+
+def _record(args, conditions, engine) -> int:
+    from tqdm import tqdm
+
+    from .. import sweep
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     _check_protocol(out, protocol_record(args, conditions))
@@ -352,54 +456,27 @@ def run(args) -> int:
         rows.pop(p.name, None)
         todo.append(p)
     write_index(out, rows, order)
-    session = RigSession() if args.via == 'rig' and todo else None
-    subjects = {}
-    failed = 0
     bar = tqdm(total=len(trials), initial=len(trials) - len(todo), unit='trial',
                desc=f'experiment ({args.via})', file=sys.stderr, dynamic_ncols=True,
                disable=args.quiet)
+    store = BagStore(out, rows, order, {p.name: p for p in todo},
+                     lambda line: bar.write(line, file=sys.stderr))
+
+    def progress(done, total, name):
+        bar.set_postfix_str(name[:-5], refresh=False)
+        bar.update(1)
+    tasks = [sweep.Task(p.name, record_trial,
+                        {'p': p, 'protocol_seed': args.seed, 'rig_values': args.rig_values,
+                         'via': args.via, 'bag_path': str(out / p.name)}) for p in todo]
     try:
-        for p in todo:
-            bar.set_postfix_str(p.name[:-5], refresh=False)
-            if p.subject not in subjects:
-                subjects[p.subject] = subject_parameters(args.seed, p.subject)
-            params = trial_parameters(subjects[p.subject], p)
-            part = out / (p.name + '.part')
-            try:
-                # the configuration (and so the bag's metadata) names the final file
-                cfg = rig_config(p, params, args.rig_values, str(out / p.name))
-            except ConfigError as error:
-                bar.write(f'experiment: {p.name}: skipped, the subject cannot hold this bite '
-                          f'({error})', file=sys.stderr)
-                failed += 1
-                bar.update(1)
-                continue
-            md = experiment_metadata(p, params, args.via, args.seed)
-            try:
-                if session is not None:
-                    counts = session.record(cfg, params, str(part), md)
-                else:
-                    counts = record_offline(cfg, params, str(part), md)
-            except (RuntimeError, OSError, ValueError) as error:
-                # one trial's failure must not cost the others; the rerun retries it
-                bar.write(f'experiment: {p.name}: failed ({type(error).__name__}: {error})',
-                          file=sys.stderr)
-                failed += 1
-                part.unlink(missing_ok=True)
-                bar.update(1)
-                continue
-            os.replace(part, out / p.name)
-            rows[p.name] = _index_row(p, args.via, counts, sha256(out / p.name))
-            write_index(out, rows, order)
-            bar.update(1)
+        engine.run(tasks, store, progress=progress)
     finally:
         bar.close()
-        if session is not None:
-            session.close()
+        _close_rig_session()
     done = sum(1 for p in trials if p.name in rows)
     print(f'experiment: {done} of {len(trials)} trials recorded in {out} (index.csv)'
-          + (f'; {failed} failed' if failed else ''), file=sys.stderr)
-    return 1 if failed else 0
+          + (f'; {store.failed} failed' if store.failed else ''), file=sys.stderr)
+    return 1 if store.failed else 0
 
 
 def _rig_value(text: str):
@@ -440,6 +517,8 @@ def parser() -> argparse.ArgumentParser:
                    default=[], metavar='NAME=VALUE',
                    help='rig parameter in CLI units, e.g. ramp_rate=2000 (repeatable)')
     p.add_argument('--quiet', action='store_true', help='no progress bar')
+    from .. import sweep
+    sweep.add_scheduler_argument(p)
     return p
 
 
