@@ -1,6 +1,7 @@
 """Sweeps on dask distributed: identical to serial, and complete after a worker is killed."""
 
 import argparse
+import csv
 import os
 import pathlib
 import signal
@@ -122,8 +123,6 @@ EXPERIMENT = ['--conditions', 'F40_MO24.5_TD1.1,F100_MO33.5_TD3.7', '--subjects'
 
 def _experiment_folder(out):
     """Every bag's messages (decoded, with log times) and metadata; index rows; protocol."""
-    import csv
-
     from jaw_sim_pkg.analysis import bags
     out = pathlib.Path(out)
     with open(out / 'index.csv', newline='') as f:
@@ -200,3 +199,40 @@ def test_finder_power_refuses_a_bad_scheduler(tmp_path):
     assert r.returncode == 2
     assert r.stderr.count('\n') == 1 and 'is not allowed' in r.stderr, r.stderr
     assert not (tmp_path / 'f.json').exists()
+
+
+@pytest.mark.timeout(300)
+def test_experiment_with_a_worker_killed_records_every_trial_once(tmp_path, monkeypatch):
+    distributed = pytest.importorskip('distributed')
+    from jaw_sim_pkg.tools import experiment as E
+    out = tmp_path / 'exp'
+    argv = ['--out', str(out), '--conditions', 'F40_MO24.5_TD1.1,F100_MO33.5_TD3.7',
+            '--subjects', '4', '--repeats', '1', '--seed', '3', '--rig-param',
+            'ramp_rate=5000', '--quiet']
+    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                       host='127.0.0.1', dashboard_address=None)
+    killed, save = [], E.BagStore.save
+
+    def save_then_kill(self, task_id, result):
+        save(self, task_id, result)
+        if not killed:          # mid-sweep: one trial stored, the others running or queued
+            client = distributed.Client(cluster.scheduler_address)
+            first = sorted(client.scheduler_info()['workers'])[0]
+            killed.append(client.run(_kill_one_worker, workers=[first]))
+            client.close()
+    monkeypatch.setattr(E.BagStore, 'save', save_then_kill)
+    try:
+        assert E.main(argv + ['--scheduler', cluster.scheduler_address]) == 0
+    finally:
+        cluster.close()
+    assert killed, 'no worker was killed'
+    names = sorted(p.name for p in E.plan(E.parse_conditions(
+        'F40_MO24.5_TD1.1,F100_MO33.5_TD3.7'), 4, 1, 3))
+    assert len(names) == 8
+    assert sorted(p.name for p in out.iterdir()) == sorted(names + ['experiment.json',
+                                                                     'index.csv'])
+    with open(out / 'index.csv', newline='') as f:
+        rows = [r['file'] for r in csv.DictReader(f)]
+    assert sorted(rows) == names
+    for name in names:
+        assert E._complete(out / name) is not None, name

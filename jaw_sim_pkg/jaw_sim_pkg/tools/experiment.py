@@ -362,7 +362,7 @@ _SESSION = None
 
 
 def _rig_session() -> RigSession:
-    """This process's RigSession (one rclpy context for all the trials it records)."""
+    """Return this process's RigSession (one rclpy context for all the trials it records)."""
     global _SESSION
     if _SESSION is None:
         import atexit
@@ -395,7 +395,7 @@ class BagStore:
         """Nothing to do: run() has cleaned the folder and read its index."""
 
     def has(self, task_id: str) -> bool:
-        """Whether the trial's bag is recorded and listed."""
+        """Return whether the trial's bag is recorded and listed."""
         return task_id in self.rows
 
     def save(self, task_id: str, result: dict) -> None:
@@ -413,7 +413,7 @@ class BagStore:
         write_index(self.out, self.rows, self.order)
 
     def load(self, task_id: str):
-        """The trial's index row (None for a failed trial)."""
+        """Return the trial's index row (None for a failed trial)."""
         return self.rows.get(task_id)
 
 
