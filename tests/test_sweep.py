@@ -229,8 +229,8 @@ def test_experiment_with_a_worker_killed_records_every_trial_once(tmp_path, monk
     names = sorted(p.name for p in E.plan(E.parse_conditions(
         'F40_MO24.5_TD1.1,F100_MO33.5_TD3.7'), 4, 1, 3))
     assert len(names) == 8
-    assert sorted(p.name for p in out.iterdir()) == sorted(names + ['experiment.json',
-                                                                     'index.csv'])
+    files = sorted(p.name for p in out.iterdir())
+    assert files == sorted(names + ['experiment.json', 'index.csv'])
     with open(out / 'index.csv', newline='') as f:
         rows = [r['file'] for r in csv.DictReader(f)]
     assert sorted(rows) == names
