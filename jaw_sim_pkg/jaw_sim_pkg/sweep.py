@@ -211,7 +211,8 @@ def _check(tasks) -> None:
         seen.add(t.task_id)
 
 
-def _say(done: int, total: int, task_id: str) -> None:
+def say(done: int, total: int, task_id: str) -> None:
+    """Progress as one line on stderr per completed task (``progress=sweep.say``)."""
     print(f'sweep: {done}/{total} tasks done ({task_id})', file=sys.stderr, flush=True)
 
 
@@ -322,7 +323,7 @@ class Engine:
 
 
 def run(tasks, out, *, scheduler: str = LOCAL, workers: int | None = None,
-        progress=_say, desc: str = 'sweep') -> dict:
+        progress=BAR, desc: str = 'sweep') -> dict:
     """Run ``tasks`` on a new ``Engine(scheduler, workers)``; see ``Engine.run``."""
     with Engine(scheduler, workers) as engine:
         return engine.run(tasks, out, progress=progress, desc=desc)
