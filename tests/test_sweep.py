@@ -14,7 +14,7 @@ import pytest
 
 from jaw_sim_pkg import model, sweep
 
-# the workers unpickle this module's task functions by value (tests/ is not on their path)
+# the workers get this module's task functions by value (tests/ is not on a worker's path)
 cloudpickle.register_pickle_by_value(sys.modules[__name__])
 
 
@@ -236,3 +236,40 @@ def test_experiment_with_a_worker_killed_records_every_trial_once(tmp_path, monk
     assert sorted(rows) == names
     for name in names:
         assert E._complete(out / name) is not None, name
+
+
+def _free_port():
+    import socket
+    with socket.socket() as s:
+        s.bind(('127.0.0.1', 0))
+        return s.getsockname()[1]
+
+
+@pytest.mark.timeout(300)
+def test_the_readme_commands_scheduler_and_workers(tmp_path):
+    """`dask scheduler` and `dask worker ADDRESS --nworkers 2 --nthreads 1`, as the README."""
+    import subprocess
+    distributed = pytest.importorskip('distributed')
+    dask = str(pathlib.Path(sys.executable).parent / 'dask')
+    port = _free_port()
+    address = f'tcp://127.0.0.1:{port}'
+    logs = open(tmp_path / 'dask.log', 'w')
+    procs = [subprocess.Popen([dask, 'scheduler', '--host', '127.0.0.1', '--port', str(port),
+                               '--dashboard-address', ':0'], stdout=logs, stderr=logs)]
+    try:
+        procs.append(subprocess.Popen([dask, 'worker', address, '--nworkers', '2',
+                                       '--nthreads', '1', '--no-dashboard'],
+                                      stdout=logs, stderr=logs))
+        client = distributed.Client(address, timeout=60)
+        client.wait_for_workers(2, timeout=120)
+        assert len(client.scheduler_info()['workers']) == 2
+        client.close()
+        tasks = _tasks(4)
+        serial = sweep.run(tasks, tmp_path / 'serial', scheduler='none', progress=None)
+        remote = sweep.run(tasks, tmp_path / 'remote', scheduler=address, progress=None)
+        _same(serial, remote)
+    finally:
+        for p in reversed(procs):
+            p.terminate()
+            p.wait(timeout=60)
+        logs.close()

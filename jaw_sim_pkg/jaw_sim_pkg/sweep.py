@@ -153,6 +153,20 @@ def ship_by_value(module) -> None:
     cloudpickle.register_pickle_by_value(module)
 
 
+def _pickled(task: Task) -> bytes:
+    """The task's function and arguments, by cloudpickle (which honours ship_by_value)."""
+    # distributed would try plain pickle first: by name, so a module shipped by value
+    # would have to be importable on the workers after all
+    import cloudpickle
+    return cloudpickle.dumps((task.fn, dict(task.kwargs)), protocol=pickle.HIGHEST_PROTOCOL)
+
+
+def _execute_pickled(payload: bytes, task_id: str):
+    """Run one task sent by ``_pickled`` (what a worker runs)."""
+    fn, kwargs = pickle.loads(payload)
+    return execute(fn, kwargs, task_id)
+
+
 def write_atomic(path, data: bytes) -> None:
     """Write ``data`` to ``path`` through a temporary file in its folder, then renamed."""
     path = pathlib.Path(path)
@@ -310,7 +324,7 @@ class Engine:
         import distributed
         # keys unique to this run: two sweeps on one scheduler never share a task
         run_key = uuid.uuid4().hex[:12]
-        futures = {self.client.submit(execute, t.fn, dict(t.kwargs), t.task_id,
+        futures = {self.client.submit(_execute_pickled, _pickled(t), t.task_id,
                                       key=f'sweep-{run_key}-{t.task_id}', pure=False): t.task_id
                    for t in todo}
         try:
