@@ -76,12 +76,9 @@ def cost(params, set_name='paper') -> float:
     return float(np.sum(np.minimum(r * r, MAX_TERM)))
 
 
-def nelder_mead(set_name, base, z0, maxfev):
+def nelder_mead(set_name, base, z0, maxfev, lo, hi):
     """One round: (point, cost, evaluations) of Nelder-Mead from ``z0`` (a sweep task)."""
-    names = fitted_names(set_name)
-    idx = np.array([INDEX[n] for n in names])
-    lo = np.array([REGISTRY[n].lower for n in names])
-    hi = np.array([REGISTRY[n].upper for n in names])
+    idx = np.array([INDEX[n] for n in fitted_names(set_name)])
 
     def f(z):
         p = base.copy()
@@ -126,7 +123,8 @@ def fit(set_name='paper', maxfev=3000, seed=0, restarts=2, verbose=True, from_st
 
     def task(r, z0):
         return sweep.Task(f'round-{r}', nelder_mead,
-                          {'set_name': set_name, 'base': base, 'z0': z0, 'maxfev': budget})
+                          {'set_name': set_name, 'base': base, 'z0': z0, 'maxfev': budget,
+                           'lo': lo, 'hi': hi})
     with sweep.Engine(scheduler, workers) as engine, tempfile.TemporaryDirectory() as tmp:
         rounds = {}
 
