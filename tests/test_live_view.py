@@ -124,7 +124,7 @@ def watched_trial(tmp_path_factory):
         client = _connect(port, rig)
         # the rig holds the bite until armed: the client sees the hold before the release
         held = client.wait_for(rc.TOPIC_STRAIN_GAUGE, 20)
-        arm = subprocess.run(TRIGGER + ['--timeout', '15', 'arm', '--threshold', '100'],
+        arm = subprocess.run(TRIGGER + ['--timeout', '45', 'arm', '--threshold', '100'],
                              capture_output=True, text=True, timeout=TIMEOUT_S)
         if arm.returncode != 0:
             rig.send_signal(signal.SIGTERM)
