@@ -40,7 +40,8 @@ from ..mechanisms import LIBRARY, Mechanism
 from . import locate as loc_mod
 from . import uncertainty
 from .dataset import ConditionData
-from .refit import DEFAULT_BUDGET, FitResult, Problem, fit, idle_parameters, residual_vector
+from .refit import (BATCHED_JACOBIAN, DEFAULT_BUDGET, DIFF_STEP, FitResult, Problem, fit,
+                    idle_parameters, residual_vector)
 from .refit import calibrate as refit_calibrate
 
 WINDOW_FACTOR = 1.5
@@ -48,13 +49,19 @@ MIN_DELTA_BIC = 10.0
 MIN_MARGIN_BIC = 10.0
 MIN_CV_GAIN = 0.0
 CORRELATION = 4            # residuals per independent sample (as FitResult.bic)
-TOP_K = 3                  # refitted in full per round whatever their screened gain
+TOP_K = 4                  # refitted in full per round whatever their screened gain
 MIN_SCREENED_GAIN = 0.0    # ... and every candidate whose screened BIC gain is above this
 MAX_EFFECTS = 3
 SCREEN_BUDGET = 6          # trust-region iterations per screening start
 SCREEN_MAGNITUDES = (0.5,)
 LOCO_DAMPING = 0.01        # Marquardt damping of the leave-one-condition-out steps
 PROVISIONAL_SHARE = 0.5    # window RMS after / before for a provisional acceptance
+# The registry start of a candidate's refit (``refit_candidate``) converges its sizes closer to
+# the truth (a reflex depth 0.58 for 0.60, against 0.54 from the current model's optimum), but
+# with 20-iteration fits it also let a model-form candidate (vmax_recruitment) win on hidden
+# sensor dynamics, and moved an unknown pulse's window to the whole trace: off until the
+# selection's thresholds are recalibrated for better-converged fits.
+TWO_STARTS = False
 
 
 @dataclasses.dataclass
@@ -161,7 +168,8 @@ def screen(data, current: FitResult, mech: Mechanism) -> Screen:
             jac = prob.fd_jacobian(full(v), n_cur + act)
             return jac if q_mat is None else jac - q_mat @ (q_mat.T @ jac)
 
-        res = least_squares(sub, v0[act], jac=sub_jac, bounds=(0.0, 1.0), method='trf',
+        res = least_squares(sub, v0[act], jac=sub_jac if BATCHED_JACOBIAN else '2-point',
+                            bounds=(0.0, 1.0), method='trf', diff_step=DIFF_STEP,
                             max_nfev=SCREEN_BUDGET)
         c = float(res.fun @ res.fun)
         if best is None or c < best[0]:
@@ -288,6 +296,8 @@ def refit_candidate(data, current: FitResult, s: Screen, budget) -> FitResult:
     mechs = current.mechanisms + [s.mechanism]
     f1 = fit(data, mechs, start=current.params, budget=budget, free=_base_free(current),
              start_unit=s.start_unit)
+    if not TWO_STARTS:
+        return f1
     f2 = fit(data, mechs, budget=budget, free=_base_free(current),
              values={**current.values, **s.values})
     return f2 if f2.chi2 + f2.prior_chi2 < f1.chi2 + f1.prior_chi2 else f1

@@ -43,17 +43,21 @@ FIT_SIGNALS = ('force_n', 'position_m')
 DECIMATE = 5                # every 5th sample (0.5 ms at 10 kHz)
 SE_FLOOR = {'force_n': 0.05, 'position_m': 0.5e-6, 'velocity_m_s': 0.002}
 FIT_FROM_S = 0.0            # residuals from the release on
-DEFAULT_BUDGET = 20         # trust-region iterations per fit (each: a Jacobian + a step)
+DEFAULT_BUDGET = 12         # trust-region iterations per fit (each: a Jacobian + a step)
 # Internal Radau steps per sample: the prediction's (``predict.N_SUB``); the coarse start
 # (``staged_start``), which only has to land in the right basin, takes one.
 FIT_N_SUB = N_SUB
 COARSE_N_SUB = 1
 FAILED_RESIDUAL = 1e3
 DIFF_STEP = 1e-3            # forward-difference step in [0, 1] coordinates (scipy's rel. step)
-# internal Radau steps of the Jacobian's columns: one (half the cost of the residual's two);
-# its discretization error changes the derivatives by a fraction of a percent, which steers
-# the trust-region steps as well (the residual, at FIT_N_SUB, decides where a fit ends)
-JACOBIAN_N_SUB = 1
+# internal Radau steps of the Jacobian's columns: the residual's own (a Jacobian of a coarser
+# integration, half the cost, steers the trust-region steps differently and changed verdicts)
+JACOBIAN_N_SUB = FIT_N_SUB
+# All columns of a finite-difference Jacobian in one batch of the kernel (``fd_jacobian``), or
+# scipy's own differences one point at a time.  The same points, but on a set the baseline
+# fits badly the located window moved (0.5 ms against 3.5 ms from the release on a hidden
+# contact pulse): scipy's, until that sensitivity is understood.
+BATCHED_JACOBIAN = False
 
 
 @dataclasses.dataclass(frozen=True)
@@ -481,7 +485,8 @@ def fit(data: list[ConditionData], mechanism=None, start=None, budget: int = DEF
         u[active] = v
         return prob.fd_jacobian(u, active)
 
-    res = least_squares(fun, u0[active], jac=jac, bounds=(0.0, 1.0), method='trf',
+    res = least_squares(fun, u0[active], jac=jac if BATCHED_JACOBIAN else '2-point',
+                        bounds=(0.0, 1.0), method='trf', diff_step=DIFF_STEP,
                         max_nfev=max(2, budget), x_scale=1.0)
     u = u0.copy()
     u[active] = res.x
@@ -541,7 +546,8 @@ def staged_start(prob: Problem, u0: np.ndarray, budget: int) -> np.ndarray:
         u[move] = v
         return prob.fd_jacobian(u, move)
 
-    res = least_squares(fun, u0[move], jac=jac, bounds=(0.0, 1.0), method='trf',
+    res = least_squares(fun, u0[move], jac=jac if BATCHED_JACOBIAN else '2-point',
+                        bounds=(0.0, 1.0), method='trf', diff_step=DIFF_STEP,
                         max_nfev=max(2, budget // 2), loss='soft_l1', f_scale=COARSE_SCALE)
     u1 = u0.copy()
     u1[move] = res.x
