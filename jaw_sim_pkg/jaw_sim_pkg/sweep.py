@@ -154,7 +154,7 @@ def ship_by_value(module) -> None:
 
 
 def _pickled(task: Task) -> bytes:
-    """The task's function and arguments, by cloudpickle (which honours ship_by_value)."""
+    """Return the task's function and arguments, by cloudpickle (which honours ship_by_value)."""
     # distributed would try plain pickle first: by name, so a module shipped by value
     # would have to be importable on the workers after all
     import cloudpickle
