@@ -92,6 +92,55 @@ def test_verdicts_follow_the_stated_rules_on_constructed_claims():
     assert set(reconstruct.OBJECTIVE_IDS['paper']) == set(claims_mod.FIT_IDS)
 
 
+def test_a_claim_passes_within_its_tolerance_and_fails_beyond():
+    # exactly at the tolerance is met (the numbers are exact in binary), just beyond is not:
+    # a value claim on either side, an inequality, an interval and a range's ends
+    assert Claim('R2', '', 9.0, 9.5, 'N', 0.5).passed
+    assert Claim('R2', '', 9.0, 8.5, 'N', 0.5).passed
+    assert not Claim('R2', '', 9.0, 9.5 + 1e-9, 'N', 0.5).passed
+    assert not Claim('R2', '', 9.0, 8.5 - 1e-9, 'N', 0.5).passed
+    assert Claim('R17', '', 13.0, 13.5, 'ms', 0.5, relation='<=').passed
+    assert not Claim('R17', '', 13.0, 13.5 + 1e-9, 'ms', 0.5, relation='<=').passed
+    assert Claim('R20', '', 0.5, 0.25, 'mm', 0.25, relation='>=').passed
+    assert not Claim('R20', '', 0.5, 0.25 - 1e-9, 'mm', 0.25, relation='>=').passed
+    assert Claim('R4b', '', 10.5, 8.5, 'N', 0.5, relation='in', interval=(9.0, 12.0)).passed
+    assert Claim('R4b', '', 10.5, 12.5, 'N', 0.5, relation='in', interval=(9.0, 12.0)).passed
+    assert not Claim('R4b', '', 10.5, 12.5 + 1e-9, 'N', 0.5, relation='in',
+                     interval=(9.0, 12.0)).passed
+    ends = ((1.0, 1.5, 0.5), (4.0, 3.5, 0.5))
+    assert Claim('R7a', '', 2.5, 2.5, 'N', 0.5, ends=ends).passed
+    assert not Claim('R7a', '', 2.5, 2.5, 'N', 0.5,
+                     ends=((1.0, 1.5 + 1e-9, 0.5), (4.0, 3.5, 0.5))).passed
+
+
+def test_r20_r21_read_the_movement_until_the_rest_has_stopped_the_bar():
+    # the paper's trial has Fend (Fig. 4B) and a decelerating jaw at its end ("2 N is produced
+    # by deceleration"): the device trials run past the first contact and the movement ends
+    # when the bar's velocity first falls to zero there
+    p = set_values('paper')
+    trials = claims_mod.simulate_claims(p)
+    ref = trials[0]
+    assert ref.condition == claims_mod.REF
+    assert ref.t[-1] >= ref.impact_time_s + claims_mod.DEVICE_AFTER_IMPACT_S - 1e-4
+    t_end = claims_mod.movement_end_s(ref)
+    assert t_end > ref.impact_time_s
+    i = int(np.searchsorted(ref.t, t_end))
+    assert ref['lower_bar_velocity_m_s'][i] <= 0.0
+    assert np.all(ref['lower_bar_velocity_m_s'][(ref.t > 0.001) & (ref.t < t_end)] > 0.0)
+    assert np.max(ref['f_end_n'][ref.t <= t_end]) > 0.0       # the rest did the stopping
+    # the closers' sheet turns back while their fibres still shorten
+    m = (ref.t >= 0) & (ref.t <= t_end)
+    lt = ref['closer_tendon_length_m'][m]
+    turn = int(np.argmin(lt))
+    assert turn < lt.size - 1 and ref['closer_fibre_velocity_m_s'][m][turn] < 0.0
+    by = {c.id: c for c in claims_mod.compute(p, trials)}
+    assert by['R20'].model == pytest.approx((lt[-1] - lt[turn]) / claims_mod.MM, rel=1e-9)
+    # a trial cut at the first contact (v2.1) shows no re-lengthening at all
+    cut = claims_mod.simulate_batch([claims_mod.REF], p, t_max_s=0.08, after_impact_s=0.0)
+    r20_cut = {c.id: c for c in claims_mod.compute(p, cut + trials[1:])}['R20']
+    assert r20_cut.model < 0.001 and not r20_cut.passed
+
+
 def test_r10_is_read_on_the_bars_of_fig_9a(report):
     # the paper states "does not increase at distances of travel >4-6 mm" from a histogram at
     # 2, 4, 6, 8 mm: the model value is the first of those bars to reach 95 % of the tallest

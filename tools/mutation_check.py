@@ -117,8 +117,8 @@ MUTANTS = (
            'sd = np.nanstd(a, axis=0, ddof=0)',
            ('tests/test_analysis_trials.py::test_condition_bands_are_mean_and_sd_over_repeats',)),
     Mutant('claim_strict', 'a claim exactly at its tolerance judged failing',
-           PKG + 'reproduce/claims.py', 'abs(m - pp) <= self.tolerance',
-           'abs(m - pp) < self.tolerance',
+           PKG + 'reproduce/claims.py', 'return bool(abs(m - self.paper) <= tol)',
+           'return bool(abs(m - self.paper) < tol)',
            ('tests/test_reproduce.py::test_a_claim_passes_within_its_tolerance_and_fails_'
             'beyond',)),
     Mutant('domain_shared', 'the per-run ROS domain lock is shared, so two runs can hold it',
