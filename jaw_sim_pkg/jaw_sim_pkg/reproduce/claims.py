@@ -121,6 +121,14 @@ FREE_TRAVELS_MM = (2.0, 4.0, 6.0, 8.0)
 FREE_MAX_TRAVEL_M = 0.0085
 FREE_T_MAX_S = 0.3        # a free jaw that stops before 8.5 mm is followed this long
 DEVICE_T_MAX_S = 0.08
+# The device trials run on past the bar's first contact with the end stop: the paper's trial
+# includes it ("After unloading, Fresistance rapidly declines, its profile being the sum of
+# Foffset, Fmagnet, Fvibration, and Fend", Fig. 4B, TD 3.7 mm; "Fend (formed by the 1st contact
+# of the lower bar with its rubber rest)"), the 13 ms readings take a window of +- half a
+# ringing period that may reach past the contact, and the movement ends when the rubber rest
+# has stopped the bar (R20, R21).  v2.1 stopped at the first contact, so a window reaching
+# past it read the last sample, frozen.  10 ms: the rig's default (``rig.config``).
+DEVICE_AFTER_IMPACT_S = 0.010
 FREE_VARIANTS = {
     'baseline': {},
     'no_active_force_length': {'ablation': 'no_active_force_length'},
@@ -152,7 +160,7 @@ def claim_conditions() -> list[Condition]:
 def simulate_claims(params) -> list:
     """Simulate ``claim_conditions()`` (free jaws followed until they stop or reach 8.5 mm)."""
     dev = simulate_batch(device_conditions(), params, t_max_s=DEVICE_T_MAX_S,
-                         after_impact_s=0.0)
+                         after_impact_s=DEVICE_AFTER_IMPACT_S)
     free = simulate_batch(free_conditions(), params, t_max_s=FREE_T_MAX_S, after_impact_s=0.0)
     return dev + free
 
@@ -366,6 +374,20 @@ def _reversal(t, length, sign):
     return float(y[i] - y[-1]), float(t[-1] - t[i])
 
 
+def movement_end_s(trial) -> float:
+    """
+    Return when the device trial's movement ends [s]: the rubber rest has stopped the bar.
+
+    The first time after the first contact (``impact_time_s``) that the bar's velocity is
+    zero or negative; the end of the run if it never is (nan without a contact).
+    """
+    t_imp = trial.impact_time_s
+    if not np.isfinite(t_imp):
+        return float('nan')
+    after = np.nonzero((trial.t > t_imp) & (trial['lower_bar_velocity_m_s'] <= 0.0))[0]
+    return float(trial.t[after[0]] if after.size else trial.t[-1])
+
+
 def _fig7_shape(tab, p, ref, ref245, lopt_c, lopt_o):
     """Add the Fig. 7/8 statements of v2 (held out: R17-R22)."""
     tab.bound('R17', 'duration of the Fig. 7 movement: release to impact ("within 13 ms")',
@@ -381,7 +403,6 @@ def _fig7_shape(tab, p, ref, ref245, lopt_c, lopt_o):
     m = (ref.t >= 0) & (ref.t <= ref.impact_time_s)
     t = ref.t[m]
     lt_c = ref['closer_tendon_length_m'][m]
-    lt_o = ref['opener_tendon_length_m'][m]
     d_mtu = ref['mandible_position_m'][m]
     moved = t.size >= 2      # a jaw that never reaches the travel has no movement to read
     share = 100.0 * (lt_c[0] - lt_c[-1]) / d_mtu[-1] if moved else float('nan')
@@ -391,15 +412,38 @@ def _fig7_shape(tab, p, ref, ref245, lopt_c, lopt_o):
               '3.7 mm to the sheet; a number the paper states, so its tolerance is the rule\'s '
               '(10 %), as for R5 and R15c (v2 had 0, stricter than R5 on the same length)',
               tol=stated(52.0, 0))
+    # R20/R21: "At the end of the movement, the length of the tendinous sheet increases again,
+    # whereas the muscle fibers still shorten": read over the whole movement, until the rubber
+    # rest has stopped the bar (the paper's trial has Fend, Fig. 4B; v2.1 stopped at the first
+    # contact, before any deceleration by the rest)
+    t_end = movement_end_s(ref)
+    m = (ref.t >= 0) & (ref.t <= t_end)
+    t = ref.t[m]
+    moved = moved and t.size >= 2
     nan2 = (float('nan'), float('nan'))
-    amt_c, dur_c = _reversal(t, lt_c, -1) if moved else nan2
-    amt_o, dur_o = _reversal(t, lt_o, +1) if moved else nan2
+    lt_c = ref['closer_tendon_length_m'][m]
+    if moved:
+        # "whereas the muscle fibers still shorten": the sheet's re-lengthening counts only
+        # while the closer fibres shorten (their velocity < 0) after its shortest point
+        turn = int(np.argmin(lt_c))
+        stop = np.nonzero(ref['closer_fibre_velocity_m_s'][m][turn:] >= 0.0)[0]
+        last = turn + int(stop[0]) if stop.size else t.size
+        amt_c, dur_c = _reversal(t[:max(last, turn + 1)], lt_c[:max(last, turn + 1)], -1)
+    else:
+        amt_c, dur_c = nan2
+    amt_o, dur_o = _reversal(t, ref['opener_tendon_length_m'][m], +1) if moved else nan2
+    ends = (f'over the movement until the rubber rest has stopped the bar (release to '
+            f'{t_end * 1e3:.1f} ms, first contact {ref.impact_time_s * 1e3:.1f} ms; v2.1 read '
+            'only to the first contact)')
     tab.bound('R20', 'the closers\' tendinous sheet lengthens again at the end of the movement '
-              '(re-lengthening from its shortest)', 0.01, '>=', amt_c / MM, 'mm',
-              f'paper: "the length of the tendinous sheet increases again"; at least 0.01 mm '
-              f'(10 um, so that a numerical wiggle does not count); lasts {dur_c * 1e3:.1f} ms')
+              'while the fibres still shorten (re-lengthening from its shortest)', 0.01, '>=',
+              amt_c / MM, 'mm',
+              f'paper: "the length of the tendinous sheet increases again, whereas the muscle '
+              f'fibers still shorten"; at least 0.01 mm (10 um, so that a numerical wiggle does '
+              f'not count), counted while the fibres shorten; lasts {dur_c * 1e3:.1f} ms; '
+              + ends)
     tab.bound('R21a', 'the openers\' tendinous sheet turns back likewise ("a similar effect")',
-              0.01, '>=', amt_o / MM, 'mm', 'at least 0.01 mm, as R20')
+              0.01, '>=', amt_o / MM, 'mm', 'at least 0.01 mm, as R20; ' + ends)
     tab.bound('R21b', '... and more briefly ("though more short lasting"): its duration over '
               'the closers\'', 1.0, '<=', dur_o / dur_c if dur_c > 0 else float('nan'), '1',
               f'opener {dur_o * 1e3:.1f} ms, closer {dur_c * 1e3:.1f} ms')
