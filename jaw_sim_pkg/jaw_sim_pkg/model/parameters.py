@@ -49,12 +49,12 @@ AT_BOUND_REASONS = {
         'with time steps of 0.1 ms allowed accurate calculation of the changing time-, '
         'position-, and velocity-dependent forces (Fclosers, Fopeners, and Fresistance)"), '
         'below which a decay is not one the paper\'s model resolves; the fit wants the magnet '
-        'gone at once (its cost with the other values held: 3.47 at 0.1 ms, 3.89 at 0.2 ms, '
-        '5.31 at 0.5 ms, 11.6 at 1 ms): the fit group\'s Fig. 7 numbers at 13 ms need every '
-        'bit of the device\'s give, a structural misfit of the model\'s speed (its Fig. 7 '
-        'movement lasts 14.1 ms, the paper\'s "within 13 ms"), so Fig. 4B\'s visible Fmagnet '
-        'decay is not reproduced; the gap law (device_magnet_gap) then changes the cost by '
-        'under 0.2 and is not identified',
+        'gone at once (its cost with the other values held: 2.71 at 0.1 ms, 3.73 at 0.2 ms, '
+        '6.94 at 0.5 ms, 10.0 at 1 ms; v2.2 fit): the fit group\'s Fig. 7 numbers at 13 ms '
+        'need every bit of the device\'s give, a structural misfit of the model\'s speed (its '
+        'Fig. 7 movement lasts 14.0 ms, the paper\'s "within 13 ms"), so Fig. 4B\'s visible '
+        'Fmagnet decay is not reproduced; the gap law (device_magnet_gap) then does not change '
+        'the cost (2.709 at 0 and at 2 mm) and is not identified',
 }
 # Bounds of the ``paper`` set that differ from the registry's, with the reason (the default
 # set keeps the registry's, so the rig and the mismatch finder run as before).

@@ -16,6 +16,14 @@ contradicts the paper's own model, whose Foutput is still 9 N at the end of the 
 trial ("drops from 98 to 9 N within 13 ms"), so it cannot be zero at 12 ms after 4.5 mm.
 Fitted to, it pulled the eccentric asymptote onto its bound.
 
+The device trials run on past the bar's first contact with its rubber-capped end stop
+(v2.2), as the paper's trial does (Fig. 4B has Fend): the 13 ms readings no longer take a
+frozen last sample where their window reaches past the contact, and R20/R21 ("At the end of
+the movement, the length of the tendinous sheet increases again") read the movement until the
+rest has stopped the bar, where the jaw decelerates; v2.1 stopped at the first contact, so no
+deceleration could be seen.  Readings "at the end of the movement" that the paper ties to the
+travel (R3f, R4c, R5, R6, R19, R22) stay at the first contact.
+
 Tolerances follow how precisely the paper states each number (``stated``): 10 % of the
 value, but never less than half a unit of its last stated digit (a value given as "4 N" is
 any of 3.5-4.5 N); a note says so where that is more than 20 %.  Inputs of the model (the
