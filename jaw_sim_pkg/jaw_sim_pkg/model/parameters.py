@@ -49,12 +49,12 @@ AT_BOUND_REASONS = {
         'with time steps of 0.1 ms allowed accurate calculation of the changing time-, '
         'position-, and velocity-dependent forces (Fclosers, Fopeners, and Fresistance)"), '
         'below which a decay is not one the paper\'s model resolves; the fit wants the magnet '
-        'gone at once (its cost with the other values held: 2.71 at 0.1 ms, 3.73 at 0.2 ms, '
-        '6.94 at 0.5 ms, 10.0 at 1 ms; v2.2 fit): the fit group\'s Fig. 7 numbers at 13 ms '
+        'gone at once (its cost with the other values held: 2.68 at 0.1 ms, 3.43 at 0.2 ms, '
+        '6.33 at 0.5 ms, 9.03 at 1 ms; v2.2 fit): the fit group\'s Fig. 7 numbers at 13 ms '
         'need every bit of the device\'s give, a structural misfit of the model\'s speed (its '
-        'Fig. 7 movement lasts 14.0 ms, the paper\'s "within 13 ms"), so Fig. 4B\'s visible '
+        'Fig. 7 movement lasts 13.7 ms, the paper\'s "within 13 ms"), so Fig. 4B\'s visible '
         'Fmagnet decay is not reproduced; the gap law (device_magnet_gap) then does not change '
-        'the cost (2.709 at 0 and at 2 mm) and is not identified',
+        'the cost (2.679 at 0 and at 2 mm) and is not identified',
 }
 # Bounds of the ``paper`` set that differ from the registry's, with the reason (the default
 # set keeps the registry's, so the rig and the mismatch finder run as before).
@@ -65,6 +65,17 @@ PAPER_BOUNDS = {
         'help it ("When the solenoid was switched off, the lower bar dropped at the back, and '
         'its bitten end was lifted up"), so their resultant is not bounded by 0'),
 }
+# Device values the registry chooses (not fitted) that the ``paper`` set fits, and why: since
+# v2.2 the device trials run past the first contact, and the end stop then acts on the fit
+# group's 13 ms readings (their window reaches past the model's first contact).
+_END_STOP_FITTED = (
+    'fitted in the paper set (v2.2): "The contribution of each of the four forces (Foffset, '
+    'Fmagnet, Fvibration and Fend) to Fresistance ... was established by the above-mentioned '
+    'search method", a value of the lost device table; the rubber cap ("To buffer the shock of '
+    'collision, this screw was covered with a rubber cap") acts on the Fig. 7 numbers at 13 ms, '
+    'the end of the paper\'s trial, once the bar reaches its rest before about 14.7 ms')
+PAPER_FITTED_DEVICE = {'device_end_stiffness': _END_STOP_FITTED,
+                       'device_end_damping': _END_STOP_FITTED}
 # where the ``paper`` set's fit starts for values whose registry default is a switch (0 = off)
 PAPER_FIT_START = {'device_magnet_gap': 0.5e-3, 'device_magnet_time_constant': 1.0e-3}
 
@@ -318,6 +329,9 @@ def parameter_set(set_name: str) -> dict:
             if set_name == 'paper' and p.provenance == _FIT:
                 prov = _FIT_PAPER + ('; ' + AT_BOUND_REASONS[p.name]
                                      if p.name in AT_BOUND_REASONS else '')
+            elif set_name == 'paper' and p.name in PAPER_FITTED_DEVICE:
+                prov = _FIT_PAPER + '; ' + PAPER_FITTED_DEVICE[p.name] + (
+                    '; ' + AT_BOUND_REASONS[p.name] if p.name in AT_BOUND_REASONS else '')
             p = dataclasses.replace(p, value=float(fitted[p.name]), provenance=prov)
         if set_name == 'paper' and p.name in PAPER_BOUNDS:
             lo, hi, why = PAPER_BOUNDS[p.name]
@@ -335,7 +349,9 @@ def set_values(set_name: str) -> np.ndarray:
 
 def fitted_names(set_name: str) -> tuple:
     """Names the reconstruction fits for a set (tunable, not chosen, not stated by the paper)."""
-    return tuple(n for n in TUNABLE if 'not fitted' not in REGISTRY[n].provenance
+    return tuple(n for n in TUNABLE
+                 if ('not fitted' not in REGISTRY[n].provenance
+                     or (set_name == 'paper' and n in PAPER_FITTED_DEVICE))
                  and not (set_name == 'paper' and n in PAPER_TUNED_RESULTS))
 
 
