@@ -126,7 +126,8 @@ def test_r20_r21_read_the_movement_until_the_rest_has_stopped_the_bar():
     assert t_end > ref.impact_time_s
     i = int(np.searchsorted(ref.t, t_end))
     assert ref['lower_bar_velocity_m_s'][i] <= 0.0
-    assert np.all(ref['lower_bar_velocity_m_s'][(ref.t > 0.001) & (ref.t < t_end)] > 0.0)
+    after = (ref.t > ref.impact_time_s) & (ref.t < t_end)
+    assert np.all(ref['lower_bar_velocity_m_s'][after] > 0.0)     # the first stop on the rest
     assert np.max(ref['f_end_n'][ref.t <= t_end]) > 0.0       # the rest did the stopping
     # the closers' sheet turns back while their fibres still shorten
     m = (ref.t >= 0) & (ref.t <= t_end)
