@@ -129,13 +129,9 @@ FREE_TRAVELS_MM = (2.0, 4.0, 6.0, 8.0)
 FREE_MAX_TRAVEL_M = 0.0085
 FREE_T_MAX_S = 0.3        # a free jaw that stops before 8.5 mm is followed this long
 DEVICE_T_MAX_S = 0.08
-# The device trials run on past the bar's first contact with the end stop: the paper's trial
-# includes it ("After unloading, Fresistance rapidly declines, its profile being the sum of
-# Foffset, Fmagnet, Fvibration, and Fend", Fig. 4B, TD 3.7 mm; "Fend (formed by the 1st contact
-# of the lower bar with its rubber rest)"), the 13 ms readings take a window of +- half a
-# ringing period that may reach past the contact, and the movement ends when the rubber rest
-# has stopped the bar (R20, R21).  v2.1 stopped at the first contact, so a window reaching
-# past it read the last sample, frozen.  10 ms: the rig's default (``rig.config``).
+# how long the device trials run past the bar's first contact (see the module doc: the paper's
+# trial includes Fend, "After unloading, Fresistance rapidly declines, its profile being the
+# sum of Foffset, Fmagnet, Fvibration, and Fend"); 10 ms: the rig's default (``rig.config``)
 DEVICE_AFTER_IMPACT_S = 0.010
 FREE_VARIANTS = {
     'baseline': {},
