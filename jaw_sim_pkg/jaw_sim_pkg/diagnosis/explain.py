@@ -6,21 +6,21 @@ Explain a misfit: forward selection of candidate mechanisms, then backward elimi
    or local to a few); a misfit spread too thinly for that is found by likelihood, a candidate
    whose refit lowers the BIC by ``MIN_DELTA_BIC`` or more.
 3. *Forward selection*, round by round on the current model (the baseline, then the baseline
-   plus what was accepted): every remaining candidate is *screened* by a fit of its own
-   parameters with the current model's parameters profiled out through their Jacobian
-   (variable projection, linearized), from several starts, one of them the mechanism's null
+   plus what was accepted): every remaining candidate is *screened* by a short joint fit
+   (``SCREEN_BUDGET`` steps, everything free) from the current optimum, on its Jacobian
+   (Broyden-updated, never recomputed), from two starts, one of them the mechanism's null
    values (so a screened candidate never ends worse than the model it extends); the best
-   ``TOP_K``, and every one with a positive screened gain, are refitted in full, everything
-   free.  A refitted candidate is *accepted* when
-   (a) its BIC gain reaches ``MIN_DELTA_BIC``, (b) the residual where its refit improved the
-   fit (``locate.footprint``) comes within ``WINDOW_FACTOR`` of the noise floor there, and (c)
-   it predicts held-out conditions better than the current model (leave-one-condition-out,
-   linearized: ``cv_gain`` > ``MIN_CV_GAIN``).  Where (b) fails but the refit removes most of
-   the misfit in its window (another effect may act there too), it is accepted
-   *provisionally*: confirmed only if the final model brings that window to the noise, else
-   nothing is named.  The best accepted candidate joins the model only
-   if it beats every rival by ``MIN_MARGIN_BIC`` (a BIC difference of 10 is "very strong"
-   evidence, Kass and Raftery 1995); otherwise its look-alikes are listed and selection stops.
+   ``TOP_K``, and every one with a positive screened gain, are refitted in full from there, to
+   convergence. A refitted candidate is *accepted* when (a) its BIC gain reaches
+   ``MIN_DELTA_BIC``, (b) the residual where its refit improved the fit (``locate.footprint``)
+   comes within ``WINDOW_FACTOR`` of the noise floor there, and (c) it predicts held-out
+   conditions better than the current model (leave-one-condition-out, linearized: ``cv_gain`` >
+   ``MIN_CV_GAIN``). Where (b) fails but the refit removes most of the misfit in its window
+   (another effect may act there too), it is accepted *provisionally*: confirmed only if the
+   final model brings that window to the noise, else nothing is named. The best accepted
+   candidate joins the model only if it beats every rival by ``MIN_MARGIN_BIC`` (a BIC
+   difference of 10 is "very strong" evidence, Kass and Raftery 1995); otherwise its look-
+   alikes are listed and selection stops.
 4. *Backward elimination*: with two or more accepted, each is dropped in turn and the rest
    refitted; one whose removal costs less than ``MIN_DELTA_BIC`` goes.
 
@@ -34,14 +34,12 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-from scipy.optimize import least_squares
 
 from ..mechanisms import LIBRARY, Mechanism
 from . import locate as loc_mod
 from . import uncertainty
 from .dataset import ConditionData
-from .refit import (BATCHED_JACOBIAN, DEFAULT_BUDGET, DIFF_STEP, FitResult, Problem, fit,
-                    idle_parameters, residual_vector)
+from .refit import DEFAULT_BUDGET, FitResult, Problem, fit, residual_vector
 from .refit import calibrate as refit_calibrate
 
 WINDOW_FACTOR = 1.5
@@ -52,16 +50,10 @@ CORRELATION = 4            # residuals per independent sample (as FitResult.bic)
 TOP_K = 4                  # refitted in full per round whatever their screened gain
 MIN_SCREENED_GAIN = 0.0    # ... and every candidate whose screened BIC gain is above this
 MAX_EFFECTS = 3
-SCREEN_BUDGET = 6          # trust-region iterations per screening start
+SCREEN_BUDGET = 8          # optimizer steps per screening start
 SCREEN_MAGNITUDES = (0.5,)
 LOCO_DAMPING = 0.01        # Marquardt damping of the leave-one-condition-out steps
 PROVISIONAL_SHARE = 0.5    # window RMS after / before for a provisional acceptance
-# The registry start of a candidate's refit (``refit_candidate``) converges its sizes closer to
-# the truth (a reflex depth 0.58 for 0.60, against 0.54 from the current model's optimum), but
-# with 20-iteration fits it also let a model-form candidate (vmax_recruitment) win on hidden
-# sensor dynamics, and moved an unknown pulse's window to the whole trace: off until the
-# selection's thresholds are recalibrated for better-converged fits.
-TWO_STARTS = False
 
 
 @dataclasses.dataclass
@@ -111,6 +103,7 @@ class Screen:
     delta_bic: float
     start_unit: np.ndarray
     values: dict
+    fit: FitResult | None = None    # the screening's short fit (its Jacobian starts the refit)
 
 
 def candidates_of(mechanisms) -> list[Mechanism]:
@@ -128,79 +121,34 @@ def _base_free(current: FitResult):
 
 
 def screen(data, current: FitResult, mech: Mechanism) -> Screen:
-    """Fit ``mech``'s parameters with the current model's profiled out (linearized)."""
-    prob = Problem(data, current.mechanisms + [mech], current.params, _base_free(current))
-    n_cur = len(current.free)
-    q_mat = r_mat = None
-    if current.jac is not None and current.jac.shape[1] == n_cur:
-        q_mat, r_mat = np.linalg.qr(current.jac)
+    """
+    Screen ``mech``: a short joint fit with everything the current model fits, from its optimum.
 
-    def project(r):
-        return r if q_mat is None else r - q_mat @ (q_mat.T @ r)
-
-    def full(v):
-        return np.concatenate([current.unit_x, v])
-
-    def fun(v):
-        return project(prob.residuals(full(v)))
-
+    The optimizer (``optimize.least_squares_lm``) starts from the current model's Jacobian
+    (only the candidate's columns are new) and never recomputes it, so a screening costs about
+    a dozen model runs a start. Two starts: the mechanism's null values (the current optimum
+    itself, so a screened candidate never ends worse than the model it extends) and mid-range
+    (``SCREEN_MAGNITUDES``), where a parameter idle at the null (a time constant of a zero
+    force) acts.
+    """
+    mechs = current.mechanisms + [mech]
+    base = _base_free(current)
     starts = []
     null = mech.null_values(current.params)
-    full_vals = dict(current.values)
     if null is not None:
-        starts.append(prob.start_unit({**full_vals, **null})[n_cur:])
+        starts.append({**current.values, **null})
     for mag in SCREEN_MAGNITUDES:
-        starts.append(prob.start_unit(full_vals, magnitude=mag)[n_cur:])
+        prob = Problem(data, mechs, current.params, base)
+        _, vals = prob.unpack(prob.start_unit(current.values, magnitude=mag))
+        starts.append({**current.values, **vals})
     best = None
-    for v0 in starts:
-        idle = {i - n_cur for i in idle_parameters(prob, full(v0))}
-        act = np.array([i for i in range(v0.size) if i not in idle], dtype=int)
-
-        def sub(w, v0=v0, act=act):
-            v = v0.copy()
-            v[act] = w
-            return fun(v)
-
-        def sub_jac(w, v0=v0, act=act):
-            # the projection is linear: the projected columns are the columns projected
-            v = v0.copy()
-            v[act] = w
-            jac = prob.fd_jacobian(full(v), n_cur + act)
-            return jac if q_mat is None else jac - q_mat @ (q_mat.T @ jac)
-
-        res = least_squares(sub, v0[act], jac=sub_jac if BATCHED_JACOBIAN else '2-point',
-                            bounds=(0.0, 1.0), method='trf', diff_step=DIFF_STEP,
-                            max_nfev=SCREEN_BUDGET)
-        c = float(res.fun @ res.fun)
-        if best is None or c < best[0]:
-            v = v0.copy()
-            v[act] = res.x
-            best = (c, v)
-    chi2, v = best
-    # the reference is the current model's own residual, projected alike: what the profiled
-    # parameters alone would still gain (a fit stopped by its budget) is nobody's merit
-    r_cur = np.concatenate(current.blocks + [current.prior_r])
-    ref = float(project(r_cur) @ project(r_cur)) if r_cur.size == prob.n_data + len(
-        current.prior_r) else current.chi2 + current.prior_chi2
-    r_full = prob.residuals(np.concatenate([current.unit_x, v]))
-    u_lin = current.unit_x.copy()
-    if q_mat is not None:
-        # the profiled parameters' linear step (least squares of r + J d)
-        d = -np.linalg.lstsq(r_mat, q_mat.T @ r_full, rcond=None)[0]
-        u_lin = np.clip(current.unit_x + d, 1e-6, 1 - 1e-6)
-    n_res = current.n_residuals
-    d_bic = _bic(ref, n_res, n_cur) - _bic(chi2, n_res, len(prob.free))
-    start = np.concatenate([u_lin, v])
-    plain = np.concatenate([current.unit_x, v])
-    c_lin = float(prob.residuals(start) @ prob.residuals(start))
-    c_plain = float(prob.residuals(plain) @ prob.residuals(plain))
-    if c_plain < c_lin:
-        start, c_lin = plain, c_plain
-    # a point actually evaluated bounds the candidate's optimum: where the linearization of a
-    # large effect fails, that bound ranks it better than the profile does
-    d_bic = max(d_bic, current.bic() - _bic(c_lin, n_res, len(prob.free)))
-    _, vals = prob.unpack(start)
-    return Screen(mech, float(d_bic), start, vals)
+    for values in starts:
+        f = fit(data, mechs, start=current.params, budget=SCREEN_BUDGET, free=base,
+                values=values, reuse=current, final_jacobian=False, max_refresh=0)
+        if best is None or f.chi2 + f.prior_chi2 < best.chi2 + best.prior_chi2:
+            best = f
+    return Screen(mech, float(current.bic() - best.bic()), best.unit_x, dict(best.values),
+                  best)
 
 
 def loco_chi2(f: FitResult) -> float:
@@ -277,30 +225,22 @@ def polish(data, current: FitResult, budget) -> FitResult:
     this, what a budget-stopped fit still had to gain would be credited to the candidate.
     """
     f = fit(data, current.mechanisms, start=current.params, budget=budget,
-            free=_base_free(current), values=current.values)
+            free=_base_free(current), values=current.values, reuse=current)
     return f if f.bic() < current.bic() and f.jac is not None else current
 
 
 def refit_candidate(data, current: FitResult, s: Screen, budget) -> FitResult:
     """
-    Refit a screened candidate in full: the better of two starts, each with ``budget``.
+    Refit a screened candidate in full, from its screening's optimum and Jacobian.
 
-    From the current model's optimum (with the screened values), the path is long: the
-    current model has bent its parameters to absorb what the candidate explains, and a
-    budget-stopped fit from there underestimates the candidate (a reflex depth 0.54 for 0.60
-    after 20 iterations).  From the registry, coarse to fine as the baseline (with the
-    candidate at its screened values), the path is often shorter; each start is the other's
-    safeguard (a fit never ends worse than its start, and the first start nests the current
-    model).
+    The screening's two starts (the null values and mid-range) already chose the basin; the
+    refit runs the optimizer to convergence or ``budget`` steps from there.  It never ends
+    worse than its start, and the screening never ends worse than the current model, so a
+    refitted candidate nests the model it extends.
     """
-    mechs = current.mechanisms + [s.mechanism]
-    f1 = fit(data, mechs, start=current.params, budget=budget, free=_base_free(current),
-             start_unit=s.start_unit)
-    if not TWO_STARTS:
-        return f1
-    f2 = fit(data, mechs, budget=budget, free=_base_free(current),
-             values={**current.values, **s.values})
-    return f2 if f2.chi2 + f2.prior_chi2 < f1.chi2 + f1.prior_chi2 else f1
+    return fit(data, current.mechanisms + [s.mechanism], start=current.params, budget=budget,
+               free=_base_free(current), start_unit=s.start_unit,
+               reuse=s.fit if s.fit is not None else current)
 
 
 def select_round(data, current: FitResult, remaining, budget, round_, progress=None):
@@ -366,7 +306,7 @@ def eliminate(data, current: FitResult, accepted: list, budget) -> tuple:
             keep = {k: v for k, v in current.values.items()
                     if k not in {q.name for q in c.mechanism.parameters}}
             f = fit(data, rest, start=current.params, budget=budget, free=_base_free(current),
-                    values=keep)
+                    values=keep, reuse=current)
             if f.bic() - current.bic() < MIN_DELTA_BIC:
                 accepted.remove(c)
                 removed.append(c.mechanism.name)

@@ -4,8 +4,9 @@ Locate a misfit: which signal, which time window, which conditions, and its sign
 For each condition and signal the residual (recording mean minus model) is expressed in units
 of the noise floor and smoothed over 1 ms.  A misfit is where the smoothed residual stays
 beyond ``Z_THRESHOLD`` for at least ``MIN_WINDOW_S`` in a quarter of the conditions or more, or
-beyond ``Z_SINGLE`` in fewer; the located window is the stretch with the largest excess, with
-the conditions where it acts.
+beyond ``Z_SINGLE`` in fewer; the located window is the stretch with the largest excess,
+trimmed to its core (where the squared misfit is above a quarter of its peak), with the
+conditions where it acts.
 """
 
 from __future__ import annotations
@@ -132,11 +133,39 @@ def _locate(data, prediction):
         return None
     _, s, a, b, excess, rows = best
     grid, z = maps[s]
+    # the stretch's core: where its conditions' squared misfit is above a quarter of its peak
+    # (as ``footprint``); a local effect that changes the rest of the trajectory (a contact
+    # pulse delays the impact) is located where it acts, not over all it changed after
+    core = np.nan_to_num(np.nanmean(z[rows, a:b] ** 2, axis=0), nan=0.0)
+    a0, b0 = _run_around_peak(core)
+    a, b = a + a0, a + b0
+    excess = float(np.nanmean(np.abs(z[rows, a:b])))
     order = rows[np.argsort(-np.nanmean(np.abs(z[rows, a:b]), axis=1))]
     labels = [data[i].condition.label for i in order]
     sig = signature(data, prediction, s, grid[a], grid[b - 1], z[:, a:b])
     return Location(s, float(grid[a]), float(grid[b - 1]), labels, sig, excess,
                     len(rows) < n_cond)
+
+
+def _run_around_peak(profile: np.ndarray, share: float = 0.25) -> tuple[int, int]:
+    """
+    Return the (start, end) indices of the run around the peak above ``share`` of it.
+
+    At least ``MIN_WINDOW_S`` long (centred on the peak where the run is shorter).
+    """
+    peak = int(np.argmax(profile))
+    above = profile >= share * profile[peak]
+    a = peak
+    while a > 0 and above[a - 1]:
+        a -= 1
+    b = peak + 1
+    while b < profile.size and above[b]:
+        b += 1
+    n_min = int(round(MIN_WINDOW_S / GRID_S))
+    if b - a < n_min:                   # at least the locator's shortest window
+        a = max(0, min(a, peak - n_min // 2))
+        b = min(profile.size, a + n_min)
+    return a, b
 
 
 def footprint(data: list[ConditionData], before: list, after: list) -> Location | None:
@@ -165,18 +194,7 @@ def footprint(data: list[ConditionData], before: list, after: list) -> Location 
             return None
         _, s, gain = best
         grid, z0 = zb[s]
-        peak = int(np.argmax(gain))
-        above = gain >= 0.25 * gain[peak]
-        a = peak
-        while a > 0 and above[a - 1]:
-            a -= 1
-        b = peak + 1
-        while b < gain.size and above[b]:
-            b += 1
-        n_min = int(round(MIN_WINDOW_S / GRID_S))
-        if b - a < n_min:                   # at least the locator's shortest window
-            a = max(0, min(a, peak - n_min // 2))
-            b = min(gain.size, a + n_min)
+        a, b = _run_around_peak(gain)
         zwin = z0[:, a:b]
         # the conditions that carry the improvement (an effect of a few conditions is local)
         per = np.nansum(z0[:, a:b] ** 2 - za[s][1][:, a:b] ** 2, axis=1)

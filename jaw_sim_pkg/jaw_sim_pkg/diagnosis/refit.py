@@ -37,27 +37,23 @@ from scipy.optimize import least_squares
 from ..model.conditions import ConditionError
 from ..model.parameters import INDEX, REGISTRY, defaults
 from .dataset import ConditionData
+from .optimize import least_squares_lm
 from .predict import N_SUB, as_list, predict, predict_many
 
 FIT_SIGNALS = ('force_n', 'position_m')
 DECIMATE = 5                # every 5th sample (0.5 ms at 10 kHz)
 SE_FLOOR = {'force_n': 0.05, 'position_m': 0.5e-6, 'velocity_m_s': 0.002}
 FIT_FROM_S = 0.0            # residuals from the release on
-DEFAULT_BUDGET = 12         # trust-region iterations per fit (each: a Jacobian + a step)
+# Optimizer steps per fit (``optimize.least_squares_lm``): each step is one model evaluation,
+# the Jacobian is Broyden-updated between its batched finite-difference refreshes, and a fit
+# stops at convergence (``optimize.Status``) or after this many steps
+DEFAULT_BUDGET = 40
 # Internal Radau steps per sample: the prediction's (``predict.N_SUB``); the coarse start
 # (``staged_start``), which only has to land in the right basin, takes one.
 FIT_N_SUB = N_SUB
 COARSE_N_SUB = 1
 FAILED_RESIDUAL = 1e3
 DIFF_STEP = 1e-3            # forward-difference step in [0, 1] coordinates (scipy's rel. step)
-# internal Radau steps of the Jacobian's columns: the residual's own (a Jacobian of a coarser
-# integration, half the cost, steers the trust-region steps differently and changed verdicts)
-JACOBIAN_N_SUB = FIT_N_SUB
-# All columns of a finite-difference Jacobian in one batch of the kernel (``fd_jacobian``), or
-# scipy's own differences one point at a time.  The same points, but on a set the baseline
-# fits badly the located window moved (0.5 ms against 3.5 ms from the release on a hidden
-# contact pulse): scipy's, until that sensitivity is understood.
-BATCHED_JACOBIAN = False
 
 
 @dataclasses.dataclass(frozen=True)
@@ -258,6 +254,8 @@ class FitResult:
     blocks: list | None = None         # residuals per condition
     n_failed: int = 0
     prior_r: np.ndarray | None = None  # prior residuals at the optimum (the Jacobian's last rows)
+    status: str = ''                   # why the optimizer stopped (``optimize.Status`` name)
+    jac_fresh: bool = True             # False: ``jac`` is a Broyden update (a screening's)
 
     @property
     def mechanism(self):
@@ -323,16 +321,15 @@ class Problem:
                 out.append(r)
         return np.array(out)
 
-    def residuals(self, u, n_sub=None) -> np.ndarray:
+    def residuals(self, u) -> np.ndarray:
         """Return the data residuals, then the prior residuals, at ``u`` (cached)."""
-        n_sub = self.n_sub if n_sub is None else n_sub
-        key = (np.asarray(u).tobytes(), n_sub)
+        key = np.asarray(u).tobytes()
         if key not in self._cache:
             p, vals = self.unpack(u)
             try:
                 r = residual_vector(self.data, self.predict(self.data, p, self.mechanisms, vals,
                                                             signals=FIT_SIGNALS,
-                                                            n_sub=n_sub))
+                                                            n_sub=self.n_sub))
                 if not np.all(np.isfinite(r)):
                     raise RuntimeError('non-finite prediction')
             except (ConditionError, RuntimeError, FloatingPointError):
@@ -341,16 +338,15 @@ class Problem:
             self._cache[key] = np.concatenate([r, self.priors(u)])
         return self._cache[key]
 
-    def residuals_many(self, us, n_sub=None) -> list[np.ndarray]:
+    def residuals_many(self, us) -> list[np.ndarray]:
         """``residuals`` at several points, the uncached ones in one batch of the kernel."""
-        n_sub = self.n_sub if n_sub is None else n_sub
-        keys = [(np.asarray(u).tobytes(), n_sub) for u in us]
+        keys = [np.asarray(u).tobytes() for u in us]
         todo = [i for i, k in enumerate(keys) if k not in self._cache]
         if len(todo) > 1 and self.predict is predict:
             points = [self.unpack(us[i]) for i in todo]
             try:
                 preds = predict_many(self.data, points, self.mechanisms, signals=FIT_SIGNALS,
-                                     n_sub=n_sub)
+                                     n_sub=self.n_sub)
             except (ConditionError, RuntimeError, FloatingPointError):
                 preds = None    # one point fails the batch: each alone, failures counted
             if preds is not None:
@@ -358,23 +354,17 @@ class Problem:
                     r = residual_vector(self.data, pred)
                     if np.all(np.isfinite(r)):
                         self._cache[keys[i]] = np.concatenate([r, self.priors(us[i])])
-        return [self.residuals(u, n_sub) for u in us]
-
-    def _failed(self, r) -> bool:
-        return bool(np.all(r[:self.n_data] == FAILED_RESIDUAL))
+        return [self.residuals(u) for u in us]
 
     def fd_jacobian(self, u, columns) -> np.ndarray:
         """
         Forward-difference Jacobian of ``residuals`` at ``u`` in the coordinates ``columns``.
 
         The steps are scipy's ``2-point`` ones for ``diff_step=DIFF_STEP`` on the [0, 1] box
-        (backwards at the upper bound); all columns are evaluated in one batch, with
-        ``JACOBIAN_N_SUB`` internal steps (both ends of every difference alike): the Jacobian
-        only steers the steps, the residual (at ``n_sub``) decides where the fit ends.
+        (backwards at the upper bound); all columns are evaluated in one batch of the kernel.
         """
         u = np.asarray(u, dtype=np.float64)
-        n_sub = min(self.n_sub, JACOBIAN_N_SUB)
-        r0 = self.residuals(u, n_sub)
+        r0 = self.residuals(u)
         points, steps = [], []
         for i in columns:
             h = DIFF_STEP if u[i] + DIFF_STEP <= 1.0 else -DIFF_STEP
@@ -382,11 +372,7 @@ class Problem:
             v[i] = u[i] + h
             points.append(v)
             steps.append(v[i] - u[i])
-        rs = self.residuals_many(points, n_sub)
-        if n_sub != self.n_sub and any(self._failed(r) for r in rs + [r0]):
-            # a point the coarse steps cannot integrate: the Jacobian at the fit's own steps
-            r0 = self.residuals(u)
-            rs = self.residuals_many(points)
+        rs = self.residuals_many(points)
         return np.array([(r - r0) / h for r, h in zip(rs, steps)]).T.reshape(r0.size, -1)
 
     def start_unit(self, values: dict | None = None, magnitude: float = 0.5) -> np.ndarray:
@@ -454,19 +440,52 @@ def calibrate(cal_data: list[ConditionData], budget: int = DEFAULT_BUDGET) -> Fi
     free = tuple(f for f in BASELINE if f.name in CALIBRATED and f.name not in declared)
     prob = Problem(cal_data, None, None, free, predictor=predict_calibration)
     u0 = staged_start(prob, prob.start_unit(), budget)
-    res = least_squares(prob.residuals, u0, bounds=(0.0, 1.0), method='trf', diff_step=1e-3,
-                        max_nfev=max(2, budget))
-    return prob.result(res.x, res.nfev, res.jac)
+    columns = np.arange(u0.size)
+    res = least_squares_lm(prob.residuals, lambda u: prob.fd_jacobian(u, columns), u0,
+                           max(2, budget))
+    out = prob.result(res.x, res.nfev, res.jac)
+    out.status = res.status.name
+    return out
+
+
+def _reused_jacobian(prob: Problem, u0, reuse: FitResult | None):
+    """
+    Return a start Jacobian from a related fit ``reuse`` (one this fit extends or reduces).
+
+    Its columns where the free parameters are the same, new ones by finite differences at
+    ``u0``.  None without a usable Jacobian (other rows: other priors).  The optimizer refreshes it
+    when a step on it fails, so it only has to point the first steps the right way.
+    """
+    if reuse is None or reuse.jac is None:
+        return None
+    if reuse.jac.shape[0] != prob.n_data + len(prob.priors(u0)):
+        return None
+    old = {f.name: i for i, f in enumerate(reuse.free)}
+    jac = np.empty((reuse.jac.shape[0], len(prob.free)))
+    new = []
+    for i, f in enumerate(prob.free):
+        if f.name in old:
+            jac[:, i] = reuse.jac[:, old[f.name]]
+        else:
+            new.append(i)
+    if new:
+        jac[:, new] = prob.fd_jacobian(u0, np.array(new))
+    return jac
 
 
 def fit(data: list[ConditionData], mechanism=None, start=None, budget: int = DEFAULT_BUDGET,
-        free=None, start_unit=None, values=None) -> FitResult:
+        free=None, start_unit=None, values=None, reuse: FitResult | None = None,
+        final_jacobian: bool = True, max_refresh: int | None = None) -> FitResult:
     """
     MAP refit of the baseline parameters (and the mechanisms') to ``data``.
 
     ``mechanism``: None, one mechanism or several, acting together.  ``start``: a registry
     vector to start from (default: the registry); ``start_unit`` overrides the start in [0, 1]
-    coordinates (e.g. a screening's optimum); ``budget``: trust-region iterations.
+    coordinates (e.g. a screening's optimum); ``budget``: optimizer steps;
+    ``reuse``: a related fit (one this extends or reduces), its Jacobian the start's;
+    without ``final_jacobian`` (a screening) the result's Jacobian may be a Broyden update,
+    good to start another fit from but not for intervals (``FitResult.jac_fresh``);
+    ``max_refresh`` caps the optimizer's Jacobian refreshes (``optimize.least_squares_lm``).
     """
     prob = Problem(data, mechanism, start, free)
     u0 = prob.start_unit(values) if start_unit is None else np.clip(start_unit, 1e-6, 1 - 1e-6)
@@ -485,9 +504,10 @@ def fit(data: list[ConditionData], mechanism=None, start=None, budget: int = DEF
         u[active] = v
         return prob.fd_jacobian(u, active)
 
-    res = least_squares(fun, u0[active], jac=jac if BATCHED_JACOBIAN else '2-point',
-                        bounds=(0.0, 1.0), method='trf', diff_step=DIFF_STEP,
-                        max_nfev=max(2, budget), x_scale=1.0)
+    j0 = _reused_jacobian(prob, u0, reuse)
+    res = least_squares_lm(fun, jac, u0[active], max(2, budget),
+                           jac0=None if j0 is None else j0[:, active],
+                           final_jacobian=final_jacobian, max_refresh=max_refresh)
     u = u0.copy()
     u[active] = res.x
     # a fit must never end worse than its start (the start nests what it extends)
@@ -495,7 +515,10 @@ def fit(data: list[ConditionData], mechanism=None, start=None, budget: int = DEF
         return prob.result(u0, res.nfev, None)
     jac = np.zeros((res.jac.shape[0], u0.size))
     jac[:, active] = res.jac
-    return prob.result(u, res.nfev, jac)
+    out = prob.result(u, res.nfev, jac)
+    out.status = res.status.name
+    out.jac_fresh = res.jac_fresh
+    return out
 
 
 def idle_parameters(prob: Problem, u0: np.ndarray) -> list[int]:
@@ -518,6 +541,7 @@ def idle_parameters(prob: Problem, u0: np.ndarray) -> list[int]:
 
 
 COARSE_SCALE = 3.0     # noise units where the coarse stage's robust loss turns linear
+STAGED_BUDGET = 6      # trust-region iterations of the coarse stage (it only finds the basin)
 
 
 def staged_start(prob: Problem, u0: np.ndarray, budget: int) -> np.ndarray:
@@ -541,14 +565,9 @@ def staged_start(prob: Problem, u0: np.ndarray, budget: int) -> np.ndarray:
 
     # a robust loss: far from the optimum the impact's force spike, misaligned in time,
     # carries most of the chi-square and would steer every parameter towards hiding it
-    def jac(v):
-        u = u0.copy()
-        u[move] = v
-        return prob.fd_jacobian(u, move)
-
-    res = least_squares(fun, u0[move], jac=jac if BATCHED_JACOBIAN else '2-point',
+    res = least_squares(fun, u0[move], jac='2-point',
                         bounds=(0.0, 1.0), method='trf', diff_step=DIFF_STEP,
-                        max_nfev=max(2, budget // 2), loss='soft_l1', f_scale=COARSE_SCALE)
+                        max_nfev=STAGED_BUDGET, loss='soft_l1', f_scale=COARSE_SCALE)
     u1 = u0.copy()
     u1[move] = res.x
     return grid_start(prob, u1)

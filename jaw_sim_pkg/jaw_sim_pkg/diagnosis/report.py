@@ -89,8 +89,13 @@ def as_dict(d: Diagnosis) -> dict:
         'rounds': [[{'mechanism': c.mechanism.name, 'kind': c.mechanism.kind,
                      'delta_bic': _finite(c.delta_bic), 'screened_delta_bic':
                      _finite(c.screened_delta_bic), 'cv_gain': _finite(c.cv_gain),
-                     'refitted': c.refitted, 'accepted': bool(c.accepted)} for c in r]
+                     'refitted': c.refitted, 'accepted': bool(c.accepted),
+                     'optimizer': c.fit.status if c.fit is not None else None} for c in r]
                    for r in d.rounds],
+        # why each fit's optimizer stopped (``diagnosis.optimize.Status``): a budget spent
+        # (MAX_STEPS) is not convergence, and its chi-square is an upper bound of the optimum's
+        'optimizer': {'baseline': d.baseline.status,
+                      'final': d.final.status if d.final is not None else None},
         'failed_evaluations': int(d.baseline.n_failed + sum(
             c.fit.n_failed for r in d.rounds for c in r if c.fit is not None)),
         'uncertainty_method': uncertainty.method(),

@@ -1,0 +1,209 @@
+"""
+A bounded Levenberg-Marquardt least-squares solver that spends model runs where they pay.
+
+The finder's residuals cost one batch of model runs per point, and a finite-difference
+Jacobian costs one run per free parameter (two dozen).  scipy's ``trf`` recomputes the
+Jacobian at every accepted step, so a 12-step budget buys about 300 runs and still stops
+short of the optimum (a reflex depth 0.49 at 12 steps, 0.55 at 60, for a truth of 0.60).
+Here the Jacobian is updated between its finite-difference refreshes by Broyden's rank-one
+formula (More, Garbow and Hillstrom's MINPACK practice), and refreshed only when a step
+fails on an updated one: a converged fit then costs a few Jacobians instead of one per step.
+
+The box is [0, 1] in every coordinate (the fit's mapping, ``refit.FreeParameter``).  A
+coordinate at a bound whose gradient pushes outwards is held for the step (an active set),
+and every step is clipped onto the box.  The damping is Marquardt's (scaled by the diagonal
+of J^T J), raised on a failed step and lowered on a good one (Nielsen's rule).
+
+Convergence: on a fresh Jacobian, the chi-square decrease the linear model promises for an
+undamped (Gauss-Newton) step is below ``ftol`` of the chi-square, or the gradient's scaled
+norm is below ``gtol`` (first-order optimality), or the step is below ``xtol``.  A fit that
+runs out of steps says so (``status``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+
+import numpy as np
+
+
+class Status(enum.Enum):
+    """Why the solver stopped."""
+
+    FTOL = 'relative chi-square decrease below ftol'
+    GTOL = 'scaled gradient below gtol'
+    XTOL = 'step below xtol'
+    MAX_STEPS = 'step budget spent'
+    STALLED = 'no decrease even at the largest damping'
+
+    @property
+    def converged(self) -> bool:
+        """Tell whether the stop is a convergence criterion (not a budget or a stall)."""
+        return self in (Status.FTOL, Status.GTOL, Status.XTOL)
+
+
+@dataclasses.dataclass
+class Result:
+    """The solver's answer: the optimum, its residuals and a fresh Jacobian there."""
+
+    x: np.ndarray
+    fun: np.ndarray
+    jac: np.ndarray          # finite differences at x (unless ``jac_fresh`` is False)
+    cost: float              # sum of squares of ``fun``
+    nfev: int                # residual evaluations (points), Jacobians' columns included
+    njev: int                # finite-difference Jacobians
+    nsteps: int
+    status: Status
+    jac_fresh: bool = True   # False: ``jac`` is a Broyden update (``final_jacobian=False``)
+
+
+FTOL = 1e-5
+GTOL = 1e-6
+XTOL = 1e-7
+LAMBDA_MAX = 1e8
+RADIUS_MAX = 1.0       # the trust radius (max-norm of a step, unit-box coordinates)
+RADIUS_MIN = 1e-6
+GEODESIC = False
+GEODESIC_H = 0.1
+GEODESIC_ALPHA = 0.75
+
+
+def _free_mask(x, g):
+    """Coordinates free for the next step: not pressed against a bound by the gradient."""
+    at_lo = (x <= 0.0) & (g > 0.0)
+    at_hi = (x >= 1.0) & (g < 0.0)
+    return ~(at_lo | at_hi)
+
+
+def least_squares_lm(fun, jac, x0, max_steps: int, *, jac0=None, ftol=FTOL, gtol=GTOL,
+                     xtol=XTOL, lam0=1e-3, radius0=0.2, geodesic=None,
+                     final_jacobian=True, max_refresh=None) -> Result:
+    """
+    Minimize ``sum(fun(x)**2)`` over the unit box from ``x0``.
+
+    ``fun(x)`` returns the residual vector; ``jac(x)`` its finite-difference Jacobian
+    (rows x len(x)); ``jac0`` an approximation at ``x0`` to start from (a fit extending
+    another one's optimum reuses its Jacobian), refreshed when it first fails.
+    ``max_steps`` bounds the trial steps (each one residual evaluation).  Without
+    ``final_jacobian`` the returned Jacobian may be the last Broyden update (``jac_fresh``
+    says which): a short fit that only starts another one needs no fresh one.  ``max_refresh``
+    caps the finite-difference Jacobians after the first (None: as many as steps fail on an
+    updated one); at the cap a failed step only raises the damping.
+    """
+    geodesic = GEODESIC if geodesic is None else geodesic
+    x = np.clip(np.asarray(x0, dtype=np.float64), 0.0, 1.0)
+    r = fun(x)
+    cost = float(r @ r)
+    nfev, njev = 1, 0
+    if jac0 is not None and jac0.shape == (r.size, x.size) and np.all(np.isfinite(jac0)):
+        J, fresh = np.array(jac0, dtype=np.float64), False
+    else:
+        J, fresh = jac(x), True
+        nfev, njev = nfev + x.size, 1
+    lam = lam0
+    nu = 2.0
+    radius = radius0
+    d_seen = None
+    refreshed = 0
+    status = Status.MAX_STEPS
+    steps = 0
+    while steps < max_steps:
+        g = J.T @ r
+        free = _free_mask(x, g)
+        jtj = J.T @ J
+        # Marquardt's scaling by the largest diagonal seen (More 1978): a direction that
+        # was once stiff stays damped as such when the valley turns
+        d_seen = np.maximum(d_seen, np.diag(jtj)) if d_seen is not None else np.diag(jtj).copy()
+        d = d_seen.copy()
+        d[d <= 0.0] = max(float(d.max(initial=0.0)), 1.0) * 1e-12
+        sg = np.abs(g) / np.sqrt(d * max(cost, 1e-300))
+        if fresh and float(np.max(sg[free], initial=0.0)) < gtol:
+            status = Status.GTOL
+            break
+        if not free.any():
+            status = Status.GTOL
+            break
+        if fresh:
+            # what the linear model could still gain with an undamped step: nothing worth a
+            # step is convergence (a damped step's small decrease is not: the damping made it)
+            jf = J[:, free]
+            gn = np.linalg.lstsq(jf, -r, rcond=None)[0]
+            gain = cost - float(np.sum((r + jf @ gn) ** 2))
+            if gain < ftol * cost:
+                status = Status.FTOL
+                break
+        a = jtj[np.ix_(free, free)] + lam * np.diag(d[free])
+        try:
+            step_f = -np.linalg.solve(a, g[free])
+        except np.linalg.LinAlgError:
+            step_f = -np.linalg.lstsq(a, g[free], rcond=None)[0]
+        step = np.zeros_like(x)
+        step[free] = step_f
+        if geodesic:
+            # geodesic acceleration (Transtrum and Sethna 2012): the second directional
+            # derivative along the step bends it along a curved valley; one residual more
+            hv = GEODESIC_H
+            x_h = np.clip(x + hv * step, 0.0, 1.0)
+            r_h = fun(x_h)
+            nfev += 1
+            r_vv = (2.0 / hv) * ((r_h - r) / hv - J @ step)
+            try:
+                acc_f = -np.linalg.solve(a, J[:, free].T @ r_vv)
+            except np.linalg.LinAlgError:
+                acc_f = np.zeros(int(free.sum()))
+            if 2.0 * np.linalg.norm(acc_f) <= GEODESIC_ALPHA * np.linalg.norm(step_f):
+                step[free] = step_f + 0.5 * acc_f
+        # a trust radius in the unit box caps the damped step: far from the optimum (an impact
+        # spike misaligned in time) a Gauss-Newton step can leave the region the model can
+        # integrate at all, and such failed steps would spend the budget
+        longest = float(np.max(np.abs(step)))
+        if longest > radius:
+            step *= radius / longest
+        x_new = np.clip(x + step, 0.0, 1.0)
+        step = x_new - x
+        if float(np.linalg.norm(step)) <= xtol * (xtol + float(np.linalg.norm(x))):
+            if fresh:
+                status = Status.XTOL
+                break
+            if max_refresh is not None and refreshed >= max_refresh:
+                status = Status.XTOL
+                break
+            J, fresh = jac(x), True
+            nfev, njev, refreshed = nfev + x.size, njev + 1, refreshed + 1
+            continue
+        r_new = fun(x_new)
+        nfev += 1
+        steps += 1
+        cost_new = float(r_new @ r_new)
+        predicted = cost - float(np.sum((r + J @ step) ** 2))
+        was_fresh = fresh
+        if np.isfinite(cost_new) and cost_new < cost:
+            # Broyden's rank-one update along the accepted step (a rejected one on a fresh
+            # Jacobian only raises the damping; on an updated one the Jacobian is refreshed)
+            J = J + np.outer(r_new - r - J @ step, step) / float(step @ step)
+            fresh = False
+            rho = (cost - cost_new) / predicted if predicted > 0 else 0.0
+            lam *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
+            nu = 2.0
+            if rho > 0.75:
+                radius = min(RADIUS_MAX, max(radius, 3.0 * float(np.max(np.abs(step)))))
+            elif rho < 0.25:
+                radius = max(RADIUS_MIN, 0.5 * radius)
+            x, r, cost = x_new, r_new, cost_new
+        else:
+            if not was_fresh and (max_refresh is None or refreshed < max_refresh):
+                # an updated Jacobian misled the step: refresh it before damping harder
+                J, fresh = jac(x), True
+                nfev, njev, refreshed = nfev + x.size, njev + 1, refreshed + 1
+                continue
+            lam *= nu
+            nu *= 2.0
+            radius = max(RADIUS_MIN, 0.25 * float(np.max(np.abs(step))))
+            if lam > LAMBDA_MAX:
+                status = Status.STALLED
+                break
+    if not fresh and final_jacobian:
+        J = jac(x)
+        nfev, njev = nfev + x.size, njev + 1
+    return Result(x, r, J, cost, nfev, njev, steps, status, fresh or final_jacobian)

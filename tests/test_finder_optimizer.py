@@ -1,0 +1,116 @@
+"""
+The finder's least-squares solver (``diagnosis.optimize``): converges where it must, keeps to
+the unit box, says why it stopped, and spends fewer Jacobians than steps."""
+
+import numpy as np
+import pytest
+
+from jaw_sim_pkg.diagnosis.optimize import Status, least_squares_lm
+
+
+def _fd(fun, h=1e-7):
+    def jac(x):
+        r0 = fun(x)
+        cols = []
+        for i in range(x.size):
+            v = x.copy()
+            step = h if v[i] + h <= 1.0 else -h
+            v[i] += step
+            cols.append((fun(v) - r0) / step)
+        return np.array(cols).T
+    return jac
+
+
+def _rosenbrock(x):
+    # Rosenbrock's valley mapped into the unit box: optimum at (0.6, 0.36) in these coordinates
+    a, b = 0.6, 10.0
+    return np.array([a - x[0], b * (x[1] - x[0] ** 2)])
+
+
+def test_converges_to_the_optimum_of_a_curved_valley():
+    res = least_squares_lm(_rosenbrock, _fd(_rosenbrock), np.array([0.05, 0.9]), 200)
+    assert res.status.converged, res.status
+    np.testing.assert_allclose(res.x, [0.6, 0.36], atol=1e-4)
+    assert res.cost < 1e-8
+
+
+def test_an_optimum_outside_the_box_ends_on_its_bound():
+    def fun(x):
+        return np.array([x[0] - 1.7, 3.0 * (x[1] - 0.25)])    # x0 wants 1.7: held at 1
+    res = least_squares_lm(fun, _fd(fun), np.array([0.2, 0.9]), 100)
+    assert res.status.converged, res.status
+    assert 0.0 <= res.x.min() and res.x.max() <= 1.0
+    np.testing.assert_allclose(res.x, [1.0, 0.25], atol=1e-6)
+
+
+def test_broyden_updates_save_jacobians_on_a_mildly_nonlinear_problem():
+    rng = np.random.default_rng(3)
+    a = rng.normal(size=(40, 6))
+    x_true = rng.uniform(0.2, 0.8, 6)
+    y = np.tanh(a @ x_true)
+
+    def fun(x):
+        return np.tanh(a @ x) - y
+    res = least_squares_lm(fun, _fd(fun), np.full(6, 0.5), 100)
+    assert res.status.converged, res.status
+    np.testing.assert_allclose(res.x, x_true, atol=1e-4)
+    # one Jacobian per step would be nsteps + 1: the updates must save some
+    assert res.njev < res.nsteps, (res.njev, res.nsteps)
+
+
+def test_the_returned_jacobian_is_fresh_at_the_optimum():
+    res = least_squares_lm(_rosenbrock, _fd(_rosenbrock), np.array([0.05, 0.9]), 200)
+    np.testing.assert_allclose(res.jac, _fd(_rosenbrock)(res.x), atol=1e-5)
+
+
+def test_a_spent_budget_is_reported_not_called_convergence():
+    res = least_squares_lm(_rosenbrock, _fd(_rosenbrock), np.array([0.05, 0.9]), 2)
+    assert res.status is Status.MAX_STEPS and not res.status.converged
+    assert res.nsteps == 2
+
+
+def test_a_start_jacobian_is_used_and_a_wrong_one_recovered_from():
+    x0 = np.array([0.05, 0.9])
+    exact = _fd(_rosenbrock)(x0)
+    good = least_squares_lm(_rosenbrock, _fd(_rosenbrock), x0, 200, jac0=exact)
+    bad = least_squares_lm(_rosenbrock, _fd(_rosenbrock), x0, 200, jac0=-exact)
+    for res in (good, bad):
+        assert res.status.converged
+        np.testing.assert_allclose(res.x, [0.6, 0.36], atol=1e-4)
+    assert good.njev <= bad.njev
+
+
+@pytest.mark.parametrize('x0', [[0.0, 0.0], [1.0, 1.0]])
+def test_a_start_on_the_bounds_moves_inwards(x0):
+    res = least_squares_lm(_rosenbrock, _fd(_rosenbrock), np.array(x0), 300)
+    np.testing.assert_allclose(res.x, [0.6, 0.36], atol=1e-4)
+
+
+def test_without_a_final_jacobian_the_last_update_is_returned_and_flagged():
+    fun, jac = _rosenbrock, _fd(_rosenbrock)
+    counted = {'n': 0}
+
+    def counting_jac(x):
+        counted['n'] += 1
+        return jac(x)
+    res = least_squares_lm(fun, counting_jac, np.array([0.05, 0.9]), 6, final_jacobian=False,
+                           jac0=jac(np.array([0.05, 0.9])))
+    assert counted['n'] == res.njev
+    if not res.jac_fresh:
+        # a Broyden update: close to the truth along the path, not equal to it
+        assert not np.allclose(res.jac, jac(res.x), atol=1e-9)
+    full = least_squares_lm(fun, jac, np.array([0.05, 0.9]), 6, jac0=jac(np.array([0.05, 0.9])))
+    assert full.jac_fresh and full.njev >= res.njev
+
+
+def test_a_refresh_cap_of_zero_computes_no_jacobian_beyond_the_start():
+    calls = {'n': 0}
+
+    def jac(x):
+        calls['n'] += 1
+        return _fd(_rosenbrock)(x)
+    x0 = np.array([0.05, 0.9])
+    res = least_squares_lm(_rosenbrock, jac, x0, 8, jac0=_fd(_rosenbrock)(x0),
+                           final_jacobian=False, max_refresh=0)
+    assert calls['n'] == 0 and res.njev == 0
+    assert res.cost <= float(_rosenbrock(x0) @ _rosenbrock(x0))
