@@ -15,7 +15,8 @@ Explain a misfit: forward selection of candidate mechanisms, then backward elimi
    ``MIN_DELTA_BIC``, (b) the residual where its refit improved the fit (``locate.footprint``)
    comes within ``WINDOW_FACTOR`` of the noise floor there, and (c) it predicts held-out
    conditions better than the current model (leave-one-condition-out, linearized: ``cv_gain`` >
-   ``MIN_CV_GAIN``). Where (b) fails but the refit removes most of the misfit in its window
+   ``MIN_CV_GAIN``), and (d) none of its sizes sits at its upper fitting bound
+   (``at_upper_bound``). Where (b) fails but the refit removes most of the misfit in its window
    (another effect may act there too), it is accepted *provisionally*: confirmed only if the
    final model brings that window to the noise, else nothing is named. The best accepted
    candidate joins the model only if it beats every rival by ``MIN_MARGIN_BIC`` (a BIC
@@ -54,6 +55,7 @@ SCREEN_BUDGET = 8          # optimizer steps per screening start
 SCREEN_MAGNITUDES = (0.5,)
 LOCO_DAMPING = 0.01        # Marquardt damping of the leave-one-condition-out steps
 PROVISIONAL_SHARE = 0.5    # window RMS after / before for a provisional acceptance
+AT_BOUND_UNIT = 1e-3       # within this share of the range of the upper bound: at it
 
 
 @dataclasses.dataclass
@@ -72,6 +74,7 @@ class Candidate:
     round: int = 1
     refitted: bool = True
     provisional: bool = False   # accepted before its window came to the noise (see judge)
+    at_bound: list = dataclasses.field(default_factory=list)   # sizes at their upper bound
 
 
 @dataclasses.dataclass
@@ -193,6 +196,23 @@ def _bounded(u, step):
     return np.clip(u + step, 0.0, 1.0) - u
 
 
+def at_upper_bound(f: FitResult, mech: Mechanism) -> list[str]:
+    """
+    Names of ``mech``'s parameters the fit pushed onto their upper fitting bound.
+
+    Every library bound lies beyond the physiological range (``MechanismParameter``), so a
+    size at it is the mechanism stretched to mimic something else, as a reconstructed value
+    at its bound is a structural misfit: a hidden tongue force, not in the library, was
+    named sarcomere spread at its 0.2 bound (physiological 0.05-0.15).  Such a candidate is
+    never named; it still counts as a rival.
+    """
+    if f.unit_x is None:
+        return []
+    names = {q.name for q in mech.parameters}
+    return [fp.name for fp, u in zip(f.free, f.unit_x)
+            if fp.name in names and u >= 1.0 - AT_BOUND_UNIT]
+
+
 def judge(data, current: FitResult, cand_fit: FitResult, mech, round_, cv_current,
           screened) -> Candidate:
     """Judge a refitted candidate: BIC gain, footprint window, held-out gain, acceptance."""
@@ -205,9 +225,11 @@ def judge(data, current: FitResult, cand_fit: FitResult, mech, round_, cv_curren
     cv = (cv_current - loco_chi2(cand_fit)) / CORRELATION
     evidence = (where is not None and d >= MIN_DELTA_BIC and np.isfinite(cv)
                 and cv > MIN_CV_GAIN)
-    ok = evidence and w <= WINDOW_FACTOR * fl
-    c = Candidate(mech, cand_fit, w, fl, d, bool(ok), where, float(cv), screened, round_)
-    if evidence and not ok:
+    stretched = at_upper_bound(cand_fit, mech)
+    ok = evidence and w <= WINDOW_FACTOR * fl and not stretched
+    c = Candidate(mech, cand_fit, w, fl, d, bool(ok), where, float(cv), screened, round_,
+                  at_bound=stretched)
+    if evidence and not ok and not stretched:
         # another effect may act in the same window: accepted provisionally if it removes
         # most of the misfit there, and confirmed only if the final model brings the window
         # to the noise (``diagnose``)

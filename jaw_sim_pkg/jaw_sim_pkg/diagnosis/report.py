@@ -90,7 +90,8 @@ def as_dict(d: Diagnosis) -> dict:
                      'delta_bic': _finite(c.delta_bic), 'screened_delta_bic':
                      _finite(c.screened_delta_bic), 'cv_gain': _finite(c.cv_gain),
                      'refitted': c.refitted, 'accepted': bool(c.accepted),
-                     'optimizer': c.fit.status if c.fit is not None else None} for c in r]
+                     'optimizer': c.fit.status if c.fit is not None else None,
+                     'at_bound': list(c.at_bound)} for c in r]
                    for r in d.rounds],
         # why each fit's optimizer stopped (``diagnosis.optimize.Status``): a budget spent
         # (MAX_STEPS) is not convergence, and its chi-square is an upper bound of the optimum's
