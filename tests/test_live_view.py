@@ -251,5 +251,5 @@ def test_shipped_layout_is_the_generated_one_and_names_real_fields():
         topic, _, field = path.partition('.')
         assert topic in lv.LIVE_TOPICS, path
         if field:
-            msg_type = lv.mm.TOPIC_TYPES[topic]
+            msg_type = lv.msgs.TOPIC_TYPES[topic]
             assert field in msg_type.get_fields_and_field_types(), path

@@ -18,8 +18,8 @@ from rosgraph_msgs.msg import Clock
 
 from jaw_interfaces.msg import (BarStateBlock, DeviceResistance, JawState, LowerBarPosition,
                                 ResistanceBlock, SensorBlock, StrainGaugeForce)
-from jaw_sim_pkg.nodes import messages as mm
 from jaw_sim_pkg.recording import format as fmt
+from jaw_sim_pkg.recording import messages as msgs
 from jaw_sim_pkg.recording.cdr import Encoder
 from jaw_sim_pkg.recording.mcap_writer import McapBagWriter, message_definition, type_name
 from jaw_sim_pkg.rig import lockstep as ls
@@ -65,9 +65,9 @@ def test_lockstep_messages_by_value_equal_the_built_ones(records):
     _, out = records
     starts = 0
     for bar, reply, _, _ in out:
-        _same(mm.bar_block_values(bar, 77), mm.bar_block_to_msg(bar, 77))
+        _same(msgs.bar_block_values(bar, 77), msgs.bar_block_to_msg(bar, 77))
         first = bar.first_sample + bar.steps
-        _same(mm.reply_values(reply, first, 77), mm.reply_to_msg(reply, first, 77))
+        _same(msgs.reply_values(reply, first, 77), msgs.reply_to_msg(reply, first, 77))
         starts += reply.condition is not None
     assert starts == 1       # the START_TRIAL reply's condition is in it too
 
@@ -78,34 +78,40 @@ def test_sensor_and_state_messages_by_value_equal_the_built_ones(records):
     for _, _, s, final in out:
         for i in range(len(final.rows)):
             n = final.first_sample + i
-            _same(mm.jaw_state_values(n, i, final.rows[i], final.recruitment[i]),
-                  mm.jaw_state_msg(n, i, final.rows[i], final.recruitment[i]))
+            _same(msgs.jaw_state_values(n, i, final.rows[i], final.recruitment[i]),
+                  msgs.jaw_state_msg(n, i, final.rows[i], final.recruitment[i]))
         if len(final.rows):
-            _same(mm.stamp_values(n), Clock(clock=mm.stamp_of_sample(n)))
+            _same(msgs.stamp_values(n), Clock(clock=msgs.stamp_of_sample(n)))
         if not s.sample:
             continue
         blocks += 1
-        _same(mm.sensor_block_values(s.sample, s.counter, s.force_n, s.bridge_mv_v,
+        _same(msgs.sensor_block_values(s.sample, s.counter, s.force_n, s.bridge_mv_v,
                                      s.position_m, s.holding, s.resistance, cfg.decimation),
-              mm.sensor_block_msg(s.sample, s.counter, s.force_n, s.bridge_mv_v, s.position_m,
+              msgs.sensor_block_msg(s.sample, s.counter, s.force_n, s.bridge_mv_v, s.position_m,
                                   s.holding, s.resistance, cfg.decimation))
         j = 0
-        stamp = mm.stamp_values(s.sample[j])
-        header = dict(stamp=mm.stamp_of_sample(s.sample[j]))
+        stamp = msgs.stamp_values(s.sample[j])
+        header = dict(stamp=msgs.stamp_of_sample(s.sample[j]))
         g = StrainGaugeForce(sample_index=s.counter[j], force_n=s.force_n[j],
                              bridge_signal_mv_per_v=s.bridge_mv_v[j])
         g.header.stamp, g.header.frame_id = header['stamp'], fmt.STRAIN_GAUGE.frame_id
         _same(stamp + (fmt.STRAIN_GAUGE.frame_id, s.counter[j], s.force_n[j],
                        s.bridge_mv_v[j]), g)
+        _same(msgs.gauge_values(s.sample[j], s.counter[j], s.force_n[j], s.bridge_mv_v[j]), g)
+        assert msgs.gauge_msg(s.sample[j], s.counter[j], s.force_n[j], s.bridge_mv_v[j]) == g
         x = LowerBarPosition(sample_index=s.counter[j], position_m=s.position_m[j])
         x.header.stamp, x.header.frame_id = header['stamp'], fmt.POSITION.frame_id
         _same(stamp + (fmt.POSITION.frame_id, s.counter[j], s.position_m[j]), x)
+        _same(msgs.position_values(s.sample[j], s.counter[j], s.position_m[j]), x)
+        assert msgs.position_msg(s.sample[j], s.counter[j], s.position_m[j]) == x
         r = DeviceResistance(sample_index=s.counter[j], solenoid_holding=bool(s.holding[j]))
         (r.f_resistance_n, r.f_offset_n, r.f_magnet_n, r.f_vibration_n,
          r.f_end_n) = s.resistance[j].tolist()
         r.header.stamp, r.header.frame_id = header['stamp'], fmt.RESISTANCE.frame_id
         _same(stamp + (fmt.RESISTANCE.frame_id, s.counter[j], bool(s.holding[j]),
                        *s.resistance[j].tolist()), r)
+        _same(msgs.resistance_values(s.sample[j], s.counter[j], s.holding[j], s.resistance[j]), r)
+        assert msgs.resistance_msg(s.sample[j], s.counter[j], s.holding[j], s.resistance[j]) == r
     assert blocks > 100
 
 
@@ -122,7 +128,7 @@ def test_chunk_writer_file_passes_mcap_reader_with_crcs(tmp_path):
     w.add_metadata('jaw_rig', {'a': 'b'})
     enc = Encoder.of(fmt.CLOCK.type)
     for n in range(200):          # 20 ms: twenty 1 ms chunks
-        w.write(fmt.CLOCK.topic, enc.encode(mm.stamp_values(n)), n * 100_000, n * 100_000)
+        w.write(fmt.CLOCK.topic, enc.encode(msgs.stamp_values(n)), n * 100_000, n * 100_000)
     w.close()
     with open(path, 'rb') as f:
         records = list(StreamReader(f, validate_crcs=True).records)

@@ -2,31 +2,31 @@
 Write synthesized trials as rig bags: the rig's bytes, topics and metadata.
 
 Each trial becomes one bag with the strain-gauge force, the lower-bar position, the trial
-events and the trial condition, written through the rig's own recording path
-(``nodes.publishing.BagSink``): the frame ids of ``recording.format``, a per-bag running
-``sample_index`` from 0 as the rig's sensors count, the IMPACT event's value as the bar's
-velocity at the travel distance (Hermite crossing, as the device times it), the true
-opener force with its ``opener_force_pinned`` flag, and a ``jaw_rig`` record with
-``config_json``.  The metadata carry the hash of the *registry's* parameter set, as a rig
-running the baseline model would: nothing about a hidden mechanism.
+events and the trial condition, built by ``recording.messages`` and written through the
+rig's own recording path (``nodes.publishing.BagSink``): the frame ids of
+``recording.format``, a per-bag running ``sample_index`` from 0 as the rig's sensors
+count, the IMPACT event's value as the bar's velocity at the travel distance (Hermite
+crossing, as the device times it), the true opener force with its ``opener_force_pinned``
+flag, and a ``jaw_rig`` record with ``config_json``.  The metadata carry the hash of the
+*registry's* parameter set, as a rig running the baseline model would: nothing about a
+hidden mechanism.
 """
 
 from __future__ import annotations
 
-import math
 import pathlib
 
 import numpy as np
-from jaw_interfaces.msg import LowerBarPosition, StrainGaugeForce, TrialEvent
-from rclpy.serialization import serialize_message
 
 from ..model.integrator import hermite_crossing
-from ..nodes import messages as mm
 from ..nodes.publishing import BagSink
 from ..recording import format as fmt
+from ..recording import messages as msgs
+from ..recording.cdr import Encoder
 from ..recording.mcap_writer import McapBagWriter
 from ..recording.metadata import rig_metadata
 from ..rig.config import ConfigError, RigConfig
+from ..rig.lockstep import Event
 from .dataset import METADATA_CALIBRATION, TrialRecord, fixture_metadata, velocity
 
 RELEASE_SAMPLE_OFFSET = 1000      # the release at sample 1000 (0.1 s into the bag)
@@ -76,12 +76,7 @@ def impact(trial: TrialRecord, dt_s: float):
 
 
 def _event(kind: fmt.EventKind, n: int, trial_index: int, value: float, detail: str):
-    e = TrialEvent(event=int(kind), trial_index=trial_index,
-                   value=value if math.isfinite(value) else float('nan'), detail=detail,
-                   sample_index=int(n), by_service=False)
-    e.header.stamp = mm.stamp_of_sample(n)
-    e.header.frame_id = fmt.EVENTS.frame_id
-    return e
+    return msgs.event_to_msg(Event(kind, trial_index, int(n), value, detail))
 
 
 def write_trial_bag(path, trial: TrialRecord, trial_index: int = 1,
@@ -113,24 +108,23 @@ def write_trial_bag(path, trial: TrialRecord, trial_index: int = 1,
         events.append((int(samples[-1]), fmt.EventKind.TRIAL_DONE,
                        float(trial.force_n[trial.t_s > 0].max()), f'trial {trial_index} done'))
         sink.sim_time_ns = first * fmt.NS_PER_SAMPLE
-        sink.record(fmt.TRIAL_CONDITION.topic, mm.condition_to_msg(c))
+        sink.record(fmt.TRIAL_CONDITION.topic, msgs.condition_to_msg(c))
         pending = iter(sorted(events, key=lambda e: (e[0], e[1])))
         nxt = next(pending, None)
-        g, x = StrainGaugeForce(), LowerBarPosition()
-        g.header.frame_id, x.header.frame_id = fmt.STRAIN_GAUGE.frame_id, fmt.POSITION.frame_id
+        # the sensor samples packed as the rig's device node packs them (recording.cdr)
+        gauge, position = Encoder.of(fmt.STRAIN_GAUGE.type), Encoder.of(fmt.POSITION.type)
         for k, n in enumerate(samples.tolist()):
             while nxt is not None and nxt[0] <= n:
                 sink.record(fmt.EVENTS.topic, _event(nxt[1], nxt[0], trial_index, nxt[2],
                                                      nxt[3]))
                 nxt = next(pending, None)
             t_ns = n * fmt.NS_PER_SAMPLE
-            g.header.stamp = x.header.stamp = mm.stamp_of_sample(n)
-            g.sample_index = x.sample_index = k          # the sensors' running counter
-            g.force_n = float(trial.force_n[k])
-            g.bridge_signal_mv_per_v = float(trial.force_n[k]) * 2e-3
-            sink.write(fmt.STRAIN_GAUGE.topic, serialize_message(g), t_ns)
-            x.position_m = float(trial.position_m[k])
-            sink.write(fmt.POSITION.topic, serialize_message(x), t_ns)
+            force = float(trial.force_n[k])           # k: the sensors' running counter
+            sink.write(fmt.STRAIN_GAUGE.topic,
+                       gauge.encode(msgs.gauge_values(n, k, force, force * 2e-3)), t_ns)
+            sink.write(fmt.POSITION.topic,
+                       position.encode(msgs.position_values(n, k, float(trial.position_m[k]))),
+                       t_ns)
         while nxt is not None:
             sink.record(fmt.EVENTS.topic, _event(nxt[1], nxt[0], trial_index, nxt[2], nxt[3]))
             nxt = next(pending, None)

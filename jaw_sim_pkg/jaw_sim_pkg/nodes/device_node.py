@@ -28,6 +28,7 @@ from jaw_interfaces.msg import BarStateBlock
 from jaw_interfaces.srv import ArmSolenoid, ReleaseSolenoid, StartTrial
 
 from ..recording import format as fmt
+from ..recording import messages as msgs
 from ..rig import config as rc
 from ..rig.device_model import CommandRejected, ThresholdOutOfRange
 from ..rig.lockstep import Command, DeviceEndpoint, EventKind
@@ -83,25 +84,25 @@ class DeviceNode(Node):
                 self.get_logger().warn(f'dropping lockstep blocks of another rig run '
                                        f'({msg.run_id:x}; this run is {self.run_id or 0:x})')
             return
-        self.take_block(mm.bar_block_from_msg(msg))
+        self.take_block(msgs.bar_block_from_msg(msg))
 
     def take_block(self, block) -> None:
         """Take one ``BarBlock`` of this run (``direct``: handed over in-process) and answer."""
         reply, out = self.endpoint.on_bar_state(block)
         self._publish_samples(out)
         for event in out.events:
-            self.pub_events.publish(mm.event_to_msg(event))
+            self.pub_events.publish(msgs.event_to_msg(event))
             if event.kind == EventKind.LOADING:
                 self._trial_began_unix_ns = time.time_ns()
-                self.pub_condition.publish(mm.condition_to_msg(self.endpoint.condition,
-                                                               self.endpoint.p))
+                self.pub_condition.publish(msgs.condition_to_msg(self.endpoint.condition,
+                                                                 self.endpoint.p))
             self.get_logger().info(f'{EventKind(event.kind).name} trial {event.trial_index} '
                                    f'sample {event.sample}: {event.detail}')
         if reply.rollback_sample >= 0:
             first = reply.rollback_sample + 1
         else:
             first = block.first_sample + block.steps
-        self.pub_reply.publish_values(mm.reply_values(reply, first, self.run_id))
+        self.pub_reply.publish_values(msgs.reply_values(reply, first, self.run_id))
         if self.direct:
             self.outbox.append(reply)
         if reply.command == Command.STOP:
@@ -113,24 +114,21 @@ class DeviceNode(Node):
         ns = out.sample
         if not ns:
             return
-        self.pub_block.publish_values(mm.sensor_block_values(
+        self.pub_block.publish_values(msgs.sensor_block_values(
             ns, out.counter, out.force_n, out.bridge_mv_v, out.position_m, out.holding,
-            out.resistance, self.config.decimation), ns[0] * mm.NS_PER_SAMPLE)
+            out.resistance, self.config.decimation), ns[0] * msgs.NS_PER_SAMPLE)
         every = self.config.display_every
-        gauge, position, resistance = (fmt.STRAIN_GAUGE.frame_id, fmt.POSITION.frame_id,
-                                       fmt.RESISTANCE.frame_id)
         for j in range(len(ns)):
             counter = out.counter[j]
             if counter % every:
                 continue
-            t = ns[j] * mm.NS_PER_SAMPLE
-            stamp = divmod(t, 1_000_000_000)
+            n, t = ns[j], ns[j] * msgs.NS_PER_SAMPLE
             self.pub_gauge.publish_values(
-                stamp + (gauge, counter, out.force_n[j], out.bridge_mv_v[j]), t)
-            self.pub_position.publish_values(stamp + (position, counter, out.position_m[j]), t)
+                msgs.gauge_values(n, counter, out.force_n[j], out.bridge_mv_v[j]), t)
+            self.pub_position.publish_values(msgs.position_values(n, counter, out.position_m[j]),
+                                             t)
             self.pub_resistance.publish_values(
-                stamp + (resistance, counter, bool(out.holding[j]), *out.resistance[j].tolist()),
-                t)
+                msgs.resistance_values(n, counter, out.holding[j], out.resistance[j]), t)
 
     # --- services --------------------------------------------------------------------------------
     def _answer(self, response, action):
@@ -164,7 +162,7 @@ class DeviceNode(Node):
 
     def _start_trial(self, request, response):
         def start():
-            cond = mm.condition_from_msg(request.condition, self.config.condition())
+            cond = msgs.condition_from_msg(request.condition, self.config.condition())
             return self.endpoint.start_trial(cond)
         return self._answer(response, start)
 

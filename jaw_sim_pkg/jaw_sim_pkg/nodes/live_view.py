@@ -33,11 +33,10 @@ from foxglove.websocket import Capability
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from ..recording import messages as msgs
+from ..recording.mcap_writer import message_definition, type_name
 from ..rig import config as rc
 from . import messages as mm
-from .mcap_bag import message_definition, type_name
-# the recorder's reading of the header stamp in a CDR payload (one rule for both)
-from .recorder_node import _STAMP, _STAMP_BE
 
 # 1 kHz gives ~30 points over the ~30 ms from release to impact, and stays far below what a
 # Foxglove plot draws smoothly; the 10 kHz sensors are thinned 10:1.
@@ -67,7 +66,7 @@ _CONDITION_QOS = mm.LATCHED       # the current condition also for a late start 
 
 def schema_of(topic: str) -> foxglove.Schema:
     """Return the bag's schema of ``topic``: type name, ros2msg text with dependencies."""
-    full = type_name(mm.TOPIC_TYPES[topic])
+    full = type_name(msgs.TOPIC_TYPES[topic])
     return foxglove.Schema(name=full, encoding='ros2msg',
                            data=message_definition(full).encode())
 
@@ -120,9 +119,7 @@ class LiveViewNode(Node):
             if self.server is None:
                 return
             if stamped:
-                # after the 4-byte encapsulation header, whose 2nd byte says the byte order
-                sec, nsec = (_STAMP if data[1] & 1 else _STAMP_BE).unpack_from(data, 4)
-                t = sec * 1_000_000_000 + nsec
+                t = msgs.cdr_stamp_ns(data)
                 if thinned:
                     period = t // DISPLAY_PERIOD_NS
                     if period == last_period[0]:
@@ -138,7 +135,7 @@ class LiveViewNode(Node):
                 self.server.broadcast_time(t)
 
         qos = _CONDITION_QOS if topic == rc.TOPIC_TRIAL_CONDITION else _VIEW_QOS
-        self.create_subscription(mm.TOPIC_TYPES[topic], topic, forward, qos, raw=True)
+        self.create_subscription(msgs.TOPIC_TYPES[topic], topic, forward, qos, raw=True)
 
     def close(self) -> None:
         """Stop the WebSocket server (safe to call twice)."""

@@ -16,6 +16,7 @@ import time
 from rclpy.serialization import serialize_message
 
 from ..recording import format as fmt
+from ..recording import messages as msgs
 from ..recording.cdr import Encoder
 from ..recording.mcap_writer import McapBagWriter
 from . import messages as mm
@@ -47,7 +48,7 @@ class BagSink:
         self.counts = {}
         self.sim_time_ns = 0
         for topic in topics:
-            if topic in mm.TOPIC_TYPES:
+            if topic in msgs.TOPIC_TYPES:
                 ch = fmt.BY_TOPIC[topic]
                 writer.add_topic(topic, ch.type, latched=ch.latched)
                 self.counts[topic] = 0
@@ -71,11 +72,7 @@ class BagSink:
     def condition_metadata(self, c) -> None:
         """Write the trial_condition_<i> metadata record of the i-th TrialCondition."""
         i = self.counts[fmt.TRIAL_CONDITION.topic]
-        self.writer.add_metadata(fmt.METADATA_TRIAL_CONDITION.format(i), {
-            'label': c.label, 'initial_force_n': c.initial_force_n,
-            'mouth_opening_m': c.mouth_opening_m, 'travel_distance_m': c.travel_distance_m,
-            'opener_force_n': c.opener_force_n, 'opener_force_pinned': c.opener_force_pinned,
-            'free_jaw': c.free_jaw})
+        self.writer.add_metadata(fmt.METADATA_TRIAL_CONDITION.format(i), msgs.condition_record(c))
 
 
 class RigPublisher:
@@ -91,7 +88,7 @@ class RigPublisher:
         self.topic = channel.topic
         self.count = 0
         self._sink = sink if sink is not None and channel.topic in sink.counts else None
-        self._pub = node.create_publisher(mm.TOPIC_TYPES[channel.topic], channel.ros_name,
+        self._pub = node.create_publisher(msgs.TOPIC_TYPES[channel.topic], channel.ros_name,
                                           mm.qos_of(channel))
         self._encoder = Encoder.of(channel.type)
         self._matched = 0

@@ -17,7 +17,6 @@ writes the summary, so the file is always complete.
 
 from __future__ import annotations
 
-import struct
 import sys
 
 import rclpy
@@ -27,21 +26,13 @@ from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerOptions
 
 from ..recording import format as fmt
+from ..recording import messages as msgs
 from ..recording.mcap_writer import McapBagWriter, RecordingError
 from ..recording.metadata import rig_metadata, software_version  # noqa: F401  (re-export)
 from ..rig import config as rc
 from ..rig.config import ConfigError
 from . import messages as mm
 from .publishing import BagSink
-
-_STAMP = struct.Struct('<iI')      # builtin_interfaces/Time in little-endian CDR
-_STAMP_BE = struct.Struct('>iI')
-
-
-def _stamped_first(msg_type) -> bool:
-    """Tell whether the CDR payload starts with a time stamp (a Header or a Time first)."""
-    first = next(iter(msg_type.get_fields_and_field_types().values()))
-    return first in ('std_msgs/Header', 'builtin_interfaces/Time')
 
 
 def recorder_metadata(config: rc.RigConfig, params, run_id: int = 0) -> dict:
@@ -69,7 +60,7 @@ class RecorderNode(Node):
         self.config = config if config is not None else mm.config_from_node(self, params)
         self.writer = open_bag(self.config, params, path)
         self.path = self.writer.path
-        unknown = [t for t in self.config.topics if t not in mm.TOPIC_TYPES]
+        unknown = [t for t in self.config.topics if t not in msgs.TOPIC_TYPES]
         for topic in unknown:
             self.get_logger().warn(f'{topic}: not a rig topic, not recorded')
         self.sink = BagSink(self.writer, [t for t in self.config.topics if t not in unknown])
@@ -77,19 +68,15 @@ class RecorderNode(Node):
         self._drain = drain
         self._subs = {}
         for topic in self.received:
-            self._subscribe(fmt.BY_TOPIC[topic], mm.TOPIC_TYPES[topic])
+            self._subscribe(fmt.BY_TOPIC[topic], msgs.TOPIC_TYPES[topic])
 
     def _subscribe(self, channel: fmt.Channel, msg_type) -> None:
         topic = channel.topic
-        stamped = _stamped_first(msg_type)
+        stamped = msgs.stamped_first(msg_type)
         holder = {}
 
         def record(data: bytes) -> None:
-            t = None
-            if stamped:
-                # after the 4-byte encapsulation header, whose 2nd byte says the byte order
-                sec, nsec = (_STAMP if data[1] & 1 else _STAMP_BE).unpack_from(data, 4)
-                t = sec * 1_000_000_000 + nsec
+            t = msgs.cdr_stamp_ns(data) if stamped else None
             self.sink.write(topic, data, t)
             if channel.latched:
                 self.sink.condition_metadata(deserialize_message(data, msg_type))

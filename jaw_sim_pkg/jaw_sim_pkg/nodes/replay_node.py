@@ -27,10 +27,11 @@ after a warning.
 from __future__ import annotations
 
 import argparse
-import importlib
 import sys
 import time
 import warnings
+
+from ..recording import format as fmt
 
 ACK_TIMEOUT_S = 10.0
 BEHIND_S = 0.1         # lag behind the recorded pace that is worth a warning
@@ -58,12 +59,6 @@ def schedule(messages, rate: float = 1.0, start_offset_s: float = 0.0):
         return []
     t0 = keyed[0][0] + int(round(start_offset_s * 1e9))
     return [((k - t0) * 1e-9 / rate, m) for k, m in keyed if k >= t0]
-
-
-def message_class(type_name: str):
-    """Return the generated Python class of 'pkg/msg/Type' (ImportError if not installed)."""
-    pkg, kind, name = type_name.split('/')
-    return getattr(importlib.import_module(f'{pkg}.{kind}'), name)
 
 
 def qos_of(channel_metadata: dict):
@@ -148,7 +143,7 @@ def main(args=None):
     if not messages:
         return _fail(f'{opts.bag}: no message on {", ".join(topics)}')
     try:
-        types = {t: message_class(sc.channels[t].type) for t in topics}
+        types = {t: fmt.message_class(sc.channels[t].type) for t in topics}
     except (ImportError, AttributeError, ValueError) as error:
         return _fail(f'{opts.bag}: a message type is not available here ({error}); source '
                      'ros2_ws/env.sh')

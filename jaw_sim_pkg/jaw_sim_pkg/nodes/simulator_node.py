@@ -31,6 +31,7 @@ from std_msgs.msg import Float64
 from jaw_interfaces.msg import ResistanceBlock
 
 from ..recording import format as fmt
+from ..recording import messages as msgs
 from ..rig import config as rc
 from ..rig.lockstep import SimulatorEndpoint
 from ..rig.subject import Phase
@@ -142,7 +143,7 @@ class SimulatorNode(Node):
                 self.get_logger().warn(f'dropping lockstep replies of another rig run '
                                        f'({msg.run_id:x}; this run is {self.run_id:x})')
             return
-        self.take_reply(mm.reply_from_msg(msg))
+        self.take_reply(msgs.reply_from_msg(msg))
 
     def take_reply(self, reply) -> None:
         """Take the device's ``ResistanceReply`` of this run (``direct``: handed over)."""
@@ -173,7 +174,7 @@ class SimulatorNode(Node):
             self._send(block)
 
     def _send(self, block) -> None:
-        self.pub_block.publish_values(mm.bar_block_values(block, self.run_id))
+        self.pub_block.publish_values(msgs.bar_block_values(block, self.run_id))
         if self.direct:
             self.outbox.append(block)
 
@@ -201,11 +202,11 @@ class SimulatorNode(Node):
             if n % dec == 0:
                 # the running counter of /jaw/state is its publisher's count
                 self.pub_state.publish_values(
-                    mm.jaw_state_values(n, self.pub_state.count, final.rows[i],
-                                        final.recruitment[i]), n * mm.NS_PER_SAMPLE)
+                    msgs.jaw_state_values(n, self.pub_state.count, final.rows[i],
+                                          final.recruitment[i]), n * msgs.NS_PER_SAMPLE)
         if len(final.rows):
             last = first + len(final.rows) - 1
-            self.pub_clock.publish_values(mm.stamp_values(last), last * mm.NS_PER_SAMPLE)
+            self.pub_clock.publish_values(msgs.stamp_values(last), last * msgs.NS_PER_SAMPLE)
 
 
 def main(args=None):

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import importlib
 import math
 import os
 import time
@@ -41,6 +42,12 @@ class Channel:
     def ros_name(self) -> str:
         """Return the node-relative name on the ROS graph (a namespace applies to it)."""
         return self.topic.lstrip('/')
+
+
+def message_class(full_type: str):
+    """Return the generated message class of 'pkg/msg/Type' (ImportError if not installed)."""
+    pkg, kind, name = full_type.split('/')
+    return getattr(importlib.import_module(f'{pkg}.{kind}'), name)
 
 
 CLOCK = Channel('/clock', 'rosgraph_msgs/msg/Clock')

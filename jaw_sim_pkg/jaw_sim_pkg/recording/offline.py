@@ -29,21 +29,19 @@ def messages(run, config: rc.RigConfig, params=None) -> list:
     reliable publisher per topic), so an event stamped at an earlier sample than the one
     before it (ARMED at the sample before its trial's LOADING) stays after it.
     """
-    from jaw_interfaces.msg import DeviceResistance, LowerBarPosition, StrainGaugeForce
-
     from ..model import layout as L
-    from ..nodes import messages as mm
     from ..rig.lockstep import EventKind
+    from . import messages as msgs
     topics = set(config.topics)
     out = []                      # (sort time, log time, topic, message)
-    ns = mm.NS_PER_SAMPLE
+    ns = fmt.NS_PER_SAMPLE
     if fmt.SENSOR_BLOCK.topic in topics and run.block_samples is not None:
         k = 0
         for size in run.block_samples.tolist():
             if size:
                 sl = slice(k, k + size)
                 t = int(run.sample[k]) * ns
-                out.append((t, t, fmt.SENSOR_BLOCK.topic, mm.sensor_block_msg(
+                out.append((t, t, fmt.SENSOR_BLOCK.topic, msgs.sensor_block_msg(
                     run.sample[sl].tolist(), run.counter[sl].tolist(),
                     run.force_n[sl].tolist(), run.bridge_mv_v[sl].tolist(),
                     run.position_m[sl].tolist(), run.holding[sl].tolist(),
@@ -54,42 +52,26 @@ def messages(run, config: rc.RigConfig, params=None) -> list:
         counter = int(run.counter[j])
         if counter % every:
             continue
-        stamp = mm.stamp_of_sample(n)
         t = n * ns
         if rc.TOPIC_STRAIN_GAUGE in topics:
-            g = StrainGaugeForce()
-            g.header.stamp = stamp
-            g.header.frame_id = fmt.STRAIN_GAUGE.frame_id
-            g.sample_index = counter
-            g.force_n = float(run.force_n[j])
-            g.bridge_signal_mv_per_v = float(run.bridge_mv_v[j])
-            out.append((t, t, rc.TOPIC_STRAIN_GAUGE, g))
+            out.append((t, t, rc.TOPIC_STRAIN_GAUGE, msgs.gauge_msg(
+                n, counter, run.force_n[j], run.bridge_mv_v[j])))
         if rc.TOPIC_POSITION in topics:
-            x = LowerBarPosition()
-            x.header.stamp = stamp
-            x.header.frame_id = fmt.POSITION.frame_id
-            x.sample_index = counter
-            x.position_m = float(run.position_m[j])
-            out.append((t, t, rc.TOPIC_POSITION, x))
+            out.append((t, t, rc.TOPIC_POSITION, msgs.position_msg(n, counter,
+                                                                   run.position_m[j])))
         if rc.TOPIC_RESISTANCE in topics:
-            r = DeviceResistance()
-            r.header.stamp = stamp
-            r.header.frame_id = fmt.RESISTANCE.frame_id
-            r.sample_index = counter
-            r.solenoid_holding = bool(run.holding[j])
-            (r.f_resistance_n, r.f_offset_n, r.f_magnet_n, r.f_vibration_n,
-             r.f_end_n) = run.resistance[j].tolist()
-            out.append((t, t, rc.TOPIC_RESISTANCE, r))
+            out.append((t, t, rc.TOPIC_RESISTANCE, msgs.resistance_msg(
+                n, counter, run.holding[j], run.resistance[j])))
     latest = 0
     for e in run.events:
         latest = max(latest, e.sample * ns)
         if rc.TOPIC_EVENTS in topics:
-            out.append((latest, e.sample * ns, rc.TOPIC_EVENTS, mm.event_to_msg(e)))
+            out.append((latest, e.sample * ns, rc.TOPIC_EVENTS, msgs.event_to_msg(e)))
         if e.kind == EventKind.LOADING and rc.TOPIC_TRIAL_CONDITION in topics:
             # the device publishes the trial's condition right after its LOADING event; the
             # recorder stamps an unstamped message with the latest simulated time it saw
             out.append((latest, latest, rc.TOPIC_TRIAL_CONDITION,
-                        mm.condition_to_msg(config.condition(), params)))
+                        msgs.condition_to_msg(config.condition(), params)))
     if rc.TOPIC_JAW_STATE in topics:
         dec = config.state_decimation
         recruit = run.jaw[:, [L.CH['closer_recruitment'], L.CH['opener_recruitment']]]
@@ -97,7 +79,7 @@ def messages(run, config: rc.RigConfig, params=None) -> list:
         for i, n in enumerate(run.jaw_sample.tolist()):
             if n % dec == 0:
                 out.append((n * ns, n * ns, rc.TOPIC_JAW_STATE,
-                            mm.jaw_state_msg(n, counter, run.jaw[i], recruit[i])))
+                            msgs.jaw_state_msg(n, counter, run.jaw[i], recruit[i])))
                 counter += 1
     rank = {t: i for i, t in enumerate(MEASUREMENT_TOPICS)}
     # file order: by simulated time, the device's topics before the simulator's at a tie
