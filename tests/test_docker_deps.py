@@ -38,6 +38,8 @@ ROSDEP_KEYS = {
     'mcap': None, 'mcap-ros2-support': 'mcap-ros2-support', 'pandas': 'python3-pandas',
     'matplotlib': 'python3-matplotlib', 'tqdm': 'python3-tqdm', 'foxglove-sdk': None,
     'emcee': None, 'distributed': None, 'dask': None,
+    # imported by recording/mcap_writer.py; the mcap-ros2-support key installs them with mcap
+    'lz4': None, 'zstandard': None,
 }
 # modules that the image's ROS 2 provides (apt), each with its package.xml key
 ROS_MODULES = {
