@@ -39,7 +39,7 @@ def auto_run():
 def simulated(auto_run):
     c, _ = auto_run
     # the same internal step as the rig: this compares the device coupling, not the steps
-    return model.simulate(c.condition(), n_sub=rc.N_SUB)
+    return model.simulate(c.condition(), n_sub=rc.RIG_N_SUB)
 
 
 def _released_part(run):

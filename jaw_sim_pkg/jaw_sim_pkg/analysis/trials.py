@@ -1,13 +1,13 @@
 """
 Trials of rig bags as tidy pandas tables and as arrays aligned to the release.
 
-``load(path)`` reads one bag or a folder of bags into ``Trial`` objects; every trial carries
-its condition (Fstart, mouth opening, travel distance), its virtual subject and repeat (from
-the ``jaw_experiment`` metadata the ``experiment`` executable writes), its sensor samples
-(strain-gauge force, lower-bar position and, when recorded, the device's Fresistance
-components) and, when recorded, the jaw's internal state (/jaw/state), all with t = 0 at the
-release.  ``trial_table``, ``sample_table`` and ``aligned`` turn a list of trials into one
-table or one array for a whole folder.  Nothing here needs ROS.
+``load(path)`` reads one bag or a folder of bags into ``RecordedTrial`` objects; every trial
+carries its condition (Fstart, mouth opening, travel distance), its virtual subject and
+repeat (from the ``jaw_experiment`` metadata the ``experiment`` executable writes), its
+sensor samples (strain-gauge force, lower-bar position and, when recorded, the device's
+Fresistance components) and, when recorded, the jaw's internal state (/jaw/state), all with
+t = 0 at the release.  ``trial_table``, ``sample_table`` and ``aligned`` turn a list of
+trials into one table or one array for a whole folder.  Nothing here needs ROS.
 """
 
 from __future__ import annotations
@@ -39,7 +39,7 @@ KEY_COLUMNS = ('file', 'trial', 'subject', 'repeat')
 
 
 @dataclasses.dataclass
-class Trial:
+class RecordedTrial:
     """One unloading trial of a bag, t = 0 at the release (SI)."""
 
     source: pathlib.Path
@@ -146,7 +146,7 @@ def _event_frame(raw: dict) -> pd.DataFrame:
         'by_service': [bool(m.by_service) for _, m in ev]})
 
 
-def load_bag(path, jaw_state: bool = True) -> list[Trial]:
+def load_bag(path, jaw_state: bool = True) -> list[RecordedTrial]:
     """Every trial with a release in one bag (BagError when it has none)."""
     path = pathlib.Path(path)
     topics = TOPICS if jaw_state else tuple(t for t in TOPICS if t != B.TOPIC_JAW_STATE)
@@ -193,14 +193,15 @@ def load_bag(path, jaw_state: bool = True) -> list[Trial]:
             repeat = int(exp['repeat']) if len(windows) == 1 and 'repeat' in exp else order
         except ValueError:
             repeat = order
-        trials.append(Trial(path, k, cond, subject, repeat, t_rel, s,
-                            ev.reset_index(drop=True), j, exp, complete, raw['truncated']))
+        trials.append(RecordedTrial(path, k, cond, subject, repeat, t_rel, s,
+                                    ev.reset_index(drop=True), j, exp, complete,
+                                    raw['truncated']))
     if not trials:
         raise B.BagError(f'{path}: no trial with samples around its release')
     return trials
 
 
-def load(path, jaw_state: bool = True) -> list[Trial]:
+def load(path, jaw_state: bool = True) -> list[RecordedTrial]:
     """Every trial of one bag or of every bag in a folder (in file order)."""
     out = []
     for f in B.bag_files(path):
@@ -215,7 +216,7 @@ def _condition_row(c: Condition) -> dict:
             'free_jaw': c.free_jaw}
 
 
-def _key_row(tr: Trial) -> dict:
+def _key_row(tr: RecordedTrial) -> dict:
     return {'file': tr.source.name, 'trial': tr.trial, 'subject': tr.subject,
             'repeat': tr.repeat}
 

@@ -9,4 +9,4 @@ from . import layout  # noqa: F401
 from .conditions import Condition, ConditionError, experiment_grid, free_jaw_grid  # noqa: F401
 from .equilibrium import static_state  # noqa: F401
 from .parameters import REGISTRY, defaults, make  # noqa: F401
-from .simulate import Trial, simulate, simulate_batch  # noqa: F401
+from .simulate import SimulatedTrial, simulate, simulate_batch  # noqa: F401

@@ -19,34 +19,38 @@ import numpy as np
 
 from . import device, fibre, layout as L, tendinous_sheet, tooth_suspension
 from ._jit import njit, njit_inline
-from .parameters import INDEX as _P
+from .parameters import INDEX
 
 # parameter slots as compile-time constants
-_FL_A, _FL_B, _FL_S = _P['fl_a'], _P['fl_b'], _P['fl_s']
-_FV_A, _FV_R = _P['fv_eccentric_asymptote'], _P['fv_eccentric_slope_ratio']
-_PE_L, _PE_K, _PE_S = _P['passive_slack_length'], _P['passive_stiffness'], _P['passive_scale']
-_T_EPS, _T_SHAPE, _T_DAMP = (_P['tendon_strain_at_fmax'], _P['tendon_shape'],
-                             _P['tendon_damping'])
-_T_LIN = _P['tendon_linear_fraction']
-_C_FMAX, _C_LOPT, _C_LTS, _C_M = (_P['closer_fmax'], _P['closer_optimal_fibre_length'],
-                                  _P['closer_tendon_rest_length'], _P['closer_internal_mass'])
-_O_FMAX, _O_LOPT, _O_LTS, _O_M = (_P['opener_fmax'], _P['opener_optimal_fibre_length'],
-                                  _P['opener_tendon_rest_length'], _P['opener_internal_mass'])
-_M_MAND, _M_BAR = _P['mandible_mass'], _P['lower_bar_mass']
-_K_TS = _P['tooth_suspension_stiffness']
-_D_OFF, _D_TAU = _P['device_offset_force'], _P['device_magnet_time_constant']
-_D_GAP = _P['device_magnet_gap']
-_D_VA, _D_VF, _D_VT = (_P['device_vibration_amplitude'], _P['device_vibration_frequency'],
-                       _P['device_vibration_time_constant'])
-_D_EK, _D_ED = _P['device_end_stiffness'], _P['device_end_damping']
+_FL_A, _FL_B, _FL_S = INDEX['fl_a'], INDEX['fl_b'], INDEX['fl_s']
+_FV_A, _FV_R = INDEX['fv_eccentric_asymptote'], INDEX['fv_eccentric_slope_ratio']
+_PE_L, _PE_K, _PE_S = (INDEX['passive_slack_length'], INDEX['passive_stiffness'],
+                       INDEX['passive_scale'])
+_T_EPS, _T_SHAPE, _T_DAMP = (INDEX['tendon_strain_at_fmax'], INDEX['tendon_shape'],
+                             INDEX['tendon_damping'])
+_T_LIN = INDEX['tendon_linear_fraction']
+_C_FMAX, _C_LOPT, _C_LTS, _C_M = (INDEX['closer_fmax'], INDEX['closer_optimal_fibre_length'],
+                                  INDEX['closer_tendon_rest_length'],
+                                  INDEX['closer_internal_mass'])
+_O_FMAX, _O_LOPT, _O_LTS, _O_M = (INDEX['opener_fmax'], INDEX['opener_optimal_fibre_length'],
+                                  INDEX['opener_tendon_rest_length'],
+                                  INDEX['opener_internal_mass'])
+_M_MAND, _M_BAR = INDEX['mandible_mass'], INDEX['lower_bar_mass']
+_K_TS = INDEX['tooth_suspension_stiffness']
+_D_OFF, _D_TAU = INDEX['device_offset_force'], INDEX['device_magnet_time_constant']
+_D_GAP = INDEX['device_magnet_gap']
+_D_VA, _D_VF, _D_VT = (INDEX['device_vibration_amplitude'], INDEX['device_vibration_frequency'],
+                       INDEX['device_vibration_time_constant'])
+_D_EK, _D_ED = INDEX['device_end_stiffness'], INDEX['device_end_damping']
 # candidate mechanisms (zero = off: the paper's model)
-_HYOID = _P['hyoid_follow_fraction']
-_FD, _FE = _P['force_depression'], _P['force_enhancement']
-_SRS_K, _SRS_X = _P['short_range_stiffness'], _P['short_range_extent']
-_RFX_D, _RFX_L, _RFX_T = _P['reflex_depth'], _P['reflex_latency'], _P['reflex_time_constant']
-_DEA_D, _DEA_T = _P['deactivation_depth'], _P['deactivation_time_constant']
-_SPREAD = _P['sarcomere_length_spread']
-_TS_C = _P['tooth_suspension_damping']
+_HYOID = INDEX['hyoid_follow_fraction']
+_FD, _FE = INDEX['force_depression'], INDEX['force_enhancement']
+_SRS_K, _SRS_X = INDEX['short_range_stiffness'], INDEX['short_range_extent']
+_RFX_D, _RFX_L, _RFX_T = (INDEX['reflex_depth'], INDEX['reflex_latency'],
+                          INDEX['reflex_time_constant'])
+_DEA_D, _DEA_T = INDEX['deactivation_depth'], INDEX['deactivation_time_constant']
+_SPREAD = INDEX['sarcomere_length_spread']
+_TS_C = INDEX['tooth_suspension_damping']
 
 # a plug-in's state hook: off in this module's kernel; ``model.state_hook`` compiles a copy of
 # ``evaluate_into`` with these globals replaced (numba freezes globals at compile time, so the

@@ -17,24 +17,28 @@ import numpy as np
 from . import fibre, layout as L, tendinous_sheet, tooth_suspension
 from ._jit import njit
 from .conditions import Condition, ConditionError
-from .parameters import INDEX as P
+from .parameters import INDEX
 
 
 # parameter slots of each muscle: (tendon rest length, Fmax, optimal fibre length, type-2
 # fraction) for the closer (row 0) and the opener (row 1)
-_MUSCLE_SLOTS = np.array([[P[f'{m}_tendon_rest_length'], P[f'{m}_fmax'],
-                           P[f'{m}_optimal_fibre_length'], P[f'{m}_type2_fraction']]
+_MUSCLE_SLOTS = np.array([[INDEX[f'{m}_tendon_rest_length'], INDEX[f'{m}_fmax'],
+                           INDEX[f'{m}_optimal_fibre_length'], INDEX[f'{m}_type2_fraction']]
                           for m in ('closer', 'opener')], dtype=np.int64)
-_T_EPS, _T_SHAPE = P['tendon_strain_at_fmax'], P['tendon_shape']
-_T_LIN = P['tendon_linear_fraction']
-_FL_A, _FL_B, _FL_S, _SPREAD = P['fl_a'], P['fl_b'], P['fl_s'], P['sarcomere_length_spread']
-_PE_L, _PE_K, _PE_S = P['passive_slack_length'], P['passive_stiffness'], P['passive_scale']
-_K_SLOW, _K_FAST, _V_SLOW, _V_FAST = P['k_slow'], P['k_fast'], P['vmax_slow'], P['vmax_fast']
-_V_FLOOR = P['vmax_recruitment_floor']
-_F_REF, _F_OP = P['reference_bite_force'], P['opener_force']
-_K_TS = P['tooth_suspension_stiffness']
-_C_NORM_REF, _O_NORM_REF = P['closer_norm_fibre_length_ref'], P['opener_norm_fibre_length_ref']
-_MO_REF = P['reference_mouth_opening']
+_T_EPS, _T_SHAPE = INDEX['tendon_strain_at_fmax'], INDEX['tendon_shape']
+_T_LIN = INDEX['tendon_linear_fraction']
+_FL_A, _FL_B, _FL_S, _SPREAD = (INDEX['fl_a'], INDEX['fl_b'], INDEX['fl_s'],
+                                INDEX['sarcomere_length_spread'])
+_PE_L, _PE_K, _PE_S = (INDEX['passive_slack_length'], INDEX['passive_stiffness'],
+                       INDEX['passive_scale'])
+_K_SLOW, _K_FAST, _V_SLOW, _V_FAST = (INDEX['k_slow'], INDEX['k_fast'], INDEX['vmax_slow'],
+                                      INDEX['vmax_fast'])
+_V_FLOOR = INDEX['vmax_recruitment_floor']
+_F_REF, _F_OP = INDEX['reference_bite_force'], INDEX['opener_force']
+_K_TS = INDEX['tooth_suspension_stiffness']
+_C_NORM_REF, _O_NORM_REF = (INDEX['closer_norm_fibre_length_ref'],
+                            INDEX['opener_norm_fibre_length_ref'])
+_MO_REF = INDEX['reference_mouth_opening']
 # outcome codes of _static_core
 _OK, _NO_FIBRE, _BEYOND_CAPACITY, _PASSIVE_EXCEEDS = 0, 1, 2, 3
 
@@ -131,8 +135,9 @@ def static_state(p: np.ndarray, cond: Condition) -> tuple[np.ndarray, np.ndarray
     flags = 0 if cond.ablation is None else L.ABLATIONS[cond.ablation]
     if cond.free_jaw:
         flags |= L.FREE_JAW
-    f_op = p[P['opener_force']] if cond.opener_force_n is None else cond.opener_force_n
-    d0 = tooth_suspension.compression_at_force(cond.fstart_n, p[P['tooth_suspension_stiffness']])
+    f_op = p[INDEX['opener_force']] if cond.opener_force_n is None else cond.opener_force_n
+    d0 = tooth_suspension.compression_at_force(cond.fstart_n,
+                                               p[INDEX['tooth_suspension_stiffness']])
     lc_contact, lo_contact = contact_muscle_lengths(p, cond.mouth_opening_m)
     state = np.zeros(L.N_STATE)
     aux = np.zeros(L.N_AUX)

@@ -15,6 +15,8 @@ step that does not converge even with a fresh Jacobian (a contact switching on, 
 as smaller steps.  The scratch arrays and this reuse state live in a workspace, one per trial.
 """
 
+from collections import namedtuple
+
 import numpy as np
 
 from ._jit import njit, njit_inline
@@ -79,7 +81,30 @@ def _lu_solve(lu, piv, b):
         b[i] = s / lu[i, i]
 
 
-# workspace slots (see ``workspace``)
+# One trial's scratch arrays and reuse state, by name (numba compiles a named tuple as a
+# tuple: the names cost nothing at run time).  n = number of states.
+Workspace = namedtuple('Workspace', (
+    'jac',     # n x n: the rhs's finite-difference Jacobian
+    'lu',      # 2n x 2n: LU factors of the Newton matrix (in place of the matrix)
+    'piv',     # 2n: their row exchanges
+    'z',       # 2n: stage increments (z1, z2), the next step's predictor after a step
+    'y1',      # n: stage states y + z1, y + z2
+    'y2',
+    'f1',      # n: the rhs at the stages
+    'f2',
+    'g',       # 2n: Newton residual, then the Newton increment
+    'f0',      # n: the rhs at the step's start (valid at time flags[_W_F0_AT])
+    'yp',      # n: perturbed state and its rhs (the Jacobian's differences)
+    'fp',
+    'obs',     # recorded channels (layout.N_CHANNELS): the rhs's scratch
+    'tmp',     # 5 floats: the rhs's scratch
+    'ycur',    # n: the state between the sub-steps of ``advance``
+    'flags',   # 5 floats, the reuse state: slots _W_JAC_OK ... _W_F0_AT below
+))
+# the reuse state's slots in Workspace.flags: Jacobian valid (1.0) or not, step size of the
+# LU (nan: none), step size of the predictor in z (nan: none), the last step's Newton error
+# factor eta = theta / (1 - theta), the time at which f0 holds the rhs of the current state
+# (nan: none; see ``record``)
 _W_JAC_OK, _W_LU_H, _W_PRED_H, _W_ETA, _W_F0_AT = 0, 1, 2, 3, 4
 # form a new Jacobian for the next step when a step needed more iterations than this
 _REFRESH_ITERATIONS = 4
@@ -92,31 +117,24 @@ _STALE_RATE = 0.1
 
 @njit
 def workspace(n):
-    """
-    Return the scratch arrays of one trial's integration (allocated once, not per step).
-
-    (jac, newton matrix LU, pivots, stage increments z, y1, y2, f1, f2, residual, f0, yp, fp,
-    recorded-channel scratch, 5-float scratch, sub-step state, state flags).  The flags are
-    (Jacobian valid, step size of the LU (nan: none), step size of the predictor in z (nan:
-    none), the last step's Newton error factor eta = theta / (1 - theta), the time at which
-    f0 holds the rhs of the current state (nan: none; see ``set_f0``)).
-    """
+    """Return the ``Workspace`` of one trial's integration (allocated once, not per step)."""
     st = np.empty(5)
     st[_W_JAC_OK] = 0.0
     st[_W_LU_H] = np.nan
     st[_W_PRED_H] = np.nan
     st[_W_ETA] = 1.0
     st[_W_F0_AT] = np.nan
-    return (np.empty((n, n)), np.empty((2 * n, 2 * n)), np.empty(2 * n, dtype=np.int64),
-            np.zeros(2 * n), np.empty(n), np.empty(n), np.empty(n), np.empty(n),
-            np.empty(2 * n), np.empty(n), np.empty(n), np.empty(n), np.empty(L.N_CHANNELS),
-            np.empty(5), np.empty(n), st)
+    return Workspace(np.empty((n, n)), np.empty((2 * n, 2 * n)),
+                     np.empty(2 * n, dtype=np.int64), np.zeros(2 * n), np.empty(n),
+                     np.empty(n), np.empty(n), np.empty(n), np.empty(2 * n), np.empty(n),
+                     np.empty(n), np.empty(n), np.empty(L.N_CHANNELS), np.empty(5),
+                     np.empty(n), st)
 
 
 @njit
 def invalidate(ws):
     """Forget the Jacobian and the predictor (after the equations changed, e.g. the release)."""
-    st = ws[15]
+    st = ws.flags
     st[_W_JAC_OK] = 0.0
     st[_W_LU_H] = np.nan
     st[_W_PRED_H] = np.nan
@@ -130,8 +148,8 @@ def record(t, y, p, aux, ws, obs):
 
     A Jacobian formed at the next step's start (t, y) then needs no rhs of its own.
     """
-    evaluate_into(t, y, p, aux, ws[9], obs, ws[13])
-    ws[15][_W_F0_AT] = t
+    evaluate_into(t, y, p, aux, ws.f0, obs, ws.tmp)
+    ws.flags[_W_F0_AT] = t
 
 
 @njit_inline
@@ -143,13 +161,13 @@ def f(t, y, p, aux, dy, obs, tmp):
 @njit
 def jacobian(t, y, p, aux, ws):
     """Forward-difference Jacobian of the rhs at (t, y) into the workspace; f(t, y) into f0."""
-    jac, f0, yp, fp, obs, tmp = ws[0], ws[9], ws[10], ws[11], ws[12], ws[13]
+    jac, f0, yp, fp, obs, tmp = ws.jac, ws.f0, ws.yp, ws.fp, ws.obs, ws.tmp
     n = y.shape[0]
-    if ws[15][_W_F0_AT] != t:       # else ``record`` left f(t, y) there
+    if ws.flags[_W_F0_AT] != t:       # else ``record`` left f(t, y) there
         f(t, y, p, aux, f0, obs, tmp)
         # only ``record`` vouches for f0: at this time a sub-step of another level may stand
         # at another state
-        ws[15][_W_F0_AT] = np.nan
+        ws.flags[_W_F0_AT] = np.nan
     for j in range(n):
         yp[j] = y[j]
     for j in range(n):
@@ -162,8 +180,8 @@ def jacobian(t, y, p, aux, ws):
 
 
 @njit
-def _newton_matrix(h, ws):
-    jac, m, piv = ws[0], ws[1], ws[2]
+def _newton_matrix(h, jac, m, piv):
+    """Form I - h (A kron jac) into ``m`` and LU-factor it in place; False if singular."""
     n = jac.shape[0]
     for i in range(n):
         for j in range(n):
@@ -187,10 +205,10 @@ _P22 = 2.0 * (2.0 - _C1) / (1.0 - _C1) - 1.0               # z2 -> z2_next
 @njit
 def radau_step(t, y, h, p, aux, y_new, ws):
     """One Radau IIA step of size ``h`` from (t, y) into ``y_new``; False if Newton failed."""
-    m, piv, z, y1, y2, f1, f2, g, f0 = ws[1], ws[2], ws[3], ws[4], ws[5], ws[6], ws[7], ws[8], \
-        ws[9]
-    obs, tmp = ws[12], ws[13]
-    st = ws[15]
+    m, piv, z, y1, y2, f1, f2, g, f0 = (ws.lu, ws.piv, ws.z, ws.y1, ws.y2, ws.f1, ws.f2,
+                                        ws.g, ws.f0)
+    obs, tmp = ws.obs, ws.tmp
+    st = ws.flags
     n = y.shape[0]
     for _attempt in range(2):
         fresh = st[_W_JAC_OK] == 0.0
@@ -199,7 +217,7 @@ def radau_step(t, y, h, p, aux, y_new, ws):
             st[_W_JAC_OK] = 1.0
             st[_W_LU_H] = np.nan
         if st[_W_LU_H] != h:
-            if not _newton_matrix(h, ws):
+            if not _newton_matrix(h, ws.jac, m, piv):
                 st[_W_JAC_OK] = 0.0
                 st[_W_PRED_H] = np.nan
                 return False
@@ -281,7 +299,7 @@ def advance(t, y, h, p, aux, y_new, ws, first_level=0):
     ``first_level`` starts at 2**first_level sub-steps (where a switch of the equations is
     known, such as the release, and a full step would only fail first).
     """
-    ycur = ws[14]
+    ycur = ws.ycur
     for level in range(first_level, 7):
         k = 1 << level
         hk = h / k

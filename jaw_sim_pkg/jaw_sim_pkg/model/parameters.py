@@ -90,7 +90,7 @@ class Parameter:
                 f'[{self.lower:g}, {self.upper:g}] {self.unit}')
 
 
-_P = Parameter
+_P = Parameter     # the constructor, short, for the table below (the index is INDEX)
 _MECH = ('mechanism: left out of the paper\'s model (zero there); see '
          'jaw_sim_pkg.mechanisms for its description and literature')
 _FIT = ('fitted: Nelder-Mead within the bounds to the paper\'s reported numbers '

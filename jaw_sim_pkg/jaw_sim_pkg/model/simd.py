@@ -313,7 +313,7 @@ def _radau(general, lanes, m, TB, HB, YC, YN, Z, ST, F0, F0_AT, JAC, LU, LUS, PI
             b = pend[q]
             h = HB[b]
             if ST[b, 1] != h:
-                if not _newton_matrix(h, (JAC[b], LU[b], PIV[b])):
+                if not _newton_matrix(h, JAC[b], LU[b], PIV[b]):
                     ST[b, 0] = 0.0
                     ST[b, 2] = np.nan
                     continue        # ok stays False
@@ -544,6 +544,6 @@ def run_batch(P, AUX, Y, dt_s, n_sub, n_static, after_impact_s, t_max_s, OUT, SU
 
 
 def simulate_batch_simd(conditions, params=None, **kw):
-    """``simulate.simulate_batch`` with this kernel (same keywords, same list of Trial)."""
+    """``simulate.simulate_batch`` with this kernel (same keywords, the same trials)."""
     from .simulate import simulate_batch
     return simulate_batch(conditions, params, kernel='simd', **kw)

@@ -28,7 +28,10 @@ from .integrator import advance, hermite_crossing, invalidate, record, workspace
 from .parameters import INDEX, defaults
 
 DT_S = 1e-4
-N_SUB = 1   # internal steps per 0.1 ms output row (see above)
+# internal Radau steps per 0.1 ms output row: the model's default (see above).  Every n_sub
+# and *_N_SUB in the package means this count; they differ by what they integrate (the rig:
+# rig.config.RIG_N_SUB, the synthesized recordings: diagnosis.synth.SYNTH_N_SUB)
+N_SUB = 1
 RELEASE_LEVEL = 2   # the first step after the release as 2**RELEASE_LEVEL sub-steps
 # the hold is integrated only in a kernel with a state hook (``model.state_hook`` compiles a
 # copy of ``_run`` with this True): without one the static bite is an exact equilibrium
@@ -116,7 +119,7 @@ def _round_robin(n_trials: int, n_threads: int) -> np.ndarray:
 
 
 @dataclasses.dataclass
-class Trial:
+class SimulatedTrial:
     """One simulated trial: the recorded channels and its summary numbers (SI units)."""
 
     condition: Condition
@@ -160,7 +163,7 @@ def _kernel(kernel):
 
 def simulate_batch(conditions, params=None, *, static_s=0.005, after_impact_s=0.010,
                    t_max_s=0.2, dt_s=DT_S, n_sub=N_SUB, aux_hooks=None,
-                   kernel=None, state_hook=None, hook_q=None) -> list[Trial]:
+                   kernel=None, state_hook=None, hook_q=None) -> list[SimulatedTrial]:
     """
     Simulate many trials in one parallel call.
 
@@ -220,11 +223,12 @@ def simulate_batch(conditions, params=None, *, static_s=0.005, after_impact_s=0.
     trials = []
     for b, c in enumerate(conditions):
         n = int(SUM[b, 0])
-        trials.append(Trial(c, OUT[b, :n].copy(), float(SUM[b, 1]), float(SUM[b, 2]),
-                            bool(SUM[b, 3] > 0.5), (float(recruit[b, 0]), float(recruit[b, 1]))))
+        trials.append(SimulatedTrial(c, OUT[b, :n].copy(), float(SUM[b, 1]), float(SUM[b, 2]),
+                                     bool(SUM[b, 3] > 0.5),
+                                     (float(recruit[b, 0]), float(recruit[b, 1]))))
     return trials
 
 
-def simulate(condition: Condition, params=None, **kw) -> Trial:
+def simulate(condition: Condition, params=None, **kw) -> SimulatedTrial:
     """Simulate one trial (see ``simulate_batch`` for the keywords)."""
     return simulate_batch([condition], params, **kw)[0]

@@ -20,7 +20,7 @@ import os
 import time
 
 from .. import model
-from ..model.parameters import INDEX as P_INDEX
+from ..model.parameters import INDEX
 from ..model.parameters import defaults
 
 NS_PER_SAMPLE = 100_000        # 0.1 ms: rig sample n is stamped exactly n * 100000 ns
@@ -101,7 +101,7 @@ FLUSH_TOPICS = frozenset((EVENTS.topic, TRIAL_CONDITION.topic))
 
 def tuned_opener_force_n() -> float:
     """Return the registry's Fopeners [N], used by a condition without its own."""
-    return float(defaults()[P_INDEX['opener_force']])
+    return float(defaults()[INDEX['opener_force']])
 
 
 def opener_force_n(cond: model.Condition, params=None) -> float:
@@ -109,7 +109,7 @@ def opener_force_n(cond: model.Condition, params=None) -> float:
     if cond.opener_force_n is not None:
         return float(cond.opener_force_n)
     p = defaults() if params is None else params
-    return float(p[P_INDEX['opener_force']])
+    return float(p[INDEX['opener_force']])
 
 
 def condition_fields(cond: model.Condition, params=None) -> dict:

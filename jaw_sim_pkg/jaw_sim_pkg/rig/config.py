@@ -15,15 +15,16 @@ import math
 from .. import model
 from ..model import conditions as model_conditions
 from ..model import equilibrium
-from ..model.parameters import INDEX as P_INDEX
+from ..model.parameters import INDEX
 from ..recording import format as fmt
 
 DT_S = 1e-4                 # the model's output step (the paper's 0.1 ms)
 STEP_RATE_HZ = 10000        # 1 / DT_S; sensor rates are this divided by an integer
-# internal Radau steps per output step: two, where the offline model takes one, because the
-# device enters each 0.1 ms block as a linearization of Fresistance (the magnet decays in
-# 0.1 ms), and the finer step keeps the rig within 0.1 um of the exact device model
-N_SUB = 2
+# internal Radau steps per 0.1 ms output step in the rig's simulator (the model's own
+# default is model.simulate.N_SUB = 1): two, because the device enters each 0.1 ms block as
+# a linearization of Fresistance (the magnet decays in 0.1 ms), and the finer step keeps the
+# rig within 0.1 um of the exact device model
+RIG_N_SUB = 2
 
 # Topics and services: defined once in recording.format (re-exported under the old names).
 TOPIC_CLOCK = fmt.CLOCK.topic
@@ -80,7 +81,7 @@ class Spec:
         return value * (1.0 / self.to_si) if self.to_si != 1.0 else value
 
 
-_OPENER_TUNED_N = float(model.defaults()[P_INDEX['opener_force']])
+_OPENER_TUNED_N = float(model.defaults()[INDEX['opener_force']])
 _F_LO, _F_HI = model_conditions.FSTART_RANGE_N
 _MO_LO, _MO_HI = model_conditions.MOUTH_OPENING_RANGE_M
 _TD_LO, _TD_HI = model_conditions.TRAVEL_RANGE_M
@@ -435,4 +436,4 @@ def check_condition(cond: model.Condition, params=None) -> None:
 
 
 def _opener(p, cond):
-    return p[P_INDEX['opener_force']] if cond.opener_force_n is None else cond.opener_force_n
+    return p[INDEX['opener_force']] if cond.opener_force_n is None else cond.opener_force_n

@@ -28,7 +28,7 @@ import numpy as np
 
 from ..model import device as model_device
 from ..model._jit import njit
-from ..model.parameters import INDEX as P
+from ..model.parameters import INDEX
 from .config import DT_S, SensorConfig
 from .jaw_simulator import Linearization
 
@@ -78,14 +78,14 @@ class DeviceParams:
 
     @staticmethod
     def from_vector(p: np.ndarray) -> 'DeviceParams':
-        return DeviceParams(float(p[P['device_offset_force']]),
-                            float(p[P['device_magnet_time_constant']]),
-                            float(p[P['device_magnet_gap']]),
-                            float(p[P['device_vibration_amplitude']]),
-                            float(p[P['device_vibration_frequency']]),
-                            float(p[P['device_vibration_time_constant']]),
-                            float(p[P['device_end_stiffness']]),
-                            float(p[P['device_end_damping']]))
+        return DeviceParams(float(p[INDEX['device_offset_force']]),
+                            float(p[INDEX['device_magnet_time_constant']]),
+                            float(p[INDEX['device_magnet_gap']]),
+                            float(p[INDEX['device_vibration_amplitude']]),
+                            float(p[INDEX['device_vibration_frequency']]),
+                            float(p[INDEX['device_vibration_time_constant']]),
+                            float(p[INDEX['device_end_stiffness']]),
+                            float(p[INDEX['device_end_damping']]))
 
 
 class ResistanceModel:

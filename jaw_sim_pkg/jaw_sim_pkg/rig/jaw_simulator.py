@@ -22,7 +22,7 @@ import numpy as np
 from ..model import layout as L
 from ..model.dynamics import evaluate
 from ..model.integrator import step_block
-from .config import DT_S, N_SUB
+from .config import DT_S, RIG_N_SUB
 from .subject import Phase, Subject
 
 
@@ -54,7 +54,7 @@ class Snapshot:
 class JawSimulator:
     """Model state y/aux at global sample ``n`` (time n * dt) and the subject driving it."""
 
-    def __init__(self, params: np.ndarray, dt_s: float = DT_S, n_sub: int = N_SUB):
+    def __init__(self, params: np.ndarray, dt_s: float = DT_S, n_sub: int = RIG_N_SUB):
         self.p = np.ascontiguousarray(params, dtype=np.float64)
         self.dt_s = dt_s
         self.n_sub = n_sub

@@ -32,6 +32,7 @@ import dataclasses
 import enum
 import math
 import threading
+import typing
 
 import numpy as np
 
@@ -52,6 +53,27 @@ _CH_F = L.CH['f_output_n']
 _CH_XM = L.CH['mandible_position_m']
 _CH_VM = L.CH['mandible_velocity_m_s']
 _HELD_PHASES = (Phase.LOADING, Phase.HOLDING)
+
+
+class TrialState(enum.Enum):
+    """Where the device stands in its trial cycle."""
+
+    BETWEEN = 'between'      # no trial runs: before the first one, or after TRIAL_DONE
+    STARTING = 'starting'    # LOADING is out; the trial's first block is not taken yet
+    RUNNING = 'running'      # the trial's blocks are coming in (hold, release, flight)
+
+
+class LastSample(typing.NamedTuple):
+    """The last simulator sample the device took (SI), with the gauge's reading of it."""
+
+    n: int                   # global sample index
+    x_m: float               # lower-bar position
+    v_m_s: float             # lower-bar velocity
+    f_n: float               # true bite force (f_output)
+    measured_n: float        # the strain gauge's last reading
+    xm_m: float              # mandible position
+    vm_m_s: float            # mandible velocity
+    phase: Phase             # the subject's phase
 
 
 class Command(enum.IntEnum):
@@ -229,13 +251,13 @@ class DeviceEndpoint:
         self._pending: list = []           # (kind, arg) from the services
         self._next_threshold_n = None      # armed while IDLE: for the next trial
         self._start_requested: model.Condition | None = None
-        self._in_trial = False
+        self._trial = TrialState.BETWEEN
         self._resistance: ResistanceModel | None = None
         self._n_release = -1
         self._t_release = math.nan
         self._impact_t_rel = math.nan
         self._peak_n = -math.inf
-        self._last = None                  # (n, x, v, f, measured f, xm, vm, phase)
+        self._last: LastSample | None = None
 
     # --- commands from the services (any thread) -------------------------------------------
     def reachable_threshold_n(self, cond: model.Condition) -> float:
@@ -287,7 +309,7 @@ class DeviceEndpoint:
     def release(self) -> str:
         with self.lock:
             msg = self.solenoid.check_release()
-            if self._in_trial is None:
+            if self._trial is TrialState.STARTING:
                 raise CommandRejected(f'trial {self.trial_index} is only starting; release '
                                       'once its loading has begun')
             self.solenoid.state = Solenoid.RELEASED
@@ -301,9 +323,10 @@ class DeviceEndpoint:
                 raise CommandRejected('the rig starts its trials by itself (autostart:=true)')
             if self.finished or self.trials_done >= self.config.trials:
                 raise CommandRejected(f'all {self.config.trials} trials are done')
-            if self._in_trial or self._start_requested is not None:
-                raise CommandRejected(f'trial {self.trial_index + (not self._in_trial)} is '
-                                      f'{"running" if self._in_trial else "about to start"}; '
+            running = self._trial is TrialState.RUNNING
+            if running or self._start_requested is not None:
+                raise CommandRejected(f'trial {self.trial_index + (not running)} is '
+                                      f'{"running" if running else "about to start"}; '
                                       'wait for TRIAL_DONE')
             cond = condition or self.config.condition()
             try:
@@ -322,8 +345,8 @@ class DeviceEndpoint:
         out = DeviceOutput()
         boundary = max(b.first_sample - 1, 0)   # block 0 is sample 0 alone
         command, at = Command.NONE, -1
-        if self._in_trial is None:   # first block of a trial: its samples are the loading
-            self._in_trial = True
+        if self._trial is TrialState.STARTING:   # its first block: the loading's samples
+            self._trial = TrialState.RUNNING
         for kind, arg in self._pending:
             if kind == 'arm':
                 self._event(out, EventKind.ARMED, boundary, arg,
@@ -333,8 +356,8 @@ class DeviceEndpoint:
                 self._released(out, boundary, 'manual release (service)', True)
         self._pending.clear()
         if (command == Command.NONE and self._start_requested is not None
-                and not self._in_trial and self._last is not None
-                and self._last[7] == Phase.REST):
+                and self._trial is not TrialState.RUNNING and self._last is not None
+                and self._last.phase == Phase.REST):
             # a requested start takes effect at the boundary, like the other commands
             cond, self._start_requested = self._start_requested, None
             command, at = self._start(out, boundary, cond, by_service=True)
@@ -354,7 +377,7 @@ class DeviceEndpoint:
             xm, vm = float(b.xm_m[i]), float(b.vm_m_s[i])
             self.gauge.step(f)
             sampled = n % self.decimation == 0
-            measured = self._last[4] if self._last is not None else f
+            measured = self._last.measured_n if self._last is not None else f
             if sampled:
                 measured, bridge = self.gauge.read()
                 out.sample.append(n)
@@ -375,7 +398,7 @@ class DeviceEndpoint:
                         [f_res, 0.0 if released else self.dp.offset_n,
                          0.0 if released else f_res - self.dp.offset_n, 0.0, 0.0]))
             prev = self._last
-            self._last = (n, x, v, f, measured, xm, vm, phase)
+            self._last = LastSample(n, x, v, f, measured, xm, vm, phase)
             if self._resistance is not None:
                 if sampled:
                     self._peak_n = max(self._peak_n, measured)
@@ -383,13 +406,14 @@ class DeviceEndpoint:
                 if done:
                     return (Command.STOP if self.finished else Command.RELAX), n
                 continue
-            if (self._in_trial and phase in _HELD_PHASES and sampled
+            if (self._trial is TrialState.RUNNING and phase in _HELD_PHASES and sampled
                     and self.solenoid.triggers(measured)):
                 self.solenoid.state = Solenoid.RELEASED
                 self._released(out, n, f'threshold {self.solenoid.threshold_n:g} N reached',
                                False)
                 return Command.RELEASE, n
-            if not self._in_trial and phase == Phase.REST and not self.finished:
+            if (self._trial is not TrialState.RUNNING and phase == Phase.REST
+                    and not self.finished):
                 if cfg.autostart and self.trials_done < cfg.trials:
                     return self._start(out, n, self.config.condition())
                 if self._start_requested is not None:
@@ -400,13 +424,13 @@ class DeviceEndpoint:
     def _start(self, out, n, cond, by_service=False):
         self.trial_index += 1
         self.condition = cond
-        self._in_trial = None          # becomes True with the trial's first block
+        self._trial = TrialState.STARTING    # RUNNING with the trial's first block
         self.solenoid.state = Solenoid.HOLDING
         self.solenoid.threshold_n = math.nan
         self._resistance = None
         self._impact_t_rel = math.nan
         self._peak_n = -math.inf
-        self._event(out, EventKind.LOADING, n + 1, self._last[4],
+        self._event(out, EventKind.LOADING, n + 1, self._last.measured_n,
                     f'trial {self.trial_index}: {cond.label}', by_service)
         if self._next_threshold_n is not None:      # armed by the service before the start
             self.solenoid.state = Solenoid.ARMED
@@ -420,19 +444,19 @@ class DeviceEndpoint:
 
     def _released(self, out, n, why, by_service):
         last = self._last
-        f_true = last[3]
+        f_true = last.f_n
         self._n_release = n
         self._t_release = n * DT_S
         self._resistance = ResistanceModel(self.dp, f_true, self.condition.travel_m)
-        self._event(out, EventKind.RELEASED, n, last[4], f'{why}; true bite force {f_true:.6g} N',
-                    by_service)
+        self._event(out, EventKind.RELEASED, n, last.measured_n,
+                    f'{why}; true bite force {f_true:.6g} N', by_service)
 
     def _after_release(self, out, n, prev, travel, free_jaw) -> bool:
         t_rel = n * DT_S - self._t_release
-        _, x, v, _, _, xm, vm, _ = self._last
-        pos, vel = (xm, vm) if free_jaw else (x, v)
+        last = self._last
+        pos, vel = (last.xm_m, last.vm_m_s) if free_jaw else (last.x_m, last.v_m_s)
         if math.isnan(self._impact_t_rel) and pos >= travel and prev is not None:
-            p_pos, p_vel = (prev[5], prev[6]) if free_jaw else (prev[1], prev[2])
+            p_pos, p_vel = (prev.xm_m, prev.vm_m_s) if free_jaw else (prev.x_m, prev.v_m_s)
             s = hermite_crossing(p_pos, pos, p_vel, vel, DT_S, travel)
             self._impact_t_rel = t_rel - DT_S + s * DT_S
             v_imp = p_vel + s * (vel - p_vel)
@@ -448,7 +472,7 @@ class DeviceEndpoint:
             self.trials_done += 1
             self.finished = self.trials_done >= self.config.trials
             self.solenoid.state = Solenoid.IDLE
-            self._in_trial = False
+            self._trial = TrialState.BETWEEN
             self._resistance = None
             self._event(out, EventKind.TRIAL_DONE, n, self._peak_n,
                         f'trial {self.trial_index} done' + ('' if end else ' without impact'),
@@ -466,8 +490,9 @@ class DeviceEndpoint:
         steps = cfg.released_block_steps if self._resistance is not None else cfg.block_steps
         lin = Linearization()
         if released:
-            n, x, v = self._last[0], self._last[1], self._last[2]
-            lin = self._resistance.linearize(n * DT_S - self._t_release, x, v, steps * DT_S)
+            last = self._last
+            lin = self._resistance.linearize(last.n * DT_S - self._t_release, last.x_m,
+                                             last.v_m_s, steps * DT_S)
         return ResistanceReply(
             block_index=b.block_index + 1, steps=steps, holding=not released, lin=lin,
             rollback_sample=at, command=command, trial_index=self.trial_index,
