@@ -63,3 +63,20 @@ def test_steps_the_newton_must_subdivide_agree_with_solve_ivp():
     t_imp, v_imp, _, _ = simulate_reference(cond, p, method='Radau', rtol=1e-8)
     assert tr.converged
     assert tr.impact_velocity_m_s == pytest.approx(v_imp, rel=1e-3)
+
+
+def test_a_step_that_does_not_converge_is_reported_with_its_time_and_step():
+    # the integrator's kernel returns a status; step_block raises with t and h in Python
+    from jaw_sim_pkg.model import defaults, layout as L, static_state
+    from jaw_sim_pkg.model.integrator import IntegrationError, Status, _step_block, step_block
+    p = defaults()
+    y, aux = static_state(p, CASES[0])
+    aux[L.RELEASED] = 1.0      # the device released: the jaw moves
+    out = np.empty((3, L.N_CHANNELS))
+    assert step_block(0.0, y.copy(), 1e-4, 3, 2, p, aux, out) == pytest.approx(3e-4)
+    # a 1 s step: Newton fails even on 64 sub-steps of 15.6 ms
+    status, t, done = _step_block(0.0, y.copy(), 1.0, 3, 1, p, aux, out)
+    assert Status(status) == Status.NOT_CONVERGED and t == 0.0 and done == 0
+    with pytest.raises(IntegrationError, match=r'at t = 0 s in trial X \(output step 1 of 3, '
+                       r'internal step h = 1 s, split down to 0\.015625 s\): NOT_CONVERGED'):
+        step_block(0.0, y.copy(), 1.0, 3, 1, p, aux, out, ' in trial X')

@@ -15,6 +15,7 @@ step that does not converge even with a fresh Jacobian (a contact switching on, 
 as smaller steps.  The scratch arrays and this reuse state live in a workspace, one per trial.
 """
 
+import enum
 from collections import namedtuple
 
 import numpy as np
@@ -22,6 +23,21 @@ import numpy as np
 from ._jit import njit, njit_inline
 from . import layout as L
 from .dynamics import evaluate_into
+
+
+class Status(enum.IntEnum):
+    """How an integration ended; the compiled kernels return its value (numba: an int)."""
+
+    OK = 0
+    NOT_CONVERGED = 1     # Newton did not converge, even with the step split 64 times
+
+
+_OK, _NOT_CONVERGED = int(Status.OK), int(Status.NOT_CONVERGED)
+
+
+class IntegrationError(RuntimeError):
+    """An integration that stopped; the message says when (t), with which step (h), and why."""
+
 
 # Radau IIA, 2 stages
 _A11, _A12, _A21, _A22 = 5.0 / 12.0, -1.0 / 12.0, 3.0 / 4.0, 1.0 / 4.0
@@ -318,14 +334,8 @@ def advance(t, y, h, p, aux, y_new, ws, first_level=0):
 
 
 @njit
-def step_block(t, y, dt, n_steps, n_sub, p, aux, out):
-    """
-    Advance ``n_steps`` output steps of ``dt`` (each as ``n_sub`` internal steps).
-
-    Writes the channels after each output step into ``out[i]``; updates ``y`` in place and
-    returns the final time.  The rig's simulator node calls this once per block (a fresh
-    workspace each time: the block's device linearization is new).
-    """
+def _step_block(t, y, dt, n_steps, n_sub, p, aux, out):
+    """``step_block``'s kernel: (Status value, time reached, output steps done)."""
     n = y.shape[0]
     ws = workspace(n)
     y_new = np.empty(n)
@@ -333,11 +343,31 @@ def step_block(t, y, dt, n_steps, n_sub, p, aux, out):
     for i in range(n_steps):
         for s in range(n_sub):
             if not advance(t, y, h, p, aux, y_new, ws):
-                raise RuntimeError('integration failed to converge')
+                return _NOT_CONVERGED, t, i
             y[:] = y_new
             t = t + h
         record(t, y, p, aux, ws, out[i])
-    return t
+    return _OK, t, n_steps
+
+
+def step_block(t, y, dt, n_steps, n_sub, p, aux, out, where: str = ''):
+    """
+    Advance ``n_steps`` output steps of ``dt`` (each as ``n_sub`` internal steps).
+
+    Writes the channels after each output step into ``out[i]``; updates ``y`` in place and
+    returns the final time.  The rig's simulator node calls this once per block (a fresh
+    workspace each time: the block's device linearization is new).  Raises
+    IntegrationError naming the time, the step and ``where`` (e.g. the trial) when a step
+    does not converge.
+    """
+    status, t_end, done = _step_block(t, y, dt, n_steps, n_sub, p, aux, out)
+    if status != Status.OK:
+        h = dt / n_sub
+        raise IntegrationError(
+            f'integration failed to converge at t = {t_end:.7g} s{where} (output step '
+            f'{done + 1} of {n_steps}, internal step h = {h:g} s, split down to '
+            f'{h / 64:g} s): {Status(status).name}')
+    return t_end
 
 
 @njit

@@ -124,7 +124,7 @@ class JawSimulator:
         if self.phase == Phase.RELEASED:
             # t at the block start as n * dt (not accumulated): the same in every replay
             step_block(self.n * self.dt_s, self.y, self.dt_s, n_steps, self.n_sub, self.p,
-                       self.aux, out)
+                       self.aux, out, f' after the release in {self.subject.condition.label}')
             self.n += n_steps
             self.phase_samples += n_steps
             phases[:] = Phase.RELEASED
