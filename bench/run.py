@@ -40,6 +40,7 @@ import pathlib
 import platform
 import statistics
 import sys
+import tempfile
 import time
 
 HERE = pathlib.Path(__file__).resolve().parent
@@ -51,13 +52,21 @@ import scipy  # noqa: E402
 from scipy.optimize import minimize  # noqa: E402
 
 from jaw_sim_pkg import model  # noqa: E402
+from jaw_sim_pkg.analysis.bags import read_trials  # noqa: E402
+from jaw_sim_pkg.diagnosis import dataset, explain, predict, synth  # noqa: E402
+from jaw_sim_pkg.diagnosis.bag_writer import write_set  # noqa: E402
 from jaw_sim_pkg.fitting.bounded import to_bounded, to_unbounded  # noqa: E402
+from jaw_sim_pkg.mechanisms import LIBRARY  # noqa: E402
+from jaw_sim_pkg.model import conditions as mc  # noqa: E402
 from jaw_sim_pkg.model.conditions import ConditionError  # noqa: E402
 from jaw_sim_pkg.model.parameters import INDEX, NAMES, REGISTRY  # noqa: E402
+from jaw_sim_pkg.rig import config as rc  # noqa: E402
+from jaw_sim_pkg.rig import lockstep as ls  # noqa: E402
 
 import flops  # noqa: E402
 import ivp_baseline  # noqa: E402
 import python_rhs  # noqa: E402
+import rig_realtime  # noqa: E402
 
 OUT_DIR = HERE / 'out'
 AGREEMENT_REL = 1e-3            # ours vs solve_ivp impact velocity
@@ -366,14 +375,7 @@ def fit_row(args, grid, batch_row: Row):
 # --- the rig ------------------------------------------------------------------------------------
 def rig_rows(args):
     """Row 4: real-time factor of the rig, measured by the rig's own bench/rig_realtime.py."""
-    name = '4. rig, realtime:=false, 10 kHz'
-    try:
-        import rig_realtime
-        from jaw_sim_pkg.rig import config as rc
-        from jaw_sim_pkg.rig import lockstep as ls
-        rig_once = rig_realtime._rig_once
-    except (ImportError, AttributeError) as error:
-        return [Row(name, None, ours_text=f'not available yet ({error})')], {}
+    rig_once = rig_realtime._rig_once
     common = ['initial_force:=100.0', 'auto_trigger:=true', 'realtime:=false',
               'sample_rate_hz:=10000.0']
     cfg = rc.RigConfig.from_values({'initial_force': 100.0, 'auto_trigger': True,
@@ -444,13 +446,6 @@ def _soak_row(args, rig_realtime, info) -> Row:
 def diagnosis_row(args, batch_info):
     """Row 5: the mismatch finder on a synthesized 48-condition set (when it exists)."""
     name = '5. mismatch finder, 48-condition set'
-    try:
-        from jaw_sim_pkg.diagnosis import dataset, explain, predict, synth
-        from jaw_sim_pkg.mechanisms import LIBRARY
-        from jaw_sim_pkg.model import conditions as mc
-        synth.Protocol, synth.synthesize, dataset.group, explain.diagnose  # noqa: B018
-    except (ImportError, AttributeError) as error:
-        return Row(name, None, ours_text=f'not available yet ({error})'), {}
     if args.diagnosis_decoys is not None and args.diagnosis_decoys < 0:
         return Row(name, None, ours_text='skipped (--diagnosis-decoys -1)'), {}
     say('row 5 mismatch finder')
@@ -466,9 +461,6 @@ def diagnosis_row(args, batch_info):
 
     fits = []
     try:
-        import tempfile
-        from jaw_sim_pkg.analysis.bags import read_trials
-        from jaw_sim_pkg.diagnosis.bag_writer import write_set
         t0 = time.perf_counter()
         trials, answer = synth.synthesize(HIDDEN_MECHANISM, seed=3, magnitude=0.6,
                                           protocol=proto)
@@ -565,7 +557,7 @@ def targets(rows, agreement_ok, max_rel) -> tuple[str, list]:
         f'max {max_rel:.2e} relative', agreement_ok)
     finder = next((r for r in rows if r.name.startswith('5.') and r.ours is not None), None)
     if finder is not None and 'fits' in finder.name and finder.name.endswith(
-            f'{1 + len(LIBRARY_NAMES())} fits)'):
+            f'{1 + len(LIBRARY)} fits)'):
         secs = finder.ours.median
         add(f'issue 6: 48-condition diagnosis, full library, from the bags, <= '
             f'{TARGET_FINDER_S:g} s', f'{secs:.0f} s', secs <= TARGET_FINDER_S)
@@ -593,7 +585,59 @@ def environment() -> dict:
             'opensim': osim_v}
 
 
-def main(argv=None) -> int:
+@dataclasses.dataclass
+class BenchResult:
+    """Everything one run measured; the report (markdown) and results.json are made from it."""
+
+    rows: list                    # Row, in table order
+    agreement: dict               # rows 1 and 1b: ours, solve_ivp (and OpenSim) per trial
+    batch: dict                   # row 2's details (counts, solve_ivp differences, ...)
+    fit: dict                     # row 3's (empty: not run)
+    rig: dict                     # row 4's (empty: not run)
+    diagnosis: dict               # row 5's (empty: not run)
+    rates: dict                   # the machine's flop and transcendental rates
+    env_start: dict               # ``environment()`` at the start and at the end
+    env_end: dict
+    rhs_diff: float               # Python rhs vs numba rhs, largest relative difference
+    quick: bool
+    fit_evaluations: int          # the fit's budget
+    opensim: bool                 # OpenSim baselines measured
+    closer_tendon_strains: tuple | None = None   # (f_ref [N], Millard's, ours) with OpenSim
+    targets_text: str = ''
+    verdicts: list = dataclasses.field(default_factory=list)   # (target, met)
+    max_rel: float = math.nan     # largest relative impact-velocity difference vs solve_ivp
+
+    @property
+    def agreement_ok(self) -> bool:
+        """Tell whether ours agrees with solve_ivp within AGREEMENT_REL."""
+        return self.max_rel <= AGREEMENT_REL
+
+    def judge(self) -> None:
+        """Fill the agreement verdict and the targets table from the rows."""
+        rel = self.batch['ivp_relative_difference']
+        max_rel = max(abs(v) for v in rel.values())
+        for a in self.agreement.values():
+            r1 = a['solve_ivp']['impact_velocity_m_s'] / a['ours']['impact_velocity_m_s'] - 1.0
+            max_rel = max(max_rel, abs(r1))
+        self.max_rel = max_rel
+        self.targets_text, self.verdicts = targets(self.rows, self.agreement_ok, max_rel)
+
+    def to_json(self) -> dict:
+        """Return the record written to results.json."""
+        return {'environment': [self.env_start, self.env_end], 'rates': self.rates,
+                'agreement': self.agreement, 'batch': self.batch, 'fit': self.fit,
+                'rig': self.rig, 'diagnosis': self.diagnosis,
+                'rhs_max_relative_difference': self.rhs_diff, 'targets': self.verdicts,
+                'rows': [{'name': r.name, 'ours_s': r.ours.median if r.ours else None,
+                          'ours_text': r.ours_text,
+                          'solve_ivp_s': r.ivp.median if r.ivp else None,
+                          'opensim_s': r.osim.median if r.osim else None,
+                          'opensim_no_damping_s': r.osim0.median if r.osim0 else None,
+                          'flop_limit_s': r.limit_s, 'flop_limit_strict_s': r.limit_strict_s,
+                          'ratios': r.ratios()} for r in self.rows]}
+
+
+def _arguments(argv):
     ap = argparse.ArgumentParser(description=__doc__.strip().split('\n')[0])
     ap.add_argument('--repeats', type=int, default=5, help='repeats of the fast timings')
     ap.add_argument('--quick', action='store_true',
@@ -606,8 +650,7 @@ def main(argv=None) -> int:
                     help='candidate mechanisms besides the hidden one (default: all; -1: skip '
                          'row 5)')
     args = ap.parse_args(argv)
-    grid = model.experiment_grid()
-    n = len(grid)
+    n = len(model.experiment_grid())
     args.ivp_subset = list(range(n))
     args.count_subset = list(range(n))
     args.osim0_subset = list(range(0, n, 4))
@@ -620,23 +663,24 @@ def main(argv=None) -> int:
         args.rig_repeats = 1
         args.soak_seconds = min(args.soak_seconds, 30.0)
         args.diagnosis_decoys = -1
+    return args
 
-    env0 = environment()
-    say(f'machine: {env0["cpu"]}, {env0["cores"]} cores, load {env0["load_average"]}')
-    say('compiling / loading the numba kernels')
-    model.simulate(grid[0])
-    model.simulate_batch(grid[:2])
 
-    say('check: Python rhs == numba rhs at random states')
-    rhs_diff = python_rhs.max_relative_difference(n_states=200 if args.quick else 400)
-    assert rhs_diff <= RHS_TOLERANCE, f'python_rhs differs from model.dynamics.rhs: {rhs_diff}'
-
+def _opensim():
+    """Return the OpenSim baseline module, or None when OpenSim is not installed."""
     try:
-        import opensim_jaw as osim_mod
+        # here, not at the top: OpenSim is an optional, heavy baseline (bench/requirements.txt)
+        import opensim_jaw
     except ImportError as error:
         say(f'OpenSim not available ({error}); run `make bench` to install it')
-        osim_mod = None
+        return None
+    return opensim_jaw
 
+
+def measure(args, env0: dict, rhs_diff: float) -> BenchResult:
+    """Run every row and return what they measured (the targets judged)."""
+    grid = model.experiment_grid()
+    osim_mod = _opensim()
     say('machine rates')
     rates = flops.machine_rates()
     p = model.defaults()
@@ -649,139 +693,165 @@ def main(argv=None) -> int:
     rows += rrows
     drow, dinfo = diagnosis_row(args, binfo)
     rows.append(drow)
+    strains = None
+    if osim_mod is not None:
+        f_ref = 100.0 + float(model.defaults()[INDEX['opener_force']])
+        strains = (f_ref, *osim_mod.closer_tendon_strains(model.defaults(), f_ref))
+    result = BenchResult(rows, agreement, binfo, finfo, rinfo, dinfo, rates, env0,
+                         environment(), rhs_diff, args.quick, args.fit_evaluations,
+                         osim_mod is not None, strains)
+    result.judge()
+    return result
 
-    rel = binfo['ivp_relative_difference']
-    max_rel = max(abs(v) for v in rel.values())
-    for a in agreement.values():
-        r1 = a['solve_ivp']['impact_velocity_m_s'] / a['ours']['impact_velocity_m_s'] - 1.0
-        max_rel = max(max_rel, abs(r1))
-    agreement_ok = max_rel <= AGREEMENT_REL
-    ttab, verdicts = targets(rows, agreement_ok, max_rel)
-    env1 = environment()
-    report = render(rows, ttab, agreement, binfo, finfo, rinfo, dinfo, rates, env0, env1,
-                    rhs_diff, args, osim_mod)
+
+def main(argv=None) -> int:
+    args = _arguments(argv)
+    grid = model.experiment_grid()
+    env0 = environment()
+    say(f'machine: {env0["cpu"]}, {env0["cores"]} cores, load {env0["load_average"]}')
+    say('compiling / loading the numba kernels')
+    model.simulate(grid[0])
+    model.simulate_batch(grid[:2])
+
+    say('check: Python rhs == numba rhs at random states')
+    rhs_diff = python_rhs.max_relative_difference(n_states=200 if args.quick else 400)
+    if not rhs_diff <= RHS_TOLERANCE:
+        say(f'FAILED: python_rhs differs from model.dynamics.rhs by {rhs_diff:.3g} (relative; '
+            f'allowed {RHS_TOLERANCE:g}): the baselines would not integrate our equations')
+        return 1
+    result = measure(args, env0, rhs_diff)
+    report = render(result)
     OUT_DIR.mkdir(exist_ok=True)
     (OUT_DIR / 'results.md').write_text(report)
-    (OUT_DIR / 'results.json').write_text(json.dumps(
-        {'environment': [env0, env1], 'rates': rates, 'agreement': agreement,
-         'batch': binfo, 'fit': finfo, 'rig': rinfo, 'diagnosis': dinfo,
-         'rhs_max_relative_difference': rhs_diff, 'targets': verdicts,
-         'rows': [{'name': r.name, 'ours_s': r.ours.median if r.ours else None,
-                   'ours_text': r.ours_text,
-                   'solve_ivp_s': r.ivp.median if r.ivp else None,
-                   'opensim_s': r.osim.median if r.osim else None,
-                   'opensim_no_damping_s': r.osim0.median if r.osim0 else None,
-                   'flop_limit_s': r.limit_s, 'flop_limit_strict_s': r.limit_strict_s,
-                   'ratios': r.ratios()} for r in rows]},
-        indent=2, default=str) + '\n')
+    (OUT_DIR / 'results.json').write_text(json.dumps(result.to_json(), indent=2,
+                                                     default=str) + '\n')
     print()
     print(report)
     say(f'written {OUT_DIR / "results.md"}')
-    return 0 if agreement_ok else 1
+    return 0 if result.agreement_ok else 1
 
 
-def render(rows, ttab, agreement, binfo, finfo, rinfo, dinfo, rates, env0, env1, rhs_diff,
-           args, osim_mod) -> str:
+# --- the report, one function per section ----------------------------------------------
+def render(r: BenchResult) -> str:
     """Return the whole report as markdown."""
-    L = []
-    L.append('# Benchmark results (bench/run.py)\n')
-    L.append(f'Measured {env0["date"]} on {env0["cpu"]} ({env0["cores"]} cores, shared: load '
-             f'average {env0["load_average"][0]:.2f} at the start, {env1["load_average"][0]:.2f} '
-             f'at the end), Python {env0["python"]}, numpy {env0["numpy"]}, scipy '
-             f'{env0["scipy"]}, numba {env0["numba"]} ({env0["numba_threads"]} threads by '
-             f'default), OpenSim {env0["opensim"]}.  Times: median of N repeats (range in '
-             'brackets); "[... x k]" marks a subset extrapolated to all 48 conditions.'
-             + ('  QUICK RUN (smoke test): subsets and few repeats.' if args.quick else '')
-             + '\n')
-    L.append(table(rows) + '\n')
-    L.append('## Targets\n')
-    L.append(ttab + '\n')
-    L.append('## Results agreement\n')
-    L.append(f'Python rhs vs numba rhs at {2 * 5 * (200 if args.quick else 400)} random states:'
-             f' largest relative difference {rhs_diff:.1e} (asserted <= {RHS_TOLERANCE:g}).\n')
-    rel = binfo['ivp_relative_difference']
-    L.append(f'Impact velocity, ours vs solve_ivp RK45 (rtol {ivp_baseline.RTOL:g}, atol '
-             f'1e-9 m / 1e-6 m/s) on {len(rel)} of the 48 conditions: largest relative '
-             f'difference {max(abs(v) for v in rel.values()):.2e} (required <= '
-             f'{AGREEMENT_REL:g}).  Whose error that is: the three largest again with RK45 '
-             f'at rtol 1e-9 (atol 1e-3 x the above): '
-             + '; '.join(f'{k} {v["rk45_rtol_1e-6"]:+.1e} -> {v["rk45_rtol_1e-9"]:+.1e}'
-                         for k, v in binfo['ivp_tight'].items())
-             + ' (ours vs RK45): ' + whose(binfo['ivp_tight']) + '.\n')
-    L.append('| trial | simulated | ours: impact time, velocity | solve_ivp RK45 | '
-             'OpenSim, Millard damping 0.1 | OpenSim, no fibre damping |')
-    L.append('|---|---|---|---|---|---|')
-    for label, a in agreement.items():
-        o, s = a['ours'], a['solve_ivp']
+    parts = [_header(r), table(r.rows) + '\n', '## Targets\n', r.targets_text + '\n',
+             '## Results agreement\n', *_agreement(r), AGREEMENT_NOTE,
+             '## What the rows measure\n', *_ours_and_baselines(r), _flop_limit(r)]
+    parts += [text for text in (_fit(r), _rig(r), _diagnosis(r)) if text]
+    parts.append('')
+    return '\n'.join(parts) + '\n'
 
-        def osv(key):
-            r = a['opensim_free_jaw'].get(key)
-            if not r:
-                return 'free jaw only (1b)' if osim_mod is not None else 'not run'
-            if not math.isfinite(r['impact_velocity_m_s']):
-                return (f'does not reach 8 mm in 55 ms (peak {r["peak_velocity_m_s"]:.3f} '
-                        'm/s)')
-            dv = r['impact_velocity_m_s'] / o['impact_velocity_m_s'] - 1.0 \
-                if 'free' in label else math.nan
-            txt = (f'{r["impact_time_s"] * 1e3:.3f} ms, {r["impact_velocity_m_s"]:.4f} m/s '
-                   f'at 8 mm')
-            return txt + (f' ({dv:+.1%} vs ours)' if math.isfinite(dv) else ' (free jaw)')
-        L.append(f'| {label} | {a["simulated_s"] * 1e3:.2f} ms | '
-                 f'{o["impact_time_s"] * 1e3:.4f} ms, {o["impact_velocity_m_s"]:.6f} m/s | '
-                 f'{s["impact_time_s"] * 1e3:.4f} ms, {s["impact_velocity_m_s"]:.6f} m/s '
-                 f'({s["impact_velocity_m_s"] / o["impact_velocity_m_s"] - 1.0:+.1e}) | '
-                 f'{osv("osim")} | {osv("osim0")} |')
-    L.append('')
-    if osim_mod is not None:
-        f_ref = 100.0 + float(model.defaults()[INDEX['opener_force']])
-        e_os, e_ours = osim_mod.closer_tendon_strains(model.defaults(), f_ref)
-        L.append(f'The closer tendon at the reference bite ({f_ref:.0f} N): Millard\'s curve '
-                 f'{e_os:.2%} strain, our sheet {e_ours:.2%} (Millard\'s tendon is much '
-                 'stiffer at low force, so its recoil after the release is shorter).  '
-                 f'{binfo.get("osim_minimum_activation", 0)} of 48 conditions need less '
-                 'closer force than Millard\'s passive fibre force gives at our static '
-                 'lengths: their closers sit at Millard\'s minimum activation and the bite '
-                 'that holds the jaw is larger than Fstart.\n')
-    L.append(AGREEMENT_NOTE)
-    L.append('## What the rows measure\n')
-    c = binfo['counts']
-    k = binfo['count_scale']
-    a1 = next(iter(agreement.values()))
+
+def _header(r: BenchResult) -> str:
+    e0, e1 = r.env_start, r.env_end
+    return ('# Benchmark results (bench/run.py)\n\n'
+            f'Measured {e0["date"]} on {e0["cpu"]} ({e0["cores"]} cores, shared: load '
+            f'average {e0["load_average"][0]:.2f} at the start, {e1["load_average"][0]:.2f} '
+            f'at the end), Python {e0["python"]}, numpy {e0["numpy"]}, scipy '
+            f'{e0["scipy"]}, numba {e0["numba"]} ({e0["numba_threads"]} threads by '
+            f'default), OpenSim {e0["opensim"]}.  Times: median of N repeats (range in '
+            'brackets); "[... x k]" marks a subset extrapolated to all 48 conditions.'
+            + ('  QUICK RUN (smoke test): subsets and few repeats.' if r.quick else '')
+            + '\n')
+
+
+def _agreement(r: BenchResult) -> list:
+    """The agreement section: rhs check, solve_ivp differences, the per-trial table."""
+    rel = r.batch['ivp_relative_difference']
+    out = [f'Python rhs vs numba rhs at {2 * 5 * (200 if r.quick else 400)} random states:'
+           f' largest relative difference {r.rhs_diff:.1e} (required <= '
+           f'{RHS_TOLERANCE:g}).\n',
+           f'Impact velocity, ours vs solve_ivp RK45 (rtol {ivp_baseline.RTOL:g}, atol '
+           f'1e-9 m / 1e-6 m/s) on {len(rel)} of the 48 conditions: largest relative '
+           f'difference {max(abs(v) for v in rel.values()):.2e} (required <= '
+           f'{AGREEMENT_REL:g}).  Whose error that is: the three largest again with RK45 '
+           f'at rtol 1e-9 (atol 1e-3 x the above): '
+           + '; '.join(f'{k} {v["rk45_rtol_1e-6"]:+.1e} -> {v["rk45_rtol_1e-9"]:+.1e}'
+                       for k, v in r.batch['ivp_tight'].items())
+           + ' (ours vs RK45): ' + whose(r.batch['ivp_tight']) + '.\n',
+           '| trial | simulated | ours: impact time, velocity | solve_ivp RK45 | '
+           'OpenSim, Millard damping 0.1 | OpenSim, no fibre damping |',
+           '|---|---|---|---|---|---|']
+    for label, a in r.agreement.items():
+        o, s = a['ours'], a['solve_ivp']
+        out.append(f'| {label} | {a["simulated_s"] * 1e3:.2f} ms | '
+                   f'{o["impact_time_s"] * 1e3:.4f} ms, {o["impact_velocity_m_s"]:.6f} m/s | '
+                   f'{s["impact_time_s"] * 1e3:.4f} ms, {s["impact_velocity_m_s"]:.6f} m/s '
+                   f'({s["impact_velocity_m_s"] / o["impact_velocity_m_s"] - 1.0:+.1e}) | '
+                   f'{_opensim_cell(r, label, a, "osim")} | '
+                   f'{_opensim_cell(r, label, a, "osim0")} |')
+    out.append('')
+    if r.closer_tendon_strains is not None:
+        f_ref, e_os, e_ours = r.closer_tendon_strains
+        out.append(f'The closer tendon at the reference bite ({f_ref:.0f} N): Millard\'s curve '
+                   f'{e_os:.2%} strain, our sheet {e_ours:.2%} (Millard\'s tendon is much '
+                   'stiffer at low force, so its recoil after the release is shorter).  '
+                   f'{r.batch.get("osim_minimum_activation", 0)} of 48 conditions need less '
+                   'closer force than Millard\'s passive fibre force gives at our static '
+                   'lengths: their closers sit at Millard\'s minimum activation and the bite '
+                   'that holds the jaw is larger than Fstart.\n')
+    return out
+
+
+def _opensim_cell(r: BenchResult, label: str, a: dict, key: str) -> str:
+    """One OpenSim cell of the agreement table (``key`` 'osim' or 'osim0')."""
+    o = a['ours']
+    run = a['opensim_free_jaw'].get(key)
+    if not run:
+        return 'free jaw only (1b)' if r.opensim else 'not run'
+    if not math.isfinite(run['impact_velocity_m_s']):
+        return (f'does not reach 8 mm in 55 ms (peak {run["peak_velocity_m_s"]:.3f} '
+                'm/s)')
+    dv = run['impact_velocity_m_s'] / o['impact_velocity_m_s'] - 1.0 \
+        if 'free' in label else math.nan
+    txt = (f'{run["impact_time_s"] * 1e3:.3f} ms, {run["impact_velocity_m_s"]:.4f} m/s '
+           f'at 8 mm')
+    return txt + (f' ({dv:+.1%} vs ours)' if math.isfinite(dv) else ' (free jaw)')
+
+
+def _ours_and_baselines(r: BenchResult) -> list:
+    """How ours, solve_ivp and OpenSim were run."""
+    rel = r.batch['ivp_relative_difference']
+    a1 = next(iter(r.agreement.values()))
     v1 = a1['ours']['impact_velocity_m_s']
-    n_trials = len(binfo['durations_s'])
-    L.append(
+    out = [
         f'* Ours: `model.simulate` / `model.simulate_batch` as shipped (numba, fixed-step '
         f'Radau IIA, one 0.1 ms internal step per output row as the paper integrated; '
         f'simplified Newton with the Jacobian kept between steps), `after_impact_s=0`; "default '
-        f'threads" is numba\'s prange over {env0["numba_threads"]} threads, "1 thread" the '
-        f'same call with `numba.set_num_threads(1)`: the like-for-like comparison with the '
-        f'single-threaded baselines and the single-core flop limit.')
-    L.append(
+        f'threads" is numba\'s prange over {r.env_start["numba_threads"]} threads, "1 thread" '
+        f'the same call with `numba.set_num_threads(1)`: the like-for-like comparison with the '
+        f'single-threaded baselines and the single-core flop limit.',
         f'* solve_ivp: `bench/ivp_baseline.py`, RK45, rtol {ivp_baseline.RTOL:g}, atol 1e-9 m '
         f'and 1e-6 m/s, `t_eval` every 0.1 ms, a terminal event at the end stop; rhs '
-        f'`bench/python_rhs.py` (plain Python, asserted equal to ours); '
-        f'{binfo["ivp_nfev"] / max(len(rel), 1):.0f} rhs evaluations per trial on average.  '
+        f'`bench/python_rhs.py` (plain Python, checked equal to ours); '
+        f'{r.batch["ivp_nfev"] / max(len(rel), 1):.0f} rhs evaluations per trial on average.  '
         f'RK45 is limited by stability more than by accuracy here (the microsecond modes of '
         f'the internal masses, see model/integrator.py): at scipy\'s default tolerances '
         f'(rtol 1e-3, atol 1e-6) trial 1 takes {a1["solve_ivp_default_tolerances"]["nfev"]} '
         f'evaluations instead of {a1["solve_ivp"]["nfev"]}, with an impact velocity '
         f'{a1["solve_ivp_default_tolerances"]["impact_velocity_m_s"] / v1 - 1.0:+.1e} off '
-        f'ours.')
-    if osim_mod is not None:
-        L.append(
+        f'ours.']
+    if r.opensim:
+        out.append(
             '* OpenSim: `bench/opensim_jaw.py`, timed are `initSystem`, the muscle '
             'equilibrium and `Manager.integrate` over the same simulated duration as our '
             'trial of that condition (static phase included); building the model and '
             'searching the activations are not timed.  The OpenSim model is the free jaw '
             '(no lower bar, no device): for rows 1 and 2 it integrates the same simulated '
             'time, not the same motion.')
-    L.append(
+    return out
+
+
+def _flop_limit(r: BenchResult) -> str:
+    c, k, rates = r.batch['counts'], r.batch['count_scale'], r.rates
+    n_trials = len(r.batch['durations_s'])
+    released, held = flops.RHS_COST['released'], flops.RHS_COST['held']
+    return (
         f'* Flop limit: `bench/flops.py`.  rhs cost by inspection: released '
-        f'{flops.RHS_COST["released"].flops} flops + {flops.RHS_COST["released"].exp} exp + '
-        f'{flops.RHS_COST["released"].pow} pow + {flops.RHS_COST["released"].sin} sin, held '
-        f'{flops.RHS_COST["held"].flops} flops + {flops.RHS_COST["held"].exp} exp + '
-        f'{flops.RHS_COST["held"].pow} pow.  Counting run (the same integrator with a '
-        f'counting rhs, same impact velocities) on {round(n_trials / k)} of {n_trials} '
+        f'{released.flops} flops + {released.exp} exp + {released.pow} pow + {released.sin} '
+        f'sin, held {held.flops} flops + {held.exp} exp + {held.pow} pow.  Counting run (the '
+        f'same integrator with a counting rhs, same impact velocities) on '
+        f'{round(n_trials / k)} of {n_trials} '
         f'conditions: {c["rhs_released"]} released + {c["rhs_held"]} held rhs evaluations, '
         f'{c["evaluate_released"]} + {c["evaluate_held"]} output rows (released + held), '
         f'{c["radau_steps"]} Radau steps, {c["jacobians"]} Jacobians, '
@@ -799,54 +869,66 @@ def render(rows, ttab, agreement, binfo, finfo, rinfo, dinfo, rates, env0, env1,
         f'Not in either limit: the integrator\'s own '
         f'linear algebra (~{flops.LINEAR_ALGEBRA_FLOPS["per_lu"]} flops per 16 x 16 LU, one '
         f'per Jacobian, ~{flops.LINEAR_ALGEBRA_FLOPS["per_newton"]} per Newton iteration).')
-    if finfo:
-        L.append(
-            f'* Fit: Nelder-Mead (adaptive) in the logit-mapped bounds '
-            f'(`fitting.bounded`) of the paper\'s {len(finfo["parameters"])} tuned parameters '
-            f'({", ".join(finfo["parameters"])}), started 15 % above the registry values, '
-            f'to a synthetic target the model made with the registry values: per condition '
-            f'the impact time (in 0.01 ms) and velocity (in mm/s) and the bite force every '
-            f'0.5 ms to 5 ms after release (in 0.1 N), summed squares.  A fixed budget of '
-            f'{args.fit_evaluations} evaluations (each one 48-condition batch): '
-            f'{finfo["evaluations"]} evaluations in {finfo["total_s"]:.1f} s = '
-            f'{finfo["evaluations_per_s"]:.2f} evaluations/s (median evaluation '
-            f'{fmt_s(finfo["median_evaluation_s"])}); cost {finfo["cost_start"]:.4g} -> '
-            f'{finfo["cost_end"]:.4g} (not converged: it is a speed measurement).  The '
-            f'baselines\' fit times are their row-2 times x evaluations (not run).')
-    if rinfo:
-        L.append(
-            '* Rig: measured with the rig\'s own `bench/rig_realtime.py` (its `_rig_once`): '
-            'the rig process with `initial_force:=100 auto_trigger:=true realtime:=false '
-            'sample_rate_hz:=10000.0`, recording a bag to bench/out/ (deleted after) or '
-            'with `bag_path:=none` (DDS on localhost); one trial: the subject loads at '
-            '500 N/s to 100 N, auto-trigger release, unloading, 10 ms after the impact; wall '
-            'time from the simulator\'s "starting" to its "last trial done" log line '
-            '(process start and DDS discovery not counted), simulated time = last sample x '
-            '0.1 ms.  The in-process row is `rig.lockstep.run_offline` of the same blocks.  '
-            'RTF = simulated s per wall s; the rig\'s own goal (rig_realtime.py) is >= 1.'
-            + (f'  Errors: {rinfo["errors"]}' if rinfo.get('errors') else ''))
-    if dinfo:
-        fits = ', '.join(f'{w} {s:.0f} s' for w, s in dinfo['fits'])
-        full = len(dinfo['candidates']) == len(LIBRARY_NAMES())
-        L.append(
-            f'* Mismatch finder: `diagnosis.synth.synthesize("{dinfo["hidden"]}", seed=3, '
-            f'magnitude=0.6)` on the 48 grid conditions x 3 subjects x 3 repeats '
-            f'({dinfo["trials"]} trials) written as bags (synthesis and writing '
-            f'{dinfo["synthesis_s"]:.1f} s, not timed); timed is what `diagnose DIR` does: '
-            f'reading the bags and grouping them ({dinfo["read_s"]:.1f} s), then '
-            f'`explain.diagnose` with '
-            + ('the full library' if full else
-               f'the hidden mechanism and {len(dinfo["candidates"]) - 1} decoys')
-            + f' ({", ".join(dinfo["candidates"])}) as candidates, default budget: verdict '
-            f'{dinfo["verdict"]}, chosen {dinfo["chosen"]} (hidden: {dinfo["hidden"]}).  '
-            f'Fits: {fits}.  {dinfo["model_batches"]} model batches, '
-            f'{dinfo["model_trials"]} simulated trials (one per condition and evaluation: '
-            f'the fit is to condition means).'
-            + ('' if full else
-               f'  All {len(LIBRARY_NAMES())} mechanisms as candidates would take about '
-               f'{dinfo["full_library_estimate_s"]:.0f} s here.'))
-    L.append('')
-    return '\n'.join(L) + '\n'
+
+
+def _fit(r: BenchResult) -> str:
+    f = r.fit
+    if not f:
+        return ''
+    return (
+        f'* Fit: Nelder-Mead (adaptive) in the logit-mapped bounds '
+        f'(`fitting.bounded`) of the paper\'s {len(f["parameters"])} tuned parameters '
+        f'({", ".join(f["parameters"])}), started 15 % above the registry values, '
+        f'to a synthetic target the model made with the registry values: per condition '
+        f'the impact time (in 0.01 ms) and velocity (in mm/s) and the bite force every '
+        f'0.5 ms to 5 ms after release (in 0.1 N), summed squares.  A fixed budget of '
+        f'{r.fit_evaluations} evaluations (each one 48-condition batch): '
+        f'{f["evaluations"]} evaluations in {f["total_s"]:.1f} s = '
+        f'{f["evaluations_per_s"]:.2f} evaluations/s (median evaluation '
+        f'{fmt_s(f["median_evaluation_s"])}); cost {f["cost_start"]:.4g} -> '
+        f'{f["cost_end"]:.4g} (not converged: it is a speed measurement).  The '
+        f'baselines\' fit times are their row-2 times x evaluations (not run).')
+
+
+def _rig(r: BenchResult) -> str:
+    if not r.rig:
+        return ''
+    return (
+        '* Rig: measured with the rig\'s own `bench/rig_realtime.py` (its `_rig_once`): '
+        'the rig process with `initial_force:=100 auto_trigger:=true realtime:=false '
+        'sample_rate_hz:=10000.0`, recording a bag to bench/out/ (deleted after) or '
+        'with `bag_path:=none` (DDS on localhost); one trial: the subject loads at '
+        '500 N/s to 100 N, auto-trigger release, unloading, 10 ms after the impact; wall '
+        'time from the simulator\'s "starting" to its "last trial done" log line '
+        '(process start and DDS discovery not counted), simulated time = last sample x '
+        '0.1 ms.  The in-process row is `rig.lockstep.run_offline` of the same blocks.  '
+        'RTF = simulated s per wall s; the rig\'s own goal (rig_realtime.py) is >= 1.'
+        + (f'  Errors: {r.rig["errors"]}' if r.rig.get('errors') else ''))
+
+
+def _diagnosis(r: BenchResult) -> str:
+    d = r.diagnosis
+    if not d:
+        return ''
+    fits = ', '.join(f'{w} {s:.0f} s' for w, s in d['fits'])
+    full = len(d['candidates']) == len(LIBRARY)
+    return (
+        f'* Mismatch finder: `diagnosis.synth.synthesize("{d["hidden"]}", seed=3, '
+        f'magnitude=0.6)` on the 48 grid conditions x 3 subjects x 3 repeats '
+        f'({d["trials"]} trials) written as bags (synthesis and writing '
+        f'{d["synthesis_s"]:.1f} s, not timed); timed is what `diagnose DIR` does: '
+        f'reading the bags and grouping them ({d["read_s"]:.1f} s), then '
+        f'`explain.diagnose` with '
+        + ('the full library' if full else
+           f'the hidden mechanism and {len(d["candidates"]) - 1} decoys')
+        + f' ({", ".join(d["candidates"])}) as candidates, default budget: verdict '
+        f'{d["verdict"]}, chosen {d["chosen"]} (hidden: {d["hidden"]}).  '
+        f'Fits: {fits}.  {d["model_batches"]} model batches, '
+        f'{d["model_trials"]} simulated trials (one per condition and evaluation: '
+        f'the fit is to condition means).'
+        + ('' if full else
+           f'  All {len(LIBRARY)} mechanisms as candidates would take about '
+           f'{d["full_library_estimate_s"]:.0f} s here.'))
 
 
 def whose(tight: dict) -> str:
@@ -854,12 +936,6 @@ def whose(tight: dict) -> str:
     if all(abs(v['rk45_rtol_1e-9']) < 0.2 * abs(v['rk45_rtol_1e-6']) for v in tight.values()):
         return 'the difference is mostly RK45\'s error at rtol 1e-6'
     return 'tightening RK45 does not remove it: it is (also) ours'
-
-
-def LIBRARY_NAMES():  # noqa: N802
-    """Return the names of the mechanism library."""
-    from jaw_sim_pkg.mechanisms import LIBRARY
-    return list(LIBRARY)
 
 
 AGREEMENT_NOTE = """\
