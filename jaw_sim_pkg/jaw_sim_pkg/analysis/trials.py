@@ -85,7 +85,7 @@ class RecordedTrial:
 
     def record(self):
         """Return this trial as the mismatch finder's diagnosis.dataset.TrialRecord."""
-        from ..diagnosis.dataset import TrialRecord
+        from ..diagnosis.dataset import TrialRecord    # here: diagnosis imports analysis
         return TrialRecord(self.condition, self.t_s, self.force_n, self.position_m,
                            self.subject, self.repeat, str(self.source))
 

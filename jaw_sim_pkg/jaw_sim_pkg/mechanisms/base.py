@@ -31,8 +31,8 @@ from types import MappingProxyType
 
 import numpy as np
 
-from ..model import layout as L
-from ..model.parameters import INDEX, REGISTRY
+from ..model import Condition, layout as L
+from ..model.parameters import INDEX, REGISTRY, defaults
 
 
 @dataclasses.dataclass(frozen=True)
@@ -219,7 +219,7 @@ def check_class(cls) -> None:
     for k in cls.fixed:
         if k not in INDEX:
             raise PluginError(f'{who}: fixed names {k!r}, which is no registry slot')
-    from .hooks import check_hook_class
+    from .hooks import check_hook_class     # here: hooks imports this module
     check_hook_class(cls, who)
 
 
@@ -230,9 +230,6 @@ def registry_parameter(name: str, physiological: tuple, description: str = ''):
                               description or reg.description)
 
 
-PROBE_CONDITION = None      # set on first use (model.Condition: an import cycle otherwise)
-
-
 def probe(mech: Mechanism, where: str = '') -> None:
     """
     Call a mechanism's hooks once at mid-range values and check what they return.
@@ -240,8 +237,6 @@ def probe(mech: Mechanism, where: str = '') -> None:
     Raises PluginError naming the mechanism, the hook and the problem: an exception inside a
     hook, an unknown table key, a table of the wrong shape, NaN or infinite values.
     """
-    from ..model import Condition
-    from ..model.parameters import defaults
     who = f'{where}mechanism {mech.name}'
     values = mech.defaults()
     try:
@@ -253,7 +248,7 @@ def probe(mech: Mechanism, where: str = '') -> None:
                           f'{defaults().size} values')
     cond = Condition(100.0, 0.0335, 0.0037)
     check_tables(mech, values, cond, table_times(), who)
-    from .hooks import probe_hooks
+    from .hooks import probe_hooks     # here: hooks imports this module
     probe_hooks(mech, values, cond, who)
 
 
@@ -320,7 +315,7 @@ def load_plugin(path, taken=()) -> Mechanism:
     if not isinstance(mech, Mechanism) or not mech.name or not mech.parameters:
         raise PluginError(f'mechanism file {path}: the mechanism needs a name and at least one '
                           'parameter')
-    from . import LIBRARY
+    from . import LIBRARY     # here: the package imports this module first
     if mech.name in LIBRARY or mech.name in set(taken):
         raise PluginError(f'mechanism file {path}: the name {mech.name!r} is taken (by the '
                           f'{"library" if mech.name in LIBRARY else "plug-in given before"}); '

@@ -21,9 +21,12 @@ import inspect
 import numba
 import numpy as np
 
+from ..model import layout as L
 from ..model import state_hook as kernel_hook
+from ..model.equilibrium import static_state
+from ..model.parameters import defaults
 from ..model.dynamics import evaluate
-from .base import PluginError
+from .base import Mechanism, PluginError
 
 _STATE, _SENSOR = 0, 1      # which hook a per-trial generator is for
 SENSOR_KEYS = ('force_n', 'position_m')
@@ -40,7 +43,6 @@ def has_sensor(mech) -> bool:
 
 
 def _base_sensor():
-    from .base import Mechanism
     return Mechanism.sensor
 
 
@@ -214,9 +216,6 @@ def apply_sensors(mechs, values: dict, condition, t_s, force_n, position_m, tria
 
 def _probe_points(condition):
     """(t_s, y, m) at the static bite and in a moving state: what a hook is called with."""
-    from ..model import layout as L
-    from ..model.equilibrium import static_state
-    from ..model.parameters import defaults
     p = defaults()
     y0, aux = static_state(p, condition)
     moving = y0.copy()

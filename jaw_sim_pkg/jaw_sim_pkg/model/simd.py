@@ -36,6 +36,7 @@ from .integrator import (_A11, _A12, _A21, _A22, _C1, _C2, _DIVERGENCE_RATE, _NE
                          _NEWTON_MAXITER, _NEWTON_RTOL, _P11, _P12, _P21, _P22,
                          _REFRESH_ITERATIONS, _SCALE, _STALE_RATE, _lu_solve,
                          _newton_matrix, hermite_crossing)
+from .simulate import RELEASE_LEVEL, simulate_batch
 
 # vectorization wants these: contraction to FMA, reciprocals, no signed-zero care; not
 # 'nnan'/'ninf' (the Newton test and the impact test read nan)
@@ -534,7 +535,6 @@ def _run(general, C, AUX, Y0, dt, n_sub, n_static, release_level, after_impact_s
 
 def run_batch(P, AUX, Y, dt_s, n_sub, n_static, after_impact_s, t_max_s, OUT, SUM):
     """Fill OUT and SUM as ``simulate._run_batch`` does, with all trials in one vector."""
-    from .simulate import RELEASE_LEVEL
     general = R.needs_general(P, AUX)
     C = R.constants(P, AUX)
     AUXT = np.ascontiguousarray(AUX.T)
@@ -545,5 +545,4 @@ def run_batch(P, AUX, Y, dt_s, n_sub, n_static, after_impact_s, t_max_s, OUT, SU
 
 def simulate_batch_simd(conditions, params=None, **kw):
     """``simulate.simulate_batch`` with this kernel (same keywords, the same trials)."""
-    from .simulate import simulate_batch
     return simulate_batch(conditions, params, kernel='simd', **kw)

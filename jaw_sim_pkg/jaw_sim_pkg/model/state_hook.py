@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import importlib
 import types
+from concurrent.futures import ThreadPoolExecutor
 
 import numba
 import numpy as np
@@ -102,7 +103,6 @@ def kernels(hook):
 
 def run_threads(run, P, AUX, Y, dt, n_sub, n_static, after_impact_s, t_max_s, OUT, SUM, order):
     """``simulate._run_batch`` with Python threads over the hooked ``run`` (it drops the GIL)."""
-    from concurrent.futures import ThreadPoolExecutor
     n_threads = max(1, min(numba.get_num_threads(), len(order)))
 
     def one(b):

@@ -25,10 +25,12 @@ forward the port (``ssh -L 8765:localhost:8765 rig-host``).
 
 from __future__ import annotations
 
+import argparse
 import json
 import time
 
 import foxglove
+import foxglove.layouts as fl
 from foxglove.websocket import Capability
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -153,7 +155,6 @@ LAYOUT_FILE = 'foxglove_layout.json'      # jaw_sim_pkg/config/, installed to sh
 
 
 def _series(path: str, label: str):
-    import foxglove.layouts as fl
     return fl.PlotSeries(value=path, label=label, timestamp_method='headerStamp')
 
 
@@ -164,7 +165,6 @@ def layout():
     Time on every plot is the messages' header stamp (simulated time), so a bag opened in
     Foxglove shows the same plots as the live stream.
     """
-    import foxglove.layouts as fl
     force = fl.PlotPanel(title='force [N]', config=fl.PlotConfig(
         paths=[_series(f'{rc.TOPIC_STRAIN_GAUGE}.force_n', 'strain gauge (bite force)'),
                _series(f'{rc.TOPIC_RESISTANCE}.f_resistance_n', 'Fresistance (device)'),
@@ -200,7 +200,6 @@ def layout_json() -> str:
 
 def main(argv=None) -> int:
     """Write the Foxglove layout: ``python -m jaw_sim_pkg.nodes.live_view --layout FILE``."""
-    import argparse
     ap = argparse.ArgumentParser(
         prog='python -m jaw_sim_pkg.nodes.live_view',
         description='Write the Foxglove layout of the rig\'s live view (import it in Foxglove: '

@@ -31,7 +31,15 @@ import sys
 import time
 import warnings
 
+import rclpy
+import yaml
+from rclpy.duration import Duration
+from rclpy.executors import ExternalShutdownException
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from ..analysis import bags
 from ..recording import format as fmt
+from .messages import split_ros_args
 
 ACK_TIMEOUT_S = 10.0
 BEHIND_S = 0.1         # lag behind the recorded pace that is worth a warning
@@ -63,8 +71,6 @@ def schedule(messages, rate: float = 1.0, start_offset_s: float = 0.0):
 
 def qos_of(channel_metadata: dict):
     """Return the QoS the bag recorded for a channel (rosbag2's offered_qos_profiles)."""
-    import yaml
-    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
     text = channel_metadata.get('offered_qos_profiles', '')
     try:
         profiles = yaml.safe_load(text) if text else None
@@ -109,7 +115,6 @@ def _fail(text: str) -> int:
 
 def main(args=None):
     """Play a bag (see the module docstring)."""
-    from .messages import split_ros_args
     argv, ros_args = split_ros_args(sys.argv[1:] if args is None else args)
     try:
         opts = _parser().parse_args(argv)
@@ -119,7 +124,6 @@ def main(args=None):
         return _fail(f'--rate {opts.rate:g}: must be > 0')
     if opts.start_offset < 0.0:
         return _fail(f'--start-offset {opts.start_offset:g}: must be >= 0')
-    from ..analysis import bags
     try:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter('always', bags.TruncatedBagWarning)
@@ -155,9 +159,6 @@ def main(args=None):
 
 
 def _play(opts, sc, topics, types, plan, ros_args) -> int:
-    import rclpy
-    from rclpy.duration import Duration
-    from rclpy.executors import ExternalShutdownException
     try:
         ros = rclpy.init(args=['replay'] + ros_args)
     except Exception as error:  # noqa: BLE001  a malformed --ros-args line

@@ -59,7 +59,7 @@ def make_executor(context=None):
     spin (~0.3 ms here), which at 30 000 sensor messages per simulated second costs more
     than everything else the rig does.
     """
-    try:
+    try:    # not in every rclpy release
         from rclpy.experimental import EventsExecutor
         return EventsExecutor(context=context)
     except ImportError:
@@ -240,7 +240,7 @@ def _run(argv, stop) -> int:
             return 2
     live = None
     if config.live_view:    # Foxglove live view (nodes/live_view.py); port taken: exit 2
-        from .live_view import LiveViewNode
+        from .live_view import LiveViewNode     # here: it needs foxglove, only for the view
         try:
             live = LiveViewNode(config.live_view_port)
         except ConfigError as error:

@@ -13,8 +13,15 @@ topics can be written: the lockstep's own traffic (/clock, /rig/bar_state_block,
 
 from __future__ import annotations
 
-from . import format as fmt
+from rclpy.serialization import serialize_message
+
+from ..model import layout as L
+from ..nodes.publishing import BagSink
 from ..rig import config as rc
+from . import format as fmt
+from . import messages as msgs
+from .mcap_writer import McapBagWriter
+from .metadata import rig_metadata
 
 MEASUREMENT_TOPICS = (fmt.SENSOR_BLOCK.topic, rc.TOPIC_STRAIN_GAUGE, rc.TOPIC_POSITION,
                       rc.TOPIC_RESISTANCE, rc.TOPIC_JAW_STATE, rc.TOPIC_EVENTS,
@@ -29,9 +36,6 @@ def messages(run, config: rc.RigConfig, params=None) -> list:
     reliable publisher per topic), so an event stamped at an earlier sample than the one
     before it (ARMED at the sample before its trial's LOADING) stays after it.
     """
-    from ..model import layout as L
-    from ..rig.lockstep import EventKind
-    from . import messages as msgs
     topics = set(config.topics)
     out = []                      # (sort time, log time, topic, message)
     ns = fmt.NS_PER_SAMPLE
@@ -67,7 +71,7 @@ def messages(run, config: rc.RigConfig, params=None) -> list:
         latest = max(latest, e.sample * ns)
         if rc.TOPIC_EVENTS in topics:
             out.append((latest, e.sample * ns, rc.TOPIC_EVENTS, msgs.event_to_msg(e)))
-        if e.kind == EventKind.LOADING and rc.TOPIC_TRIAL_CONDITION in topics:
+        if e.kind == fmt.EventKind.LOADING and rc.TOPIC_TRIAL_CONDITION in topics:
             # the device publishes the trial's condition right after its LOADING event; the
             # recorder stamps an unstamped message with the latest simulated time it saw
             out.append((latest, latest, rc.TOPIC_TRIAL_CONDITION,
@@ -96,11 +100,6 @@ def write(path, run, config: rc.RigConfig, params=None, extra_metadata=None,
     ``chunk_size`` (bytes) overrides the recorder's chunk size (smaller chunks lose less
     when a writer is killed; the tests use it to cut bags between chunks).
     """
-    from rclpy.serialization import serialize_message
-
-    from ..nodes.publishing import BagSink
-    from ..nodes.recorder_node import recorder_metadata
-    from .mcap_writer import McapBagWriter
     missing = [t for t in config.topics if t not in MEASUREMENT_TOPICS]
     if missing:
         raise ValueError(f'the offline path cannot record {", ".join(missing)} (lockstep '
@@ -109,7 +108,8 @@ def write(path, run, config: rc.RigConfig, params=None, extra_metadata=None,
     w = McapBagWriter(str(path), chunk_span_ns=None, overwrite=True,
                       **({} if chunk_size is None else {'chunk_size': chunk_size}))
     try:
-        w.add_metadata(fmt.METADATA_RIG, recorder_metadata(config, params))
+        w.add_metadata(fmt.METADATA_RIG, rig_metadata(config.condition(), config.cli_values(),
+                                                      params))
         sink = BagSink(w, config.topics)        # the rig's own recording path
         for t, topic, msg in messages(run, config, params):
             sink.write(topic, serialize_message(msg), t)

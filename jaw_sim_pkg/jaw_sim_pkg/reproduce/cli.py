@@ -18,6 +18,7 @@ import sys
 
 import numpy as np
 
+from ..fitting import posterior
 from ..model.parameters import PARAMETER_SETS, parameter_set, set_values, table_markdown
 from . import claims as claims_mod
 from .report import all_claims, inputs_markdown, markdown, pass_counts
@@ -52,7 +53,6 @@ def _parser() -> argparse.ArgumentParser:
 
 def bands(claims, with_sensitivity=False):
     """Set each claim's 5-95 % band over the committed posterior draws of the paper set."""
-    from ..fitting import posterior
     doc = posterior.load()
     if doc is None:
         return None
@@ -71,7 +71,6 @@ def bands(claims, with_sensitivity=False):
 
 def posterior_markdown() -> str:
     """Return the table of the paper set's posterior intervals (empty without the file)."""
-    from ..fitting import posterior
     doc = posterior.load()
     if doc is None:
         return ''
@@ -117,7 +116,7 @@ def main(argv=None) -> int:
           markdown(sets, sens), '', '## Inputs of the model (not claims)', '',
           inputs_markdown(vectors), '', '## Uncertainty', '', posterior_markdown(), '']
     if not a.no_figures:
-        from . import figures
+        from . import figures     # here: matplotlib, only when figures are drawn
         figures.draw_all(out, vectors[a.parameters], draws)
         md += ['## Figures', ''] + [f'![{n}]({n}.png)' for n in FIGURES] + ['']
     md += [f'## Parameters (`{a.parameters}`)', '', table_markdown(parameter_set(a.parameters)),

@@ -32,6 +32,7 @@ import dataclasses
 import enum
 import math
 import threading
+import time
 import typing
 
 import numpy as np
@@ -40,7 +41,7 @@ from .. import model
 from ..model import layout as L
 from ..model.integrator import hermite_crossing
 from ..model.parameters import defaults
-from .config import DT_S, RigConfig
+from .config import DT_S, ConfigError, RigConfig
 from ..recording.format import EventKind
 from .device_model import (CommandRejected, DeviceParams, PositionSensor, ResistanceModel,
                            Solenoid, SolenoidMachine, StrainGauge, ThresholdOutOfRange)
@@ -317,7 +318,6 @@ class DeviceEndpoint:
             return msg
 
     def start_trial(self, condition: model.Condition | None = None) -> str:
-        from .config import ConfigError
         with self.lock:
             if self.config.autostart:
                 raise CommandRejected('the rig starts its trials by itself (autostart:=true)')
@@ -597,7 +597,6 @@ def warm_up(params=None) -> float:
     that cost ~0.1 s inside the first trial, which stalls a real-time rig at its start and
     halves the measured speed of a short one.  Returns the wall seconds it took.
     """
-    import time
     t0 = time.perf_counter()
     cfg = RigConfig(auto_trigger=True, realtime=False, ramp_rate_n_s=10000.0,
                     after_impact_s=0.001)

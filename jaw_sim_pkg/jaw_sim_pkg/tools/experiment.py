@@ -32,6 +32,7 @@ protocol; one line on stderr, no traceback.
 from __future__ import annotations
 
 import argparse
+import atexit
 import csv
 import dataclasses
 import hashlib
@@ -41,10 +42,23 @@ import math
 import os
 import pathlib
 import sys
+import tempfile
+import warnings
 
 import numpy as np
+from tqdm import tqdm
 
-MEASUREMENT_TOPICS = None   # filled from recording.offline on first use (it imports the rig)
+from .. import sweep
+from ..analysis import bags
+from ..diagnosis.synth import OPENER_FORCE_TRIAL_SD_N, SUBJECT_SPREAD
+from ..model import Condition, conditions as mc
+from ..model.parameters import INDEX, REGISTRY, defaults
+from ..recording import offline as offline_bag
+from ..recording.offline import MEASUREMENT_TOPICS
+from ..rig.config import SPEC, ConfigError, RigConfig, check_condition
+from ..rig.lockstep import run_offline
+from .calibration_session import record_session
+
 INDEX_FIELDS = ('file', 'condition', 'fstart_n', 'mouth_opening_m', 'travel_m', 'subject',
                 'repeat', 'seed', 'via', 'messages', 'sha256')
 FIG5_CONDITIONS = tuple((f, mo, td) for f in (40.0, 100.0) for mo in (24.5, 33.5)
@@ -79,7 +93,6 @@ def parse_conditions(text: str | None, fstarts=None, openings_mm=None, travels_m
     such as F40_MO24.5_TD1.1; None takes the grid of ``fstarts`` x ``openings_mm`` x
     ``travels_mm`` (each defaulting to the paper's values).  mm only here, at the edge.
     """
-    from ..model import Condition, conditions as mc
     if text in (None, '', 'all'):
         fs = fstarts or mc.FSTARTS_N
         mos = [m * 1e-3 for m in openings_mm] if openings_mm else mc.MOUTH_OPENINGS_M
@@ -110,8 +123,6 @@ def _seed(*parts) -> int:
 
 def subject_parameters(seed: int, subject: int) -> np.ndarray:
     """Parameter vector of virtual subject ``subject`` (1-based): tuned values varied."""
-    from ..diagnosis.synth import SUBJECT_SPREAD
-    from ..model.parameters import INDEX, REGISTRY, defaults
     rng = np.random.default_rng(np.random.SeedSequence([seed, 0x5b1ec7, subject]))
     p = defaults().copy()
     for name, rel_sd in SUBJECT_SPREAD.items():
@@ -123,8 +134,6 @@ def subject_parameters(seed: int, subject: int) -> np.ndarray:
 
 def trial_parameters(subject_p: np.ndarray, plan: TrialPlan) -> np.ndarray:
     """Return the subject's parameters with this repeat's cocontraction (Fopeners) variation."""
-    from ..diagnosis.synth import OPENER_FORCE_TRIAL_SD_N
-    from ..model.parameters import INDEX, REGISTRY
     rng = np.random.default_rng(np.random.SeedSequence([plan.seed, 0x0be4e7]))
     p = subject_p.copy()
     reg = REGISTRY['opener_force']
@@ -148,7 +157,6 @@ def plan(conditions, subjects: int, repeats: int, seed: int) -> list[TrialPlan]:
 
 def rig_config(p: TrialPlan, params, rig_values: dict, bag_path: str):
     """Return the rig configuration of one trial (raises rig.config.ConfigError)."""
-    from ..rig.config import RigConfig
     values = {'noise': True, 'auto_trigger': True, 'realtime': False, 'trials': 1,
               'autostart': True, **rig_values,
               'initial_force': p.condition.fstart_n,
@@ -159,17 +167,11 @@ def rig_config(p: TrialPlan, params, rig_values: dict, bag_path: str):
 
 
 def _topics():
-    global MEASUREMENT_TOPICS
-    if MEASUREMENT_TOPICS is None:
-        from ..recording.offline import MEASUREMENT_TOPICS as topics
-        MEASUREMENT_TOPICS = topics
     return MEASUREMENT_TOPICS
 
 
 def experiment_metadata(p: TrialPlan, params, via: str, protocol_seed: int) -> dict:
     """Return the jaw_experiment record: who, which repeat, the subject's parameters."""
-    from ..diagnosis.synth import SUBJECT_SPREAD
-    from ..model.parameters import INDEX
     md = {'subject': f'S{p.subject:02d}', 'repeat': p.repeat, 'condition': p.condition.label,
           'trial_seed': p.seed, 'experiment_seed': protocol_seed, 'via': via}
     for name in SUBJECT_SPREAD:
@@ -180,8 +182,6 @@ def experiment_metadata(p: TrialPlan, params, via: str, protocol_seed: int) -> d
 # --- recording one trial --------------------------------------------------------------------
 def record_offline(config, params, path: str, metadata: dict) -> dict:
     """Run the trial with rig.lockstep.run_offline and write its bag; messages per topic."""
-    from ..rig.lockstep import run_offline
-    from ..recording import offline as offline_bag
     run = run_offline(config, params=params)
     return offline_bag.write(path, run, config, params,
                              {'jaw_experiment': metadata})
@@ -191,6 +191,7 @@ class RigSession:
     """The rig's ROS nodes, created per trial inside one rclpy context."""
 
     def __init__(self):
+        # ROS only here: the offline path (the default, and every worker of it) needs none
         import rclpy
         from rclpy.context import Context
         self.context = Context()
@@ -199,6 +200,7 @@ class RigSession:
     def record(self, config, params, path: str, metadata: dict,
                timeout_s: float = RIG_TIMEOUT_S) -> dict:
         """Run one trial on the rig's simulator and device nodes; messages per topic."""
+        # ROS only on this path (see __init__)
         from rclpy.logging import LoggingSeverity
 
         from ..nodes.recorder_node import open_bag
@@ -262,9 +264,6 @@ def write_index(out: pathlib.Path, rows: dict, order: list) -> None:
 
 def _complete(path: pathlib.Path) -> dict | None:
     """Messages per topic of a readable, uncut bag whose trial reached TRIAL_DONE, else None."""
-    import warnings
-
-    from ..analysis import bags
     try:
         with warnings.catch_warnings():
             warnings.simplefilter('ignore', bags.TruncatedBagWarning)
@@ -278,7 +277,6 @@ def _complete(path: pathlib.Path) -> dict | None:
 
 
 def _experiment_record(path) -> dict:
-    from ..analysis import bags
     try:
         return bags.scan(path).metadata.get('jaw_experiment', {})
     except bags.BagError:
@@ -335,9 +333,6 @@ def record_trial(p: TrialPlan, protocol_seed: int, rig_values: dict, via: str,
     back as bytes, so the workers need no access to the output folder; its configuration
     and metadata name ``bag_path``, where the client stores it.
     """
-    import tempfile
-
-    from ..rig.config import ConfigError
     params = trial_parameters(subject_parameters(protocol_seed, p.subject), p)
     try:
         cfg = rig_config(p, params, rig_values, bag_path)
@@ -364,7 +359,6 @@ def _rig_session() -> RigSession:
     """Return this process's RigSession (one rclpy context for all the trials it records)."""
     global _SESSION
     if _SESSION is None:
-        import atexit
         _SESSION = RigSession()
         atexit.register(_close_rig_session)
     return _SESSION
@@ -418,7 +412,6 @@ class BagStore:
 
 def run(args) -> int:
     """Run (or resume) the experiment described by parsed ``args``."""
-    from .. import sweep
     conditions = parse_conditions(args.conditions, args.fstart, args.mouth_opening,
                                   args.travel)
     try:
@@ -429,9 +422,6 @@ def run(args) -> int:
 
 
 def _record(args, conditions, engine) -> int:
-    from tqdm import tqdm
-
-    from .. import sweep
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     _check_protocol(out, protocol_record(args, conditions))
@@ -439,8 +429,6 @@ def _record(args, conditions, engine) -> int:
         stale.unlink()
     if args.calibration_repeats:
         # the device characterised before the subject bites (tools/calibration_session.py)
-        from ..rig.config import RigConfig
-        from .calibration_session import record_session
         record_session(out, RigConfig.from_values({'noise': True, **args.rig_values}),
                        args.calibration_repeats, args.seed)
     trials = plan(conditions, args.subjects, args.repeats, args.seed)
@@ -525,7 +513,6 @@ def parser() -> argparse.ArgumentParser:
                    default=[], metavar='NAME=VALUE',
                    help='rig parameter in CLI units, e.g. ramp_rate=2000 (repeatable)')
     p.add_argument('--quiet', action='store_true', help='no progress bar')
-    from .. import sweep
     sweep.add_scheduler_argument(p)
     return p
 
@@ -553,7 +540,6 @@ def main(argv=None) -> int:
 
 
 def _validate(args) -> None:
-    from ..rig.config import ConfigError, RigConfig, SPEC, check_condition
     if args.calibration_repeats < 0:
         raise ExperimentError(f'--calibration-repeats {args.calibration_repeats}: must be 0 '
                               'or more')
