@@ -6,16 +6,13 @@ field or hook and what is wrong, and the command line exits with code 2 without 
 The library's mechanisms are held to the same contract when their classes are defined.
 """
 
-import pathlib
-import subprocess
 import textwrap
 
 import pytest
 
+import _cli as cli
 from jaw_sim_pkg.mechanisms import LIBRARY, PluginError, load_plugin
 from jaw_sim_pkg.model.parameters import REGISTRY
-
-ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 HEAD = '''
 import numpy as np
@@ -67,19 +64,14 @@ def test_bad_plugin_is_refused_with_one_line_naming_it(tmp_path, kwargs, expect)
     msg = str(err.value)
     assert expect in msg, msg
     assert str(f) in msg and '\n' not in msg
-    r = subprocess.run(['diagnose', '--list-mechanisms', '--mechanism-file', str(f)],
-                       capture_output=True, text=True, timeout=120, cwd=ROOT)
-    assert r.returncode == 2 and expect in r.stderr and 'Traceback' not in r.stderr
-    assert len(r.stderr.strip().splitlines()) == 1
+    cli.assert_refused_in_one_line(cli.list_mechanisms(f), expect)
 
 
 def test_two_plugins_of_one_name_are_refused(tmp_path):
     a = _plugin(tmp_path, name='same')
     b = tmp_path / 'other.py'
     b.write_text(a.read_text())
-    r = subprocess.run(['diagnose', '--list-mechanisms', '--mechanism-file', str(a),
-                        '--mechanism-file', str(b)], capture_output=True, text=True,
-                       timeout=120, cwd=ROOT)
+    r = cli.list_mechanisms(a, b)
     assert r.returncode == 2 and "the name 'same' is taken (by the plug-in given before)" in \
         r.stderr
 
@@ -95,15 +87,10 @@ def test_nan_at_another_value_stops_synth_without_writing_a_set(tmp_path):
     f = _plugin(tmp_path, name='nan_late', body="v = values['p_force_n']\n"
                 "        return {'force_n': np.full(t_s.shape, np.nan if v > 1.8 else v)}")
     out = tmp_path / 'set'
-    r = subprocess.run(['synth', '--mechanism', 'nan_late', '--mechanism-file', str(f),
-                        '--seed', '1', '--magnitude', '0.95', '--out', str(out), '--subjects',
-                        '1', '--repeats', '2', '--grid', 'small'], capture_output=True,
-                       text=True, timeout=300, cwd=ROOT)
-    assert r.returncode == 2, r.stderr
-    assert "mechanism nan_late: table 'force_n' has NaN or infinite values" in r.stderr
-    assert 'Traceback' not in r.stderr
-    assert not out.exists() or not any(out.iterdir())
-    assert not (tmp_path / 'set.answer.json').exists()
+    cli.assert_refused_in_one_line(cli.synth_small('nan_late', f, out),
+                                   "mechanism nan_late: table 'force_n' has NaN or infinite "
+                                   'values')
+    cli.assert_no_set_written(out)
 
 
 def test_a_syntax_error_is_one_line(tmp_path):

@@ -9,14 +9,13 @@ refused with one line before any fit.
 """
 
 import dataclasses
-import pathlib
-import subprocess
 import textwrap
 
 import numba
 import numpy as np
 import pytest
 
+import _cli as cli
 from jaw_sim_pkg.diagnosis import refit
 from jaw_sim_pkg.diagnosis.dataset import group
 from jaw_sim_pkg.diagnosis.synth import Protocol, synthesize
@@ -29,8 +28,7 @@ from jaw_sim_pkg.model.simulate import simulate_batch
 
 pytestmark = pytest.mark.timeout(900)
 
-ROOT = pathlib.Path(__file__).resolve().parents[1]
-EXAMPLES = ROOT / 'examples'
+EXAMPLES = cli.ROOT / 'examples'
 COND = Condition(100.0, 0.0335, 0.0037)
 NOISE_FREE = Protocol(fstarts_n=(40.0, 100.0), mouth_openings_m=(0.0245, 0.0335),
                       travels_m=(0.0037,), subjects=1, repeats=2, noise=False,
@@ -278,10 +276,7 @@ def test_a_bad_hook_is_refused_with_one_line_naming_it(tmp_path, kwargs, expect)
 @pytest.mark.parametrize('kwargs, expect', [BAD[2], BAD[7], BAD[10]])
 def test_the_command_line_exits_2_on_a_bad_hook(tmp_path, kwargs, expect):
     f = _plugin(tmp_path, **kwargs)
-    r = subprocess.run(['diagnose', '--list-mechanisms', '--mechanism-file', str(f)],
-                       capture_output=True, text=True, timeout=300, cwd=ROOT)
-    assert r.returncode == 2 and expect in r.stderr and 'Traceback' not in r.stderr
-    assert len(r.stderr.strip().splitlines()) == 1, r.stderr
+    cli.assert_refused_in_one_line(cli.list_mechanisms(f), expect)
 
 
 def test_a_good_hook_loads_and_a_plain_python_one_may_opt_out_of_numba(tmp_path):
@@ -327,12 +322,7 @@ def test_a_hook_that_turns_nan_at_another_value_stops_synth_without_a_set(tmp_pa
     """Finite at the probe's mid-range, NaN at the synthesized magnitude."""
     f = _plugin(tmp_path, hook='out[0] = q[0] if q[0] < 1.8 else math.nan')
     out = tmp_path / 'set'
-    r = subprocess.run(['synth', '--mechanism', 'p_hook', '--mechanism-file', str(f),
-                        '--seed', '1', '--magnitude', '0.95', '--out', str(out), '--subjects',
-                        '1', '--repeats', '2', '--grid', 'small'], capture_output=True,
-                       text=True, timeout=600, cwd=ROOT)
-    assert r.returncode == 2, r.stderr
-    assert 'mechanism p_hook: state_hook made the simulation NaN or infinite' in r.stderr
-    assert 'Traceback' not in r.stderr and len(r.stderr.strip().splitlines()) == 1
-    assert not out.exists() or not any(out.iterdir())
-    assert not (tmp_path / 'set.answer.json').exists()
+    cli.assert_refused_in_one_line(cli.synth_small('p_hook', f, out),
+                                   'mechanism p_hook: state_hook made the simulation NaN or '
+                                   'infinite')
+    cli.assert_no_set_written(out)
