@@ -27,6 +27,7 @@ from mcap_ros2._dynamic import generate_dynamic
 
 from jaw_sim_pkg.nodes import live_view as lv
 from jaw_sim_pkg.nodes.mcap_bag import message_definition
+from jaw_sim_pkg.recording import format as fmt
 from jaw_sim_pkg.rig import config as rc
 from jaw_sim_pkg.rig import lockstep as ls
 from jaw_sim_pkg.summary import read_bag
@@ -123,7 +124,7 @@ def watched_trial(tmp_path_factory):
     try:
         client = _connect(port, rig)
         # the rig holds the bite until armed: the client sees the hold before the release
-        held = client.wait_for(rc.TOPIC_STRAIN_GAUGE, 20)
+        held = client.wait_for(fmt.STRAIN_GAUGE.topic, 20)
         arm = subprocess.run(TRIGGER + ['--timeout', '45', 'arm', '--threshold', '100'],
                              capture_output=True, text=True, timeout=TIMEOUT_S)
         if arm.returncode != 0:
@@ -159,20 +160,20 @@ def test_every_channel_decodes_with_its_schema(watched_trial):
         assert client.messages.get(topic), f'no message on {topic}'
         decode = generate_dynamic(ch['schemaName'], ch['schema'])[ch['schemaName']]
         decoded[topic] = [decode(payload) for _, payload in client.messages[topic]]
-    events = [m.event for m in decoded[rc.TOPIC_EVENTS]]
+    events = [m.event for m in decoded[fmt.EVENTS.topic]]
     assert events[-3:] == [2, 3, 4]          # RELEASED, IMPACT, TRIAL_DONE seen live
-    released = decoded[rc.TOPIC_EVENTS][-3]
+    released = decoded[fmt.EVENTS.topic][-3]
     t_release = released.sample_index * 100_000
-    t = np.array([log for log, _ in client.messages[rc.TOPIC_STRAIN_GAUGE]])
-    force = np.array([m.force_n for m in decoded[rc.TOPIC_STRAIN_GAUGE]])
+    t = np.array([log for log, _ in client.messages[fmt.STRAIN_GAUGE.topic]])
+    force = np.array([m.force_n for m in decoded[fmt.STRAIN_GAUGE.topic]])
     # the held bite up to the release is 100 N (the threshold); after it the force decays
     assert force[t < t_release][-1] == pytest.approx(100.0, abs=1.0)
     assert released.value == pytest.approx(100.0, abs=1.0)
     assert force[t > t_release + 10**7].min() < 10.0      # 10 ms later the bar has let go
-    cond = decoded[rc.TOPIC_TRIAL_CONDITION][-1]
+    cond = decoded[fmt.TRIAL_CONDITION.topic][-1]
     assert cond.initial_force_n == 100.0 and cond.label == 'F100_MO33.5_TD3.7'
     # the log time is the message's simulated time stamp, in order
-    for topic in (rc.TOPIC_STRAIN_GAUGE, rc.TOPIC_JAW_STATE):
+    for topic in (fmt.STRAIN_GAUGE.topic, fmt.JAW_STATE.topic):
         t = [log for log, _ in client.messages[topic]]
         stamps = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in decoded[topic]]
         assert t == stamps and np.all(np.diff(t) > 0)
@@ -181,8 +182,8 @@ def test_every_channel_decodes_with_its_schema(watched_trial):
 def test_streams_are_thinned_to_the_display_rate(watched_trial):
     client = watched_trial['client']
     by_topic = {ch['topic']: ch for ch in client.channels.values()}
-    for topic in (rc.TOPIC_STRAIN_GAUGE, rc.TOPIC_POSITION, rc.TOPIC_RESISTANCE,
-                  rc.TOPIC_JAW_STATE):
+    for topic in (fmt.STRAIN_GAUGE.topic, fmt.POSITION.topic, fmt.RESISTANCE.topic,
+                  fmt.JAW_STATE.topic):
         ch = by_topic[topic]
         decode = generate_dynamic(ch['schemaName'], ch['schema'])[ch['schemaName']]
         idx = np.array([decode(p).sample_index for _, p in client.messages[topic]])
@@ -190,7 +191,7 @@ def test_streams_are_thinned_to_the_display_rate(watched_trial):
         # at most one message per 1 ms display period of simulated time
         assert np.all(np.diff(stamps // lv.DISPLAY_PERIOD_NS) >= 1), topic
         # 10 kHz sensors arrive as every 10th sample, the 1 kHz jaw state as every one
-        step = 10 if topic != rc.TOPIC_JAW_STATE else 1
+        step = 10 if topic != fmt.JAW_STATE.topic else 1
         assert np.median(np.diff(idx)) == step, topic
 
 
@@ -201,7 +202,7 @@ def test_recording_and_lockstep_unchanged_with_the_view_on(watched_trial):
     bag = read_bag(watched_trial['bag'])
     n = len(bag.gauge_sample)              # full rate, from the sensor blocks
     assert np.array_equal(bag.gauge_sample, np.arange(n))            # nothing lost
-    assert bag.counts[rc.TOPIC_EVENTS] == 5
+    assert bag.counts[fmt.EVENTS.topic] == 5
     config = rc.RigConfig.from_values(json.loads(bag.metadata['jaw_rig']['config_json']))
     assert config.live_view
     events = [ls.Event(ls.EventKind[e[0]], e[1], e[2], e[3], e[4], e[5]) for e in bag.events]

@@ -29,6 +29,7 @@ from jaw_interfaces.srv import ArmSolenoid, ReleaseSolenoid, StartTrial
 from jaw_sim_pkg import model
 from jaw_sim_pkg.model.parameters import parameter_hash
 from jaw_sim_pkg.nodes.device_node import DeviceNode
+from jaw_sim_pkg.recording import format as fmt
 from jaw_sim_pkg.rig import config as rc
 from jaw_sim_pkg.rig import lockstep as ls
 from jaw_sim_pkg.summary import read_bag, summarize
@@ -92,18 +93,18 @@ def test_rig_exits_cleanly_after_the_trial(triggered_bag):
 def test_bag_topics_counts_and_contiguous_samples(triggered_bag):
     bag = read_bag(triggered_bag[0])
     assert bag.profile == 'ros2'
-    assert set(bag.counts) == set(rc.DEFAULT_TOPICS)
-    n = bag.counts[rc.TOPIC_STRAIN_GAUGE]
+    assert set(bag.counts) == set(fmt.DEFAULT_TOPICS)
+    n = bag.counts[fmt.STRAIN_GAUGE.topic]
     assert n > 1000
-    assert bag.counts[rc.TOPIC_POSITION] == bag.counts[rc.TOPIC_RESISTANCE] == n
-    assert bag.counts[rc.TOPIC_EVENTS] == 5
-    assert bag.counts[rc.TOPIC_TRIAL_CONDITION] == 1
-    assert bag.counts[rc.TOPIC_JAW_STATE] == (n + 9) // 10          # 1 kHz of 10 kHz
-    assert (bag.counts[rc.TOPIC_BAR_STATE_BLOCK] == bag.counts[rc.TOPIC_RESISTANCE_BLOCK]
-            == bag.counts[rc.TOPIC_CLOCK])
+    assert bag.counts[fmt.POSITION.topic] == bag.counts[fmt.RESISTANCE.topic] == n
+    assert bag.counts[fmt.EVENTS.topic] == 5
+    assert bag.counts[fmt.TRIAL_CONDITION.topic] == 1
+    assert bag.counts[fmt.JAW_STATE.topic] == (n + 9) // 10          # 1 kHz of 10 kHz
+    assert (bag.counts[fmt.BAR_STATE_BLOCK.topic] == bag.counts[fmt.RESISTANCE_BLOCK.topic]
+            == bag.counts[fmt.CLOCK.topic])
     # no loss: every counter 0..n-1 once, every 0.1 ms sample once
-    for topic in (rc.TOPIC_STRAIN_GAUGE, rc.TOPIC_POSITION, rc.TOPIC_RESISTANCE,
-                  rc.TOPIC_JAW_STATE):
+    for topic in (fmt.STRAIN_GAUGE.topic, fmt.POSITION.topic, fmt.RESISTANCE.topic,
+                  fmt.JAW_STATE.topic):
         seq = bag.sequences[topic]
         assert np.array_equal(seq, np.arange(len(seq))), topic
     assert np.array_equal(bag.gauge_sample, np.arange(n))
@@ -115,15 +116,15 @@ def test_block_and_per_sample_topics_hold_the_same_samples(triggered_bag):
     from jaw_sim_pkg.recording import samples
     topics = bags.decode(bags.scan(triggered_bag[0]))
     blocks = samples.from_blocks([m for _, m in topics['/rig/sensor_block']])
-    single = samples.from_per_sample([m for _, m in topics[rc.TOPIC_STRAIN_GAUGE]],
-                                     [m for _, m in topics[rc.TOPIC_POSITION]],
-                                     [m for _, m in topics[rc.TOPIC_RESISTANCE]])
+    single = samples.from_per_sample([m for _, m in topics[fmt.STRAIN_GAUGE.topic]],
+                                     [m for _, m in topics[fmt.POSITION.topic]],
+                                     [m for _, m in topics[fmt.RESISTANCE.topic]])
     assert len(blocks) == len(single) > 1000
     for name in ('step', 'counter', 'force_n', 'bridge_mv_v', 'position_m', 'holding',
                  'resistance'):
         assert np.array_equal(getattr(blocks, name), getattr(single, name)), name
     # one block message per lockstep block that holds a sample
-    assert len(topics['/rig/sensor_block']) == len(topics[rc.TOPIC_BAR_STATE_BLOCK])
+    assert len(topics['/rig/sensor_block']) == len(topics[fmt.BAR_STATE_BLOCK.topic])
 
 
 def test_release_on_first_sample_at_threshold(triggered_bag):
@@ -187,7 +188,7 @@ def test_bag_is_rosbag2_mcap(triggered_bag):
         assert rig_meta['software_version'].startswith('jaw_sim_pkg')
         assert rig_meta['condition'] == 'F100_MO33.5_TD3.7'
         assert 'trial_condition_1' in meta
-        for _, channel, message in reader.iter_messages(topics=[rc.TOPIC_STRAIN_GAUGE]):
+        for _, channel, message in reader.iter_messages(topics=[fmt.STRAIN_GAUGE.topic]):
             # CDR as rclpy writes it; compared after decoding because Fast CDR leaves the
             # alignment padding bytes uninitialized (they differ between processes)
             msg = deserialize_message(message.data, StrainGaugeForce)
@@ -261,16 +262,16 @@ def device_in_trial():
 def test_wrong_state_service_calls_are_refused(device_in_trial):
     endpoint, call = device_in_trial
     assert endpoint.solenoid.state.name == 'HOLDING'
-    r = call(ArmSolenoid, rc.SERVICE_ARM, ArmSolenoid.Request(threshold_n=-3.0))
+    r = call(ArmSolenoid, fmt.SERVICE_ARM, ArmSolenoid.Request(threshold_n=-3.0))
     assert r.accepted is False and 'positive' in r.message
-    r = call(StartTrial, rc.SERVICE_START_TRIAL, StartTrial.Request())
+    r = call(StartTrial, fmt.SERVICE_START_TRIAL, StartTrial.Request())
     assert r.accepted is False and 'autostart' in r.message
-    r = call(ReleaseSolenoid, rc.SERVICE_RELEASE, ReleaseSolenoid.Request())
+    r = call(ReleaseSolenoid, fmt.SERVICE_RELEASE, ReleaseSolenoid.Request())
     assert r.accepted is True, r.message
     # now released: arming and releasing again are wrong-state calls
-    r = call(ArmSolenoid, rc.SERVICE_ARM, ArmSolenoid.Request(threshold_n=50.0))
+    r = call(ArmSolenoid, fmt.SERVICE_ARM, ArmSolenoid.Request(threshold_n=50.0))
     assert r.accepted is False and 'already released' in r.message
-    r = call(ReleaseSolenoid, rc.SERVICE_RELEASE, ReleaseSolenoid.Request())
+    r = call(ReleaseSolenoid, fmt.SERVICE_RELEASE, ReleaseSolenoid.Request())
     assert r.accepted is False and 'already released' in r.message
 
 
@@ -300,6 +301,6 @@ def test_sigterm_closes_the_bag(tmp_path):
     assert rig.returncode == 0, err
     assert 'Traceback' not in err
     data = read_bag(bag)          # a complete file: summary, indexes, readable messages
-    assert data.counts[rc.TOPIC_STRAIN_GAUGE] > 1000
-    assert np.array_equal(data.sequences[rc.TOPIC_STRAIN_GAUGE],
-                          np.arange(data.counts[rc.TOPIC_STRAIN_GAUGE]))
+    assert data.counts[fmt.STRAIN_GAUGE.topic] > 1000
+    assert np.array_equal(data.sequences[fmt.STRAIN_GAUGE.topic],
+                          np.arange(data.counts[fmt.STRAIN_GAUGE.topic]))

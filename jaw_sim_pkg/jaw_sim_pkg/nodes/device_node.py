@@ -62,9 +62,9 @@ class DeviceNode(Node):
         if not direct:
             self.create_subscription(BarStateBlock, fmt.BAR_STATE_BLOCK.ros_name,
                                      self._on_block, mm.RELIABLE_ALL)
-        self.create_service(ArmSolenoid, rc.SERVICE_ARM, self._arm)
-        self.create_service(ReleaseSolenoid, rc.SERVICE_RELEASE, self._release)
-        self.create_service(StartTrial, rc.SERVICE_START_TRIAL, self._start_trial)
+        self.create_service(ArmSolenoid, fmt.SERVICE_ARM, self._arm)
+        self.create_service(ReleaseSolenoid, fmt.SERVICE_RELEASE, self._release)
+        self.create_service(StartTrial, fmt.SERVICE_START_TRIAL, self._start_trial)
         self.finished = False
         self._trial_began_unix_ns = 0     # wall clock of the current trial's LOADING
 

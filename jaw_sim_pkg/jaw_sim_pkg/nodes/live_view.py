@@ -37,6 +37,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from ..recording import messages as msgs
 from ..recording.mcap_writer import message_definition, type_name
+from ..recording import format as fmt
 from ..rig import config as rc
 from . import messages as mm
 
@@ -51,12 +52,12 @@ DISPLAY_PERIOD_NS = int(round(1e9 / DISPLAY_RATE_HZ))
 
 # Streamed topics: True = thinned to the display rate, False = every message (low rate)
 _THINNED = {
-    rc.TOPIC_STRAIN_GAUGE: True,
-    rc.TOPIC_POSITION: True,
-    rc.TOPIC_RESISTANCE: True,
-    rc.TOPIC_JAW_STATE: True,
-    rc.TOPIC_EVENTS: False,
-    rc.TOPIC_TRIAL_CONDITION: False,
+    fmt.STRAIN_GAUGE.topic: True,
+    fmt.POSITION.topic: True,
+    fmt.RESISTANCE.topic: True,
+    fmt.JAW_STATE.topic: True,
+    fmt.EVENTS.topic: False,
+    fmt.TRIAL_CONDITION.topic: False,
 }
 LIVE_TOPICS = tuple(_THINNED)
 
@@ -80,9 +81,9 @@ class _Listener:
         self._view = view
 
     def on_subscribe(self, client, channel) -> None:
-        if channel.topic == rc.TOPIC_TRIAL_CONDITION and self._view.last_condition:
+        if channel.topic == fmt.TRIAL_CONDITION.topic and self._view.last_condition:
             data, t = self._view.last_condition
-            self._view.channels[rc.TOPIC_TRIAL_CONDITION].log(data, log_time=t)
+            self._view.channels[fmt.TRIAL_CONDITION.topic].log(data, log_time=t)
 
 
 class LiveViewNode(Node):
@@ -114,7 +115,7 @@ class LiveViewNode(Node):
 
     def _subscribe(self, topic: str, thinned: bool) -> None:
         channel = self.channels[topic]
-        stamped = topic != rc.TOPIC_TRIAL_CONDITION
+        stamped = topic != fmt.TRIAL_CONDITION.topic
         last_period = [-1]
 
         def forward(data: bytes) -> None:
@@ -133,10 +134,10 @@ class LiveViewNode(Node):
                 self.last_condition = (data, t)
             channel.log(data, log_time=t)
             self.forwarded[topic] += 1
-            if topic == rc.TOPIC_JAW_STATE:
+            if topic == fmt.JAW_STATE.topic:
                 self.server.broadcast_time(t)
 
-        qos = _CONDITION_QOS if topic == rc.TOPIC_TRIAL_CONDITION else _VIEW_QOS
+        qos = _CONDITION_QOS if topic == fmt.TRIAL_CONDITION.topic else _VIEW_QOS
         self.create_subscription(msgs.TOPIC_TYPES[topic], topic, forward, qos, raw=True)
 
     def close(self) -> None:
@@ -166,22 +167,22 @@ def layout():
     Foxglove shows the same plots as the live stream.
     """
     force = fl.PlotPanel(title='force [N]', config=fl.PlotConfig(
-        paths=[_series(f'{rc.TOPIC_STRAIN_GAUGE}.force_n', 'strain gauge (bite force)'),
-               _series(f'{rc.TOPIC_RESISTANCE}.f_resistance_n', 'Fresistance (device)'),
-               _series(f'{rc.TOPIC_JAW_STATE}.f_output_n', 'Foutput (model, incisors)')],
+        paths=[_series(f'{fmt.STRAIN_GAUGE.topic}.force_n', 'strain gauge (bite force)'),
+               _series(f'{fmt.RESISTANCE.topic}.f_resistance_n', 'Fresistance (device)'),
+               _series(f'{fmt.JAW_STATE.topic}.f_output_n', 'Foutput (model, incisors)')],
         y_axis_label='N', show_legend=True, legend_display='top'))
     position = fl.PlotPanel(title='position [m]', config=fl.PlotConfig(
-        paths=[_series(f'{rc.TOPIC_POSITION}.position_m', 'lower bar (position sensor)'),
-               _series(f'{rc.TOPIC_JAW_STATE}.mandible_position_m', 'mandible (model)')],
+        paths=[_series(f'{fmt.POSITION.topic}.position_m', 'lower bar (position sensor)'),
+               _series(f'{fmt.JAW_STATE.topic}.mandible_position_m', 'mandible (model)')],
         y_axis_label='m', show_legend=True, legend_display='top'))
     events = fl.StateTransitionsPanel(title='trial events', config=fl.StateTransitionsConfig(
-        paths=[fl.StateTransitionsSeries(value=f'{rc.TOPIC_EVENTS}.event', label='event',
+        paths=[fl.StateTransitionsSeries(value=f'{fmt.EVENTS.topic}.event', label='event',
                                          timestamp_method='headerStamp')],
         show_points=True))
     last_event = fl.RawMessagesPanel(title='last event', config=fl.RawMessagesConfig(
-        topic_path=rc.TOPIC_EVENTS, expansion='all'))
+        topic_path=fmt.EVENTS.topic, expansion='all'))
     condition = fl.RawMessagesPanel(title='trial condition', config=fl.RawMessagesConfig(
-        topic_path=rc.TOPIC_TRIAL_CONDITION, expansion='all'))
+        topic_path=fmt.TRIAL_CONDITION.topic, expansion='all'))
     side = fl.SplitContainer(direction='column', items=[
         fl.SplitItem(proportion=1, content=last_event),
         fl.SplitItem(proportion=1, content=condition)])

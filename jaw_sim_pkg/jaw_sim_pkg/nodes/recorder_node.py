@@ -44,7 +44,7 @@ def open_bag(config: rc.RigConfig, params=None, path: str | None = None, run_id:
              chunk_span_ns: int | None = 1_000_000, overwrite: bool | None = None
              ) -> McapBagWriter:
     """Open the run's bag with its metadata (raises RecordingError with one sentence)."""
-    path = path or config.bag_path or rc.default_bag_path(config.condition())
+    path = path or config.bag_path or fmt.default_bag_path(config.condition())
     writer = McapBagWriter(path, overwrite=config.overwrite if overwrite is None else overwrite,
                            chunk_span_ns=chunk_span_ns)
     writer.add_metadata(fmt.METADATA_RIG, recorder_metadata(config, params, run_id))

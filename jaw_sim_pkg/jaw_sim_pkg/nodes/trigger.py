@@ -28,7 +28,7 @@ from rclpy.executors import ExternalShutdownException  # noqa: E402
 
 from jaw_interfaces.srv import ArmSolenoid, ReleaseSolenoid, StartTrial  # noqa: E402
 
-from ..rig import config as rc  # noqa: E402
+from ..recording import format as fmt  # noqa: E402
 from . import messages as mm  # noqa: E402
 
 WAIT_S = 10.0
@@ -79,7 +79,7 @@ def _namespace(ns: str) -> str:
 
 def rig_namespaces(node) -> list[str]:
     """Namespaces of the rigs whose release service is on the graph ('/' for the root)."""
-    tail = '/' + rc.SERVICE_RELEASE
+    tail = '/' + fmt.SERVICE_RELEASE
     out = []
     for name, types in node.get_service_names_and_types():
         if name.endswith(tail) and 'jaw_interfaces/srv/ReleaseSolenoid' in types:
@@ -109,7 +109,7 @@ def find_rig(node, wanted: str | None, timeout_s: float):
         return None, (f'no rig in namespace {wanted} did answer within {timeout_s:g} s'
                       f'{others}'), 3
     if not found:
-        return None, (f'service {rc.SERVICE_RELEASE} did not answer within {timeout_s:g} s '
+        return None, (f'service {fmt.SERVICE_RELEASE} did not answer within {timeout_s:g} s '
                       '(is the rig running, with the same ROS_DOMAIN_ID?)'), 3
     if len(found) > 1:
         return None, (f'{len(found)} rigs answer ({", ".join(found)}); say which with '
@@ -132,9 +132,9 @@ def call(node, srv_type, name, request, timeout_s=WAIT_S):
 
 def _request(opts):
     if opts.command == 'arm':
-        return ArmSolenoid, rc.SERVICE_ARM, ArmSolenoid.Request(threshold_n=opts.threshold)
+        return ArmSolenoid, fmt.SERVICE_ARM, ArmSolenoid.Request(threshold_n=opts.threshold)
     if opts.command == 'release':
-        return ReleaseSolenoid, rc.SERVICE_RELEASE, ReleaseSolenoid.Request(
+        return ReleaseSolenoid, fmt.SERVICE_RELEASE, ReleaseSolenoid.Request(
             requested_unix_ns=INVOKED_UNIX_NS)
     req = StartTrial.Request()
     c = req.condition
@@ -142,7 +142,7 @@ def _request(opts):
     c.mouth_opening_m = opts.mouth_opening * 1e-3
     c.travel_distance_m = opts.travel_distance * 1e-3
     c.opener_force_n = opts.opener_force
-    return StartTrial, rc.SERVICE_START_TRIAL, req
+    return StartTrial, fmt.SERVICE_START_TRIAL, req
 
 
 def main(args=None):

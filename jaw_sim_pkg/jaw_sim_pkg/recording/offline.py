@@ -23,9 +23,9 @@ from . import messages as msgs
 from .mcap_writer import McapBagWriter
 from .metadata import rig_metadata
 
-MEASUREMENT_TOPICS = (fmt.SENSOR_BLOCK.topic, rc.TOPIC_STRAIN_GAUGE, rc.TOPIC_POSITION,
-                      rc.TOPIC_RESISTANCE, rc.TOPIC_JAW_STATE, rc.TOPIC_EVENTS,
-                      rc.TOPIC_TRIAL_CONDITION)
+MEASUREMENT_TOPICS = (fmt.SENSOR_BLOCK.topic, fmt.STRAIN_GAUGE.topic, fmt.POSITION.topic,
+                      fmt.RESISTANCE.topic, fmt.JAW_STATE.topic, fmt.EVENTS.topic,
+                      fmt.TRIAL_CONDITION.topic)
 
 
 def messages(run, config: rc.RigConfig, params=None) -> list:
@@ -57,32 +57,32 @@ def messages(run, config: rc.RigConfig, params=None) -> list:
         if counter % every:
             continue
         t = n * ns
-        if rc.TOPIC_STRAIN_GAUGE in topics:
-            out.append((t, t, rc.TOPIC_STRAIN_GAUGE, msgs.gauge_msg(
+        if fmt.STRAIN_GAUGE.topic in topics:
+            out.append((t, t, fmt.STRAIN_GAUGE.topic, msgs.gauge_msg(
                 n, counter, run.force_n[j], run.bridge_mv_v[j])))
-        if rc.TOPIC_POSITION in topics:
-            out.append((t, t, rc.TOPIC_POSITION, msgs.position_msg(n, counter,
-                                                                   run.position_m[j])))
-        if rc.TOPIC_RESISTANCE in topics:
-            out.append((t, t, rc.TOPIC_RESISTANCE, msgs.resistance_msg(
+        if fmt.POSITION.topic in topics:
+            out.append((t, t, fmt.POSITION.topic,
+                        msgs.position_msg(n, counter, run.position_m[j])))
+        if fmt.RESISTANCE.topic in topics:
+            out.append((t, t, fmt.RESISTANCE.topic, msgs.resistance_msg(
                 n, counter, run.holding[j], run.resistance[j])))
     latest = 0
     for e in run.events:
         latest = max(latest, e.sample * ns)
-        if rc.TOPIC_EVENTS in topics:
-            out.append((latest, e.sample * ns, rc.TOPIC_EVENTS, msgs.event_to_msg(e)))
-        if e.kind == fmt.EventKind.LOADING and rc.TOPIC_TRIAL_CONDITION in topics:
+        if fmt.EVENTS.topic in topics:
+            out.append((latest, e.sample * ns, fmt.EVENTS.topic, msgs.event_to_msg(e)))
+        if e.kind == fmt.EventKind.LOADING and fmt.TRIAL_CONDITION.topic in topics:
             # the device publishes the trial's condition right after its LOADING event; the
             # recorder stamps an unstamped message with the latest simulated time it saw
-            out.append((latest, latest, rc.TOPIC_TRIAL_CONDITION,
+            out.append((latest, latest, fmt.TRIAL_CONDITION.topic,
                         msgs.condition_to_msg(config.condition(), params)))
-    if rc.TOPIC_JAW_STATE in topics:
+    if fmt.JAW_STATE.topic in topics:
         dec = config.state_decimation
         recruit = run.jaw[:, [L.CH['closer_recruitment'], L.CH['opener_recruitment']]]
         counter = 0
         for i, n in enumerate(run.jaw_sample.tolist()):
             if n % dec == 0:
-                out.append((n * ns, n * ns, rc.TOPIC_JAW_STATE,
+                out.append((n * ns, n * ns, fmt.JAW_STATE.topic,
                             msgs.jaw_state_msg(n, counter, run.jaw[i], recruit[i])))
                 counter += 1
     rank = {t: i for i, t in enumerate(MEASUREMENT_TOPICS)}
@@ -113,7 +113,7 @@ def write(path, run, config: rc.RigConfig, params=None, extra_metadata=None,
         sink = BagSink(w, config.topics)        # the rig's own recording path
         for t, topic, msg in messages(run, config, params):
             sink.write(topic, serialize_message(msg), t)
-            if topic == rc.TOPIC_TRIAL_CONDITION:
+            if topic == fmt.TRIAL_CONDITION.topic:
                 sink.condition_metadata(msg)
         if extra_metadata:
             for name, record in extra_metadata.items():

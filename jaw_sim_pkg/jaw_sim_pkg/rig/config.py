@@ -26,22 +26,6 @@ STEP_RATE_HZ = 10000        # 1 / DT_S; sensor rates are this divided by an inte
 # rig within 0.1 um of the exact device model
 RIG_N_SUB = 2
 
-# Topics and services: defined once in recording.format (re-exported under the old names).
-TOPIC_CLOCK = fmt.CLOCK.topic
-TOPIC_JAW_STATE = fmt.JAW_STATE.topic
-TOPIC_BAR_STATE_BLOCK = fmt.BAR_STATE_BLOCK.topic
-TOPIC_RESISTANCE_BLOCK = fmt.RESISTANCE_BLOCK.topic
-TOPIC_RESISTANCE = fmt.RESISTANCE.topic
-TOPIC_STRAIN_GAUGE = fmt.STRAIN_GAUGE.topic
-TOPIC_POSITION = fmt.POSITION.topic
-TOPIC_EVENTS = fmt.EVENTS.topic
-TOPIC_TRIAL_CONDITION = fmt.TRIAL_CONDITION.topic
-SERVICE_ARM = fmt.SERVICE_ARM
-SERVICE_RELEASE = fmt.SERVICE_RELEASE
-SERVICE_START_TRIAL = fmt.SERVICE_START_TRIAL
-DEFAULT_TOPICS = fmt.DEFAULT_TOPICS
-default_bag_path = fmt.default_bag_path
-
 
 class ConfigError(ValueError):
     """A rig parameter outside what the rig allows; the message is one sentence."""
@@ -124,7 +108,7 @@ SPECS = (
                      '"none" = no recording)'),
     Spec('overwrite', False, 'bool', '',
          description='replace an existing file at bag_path (false: refuse to start)'),
-    Spec('topics', list(DEFAULT_TOPICS), 'str_list', '',
+    Spec('topics', list(fmt.DEFAULT_TOPICS), 'str_list', '',
          description='topics the recorder writes'),
     Spec('block_steps', 10, 'int', 'steps', 1, 100, 1.0,
          'lockstep block while the solenoid holds the bar (10 = 1 ms)'),
@@ -201,7 +185,7 @@ class RigConfig:
     realtime: bool = True
     bag_path: str = ''
     overwrite: bool = False
-    topics: tuple = DEFAULT_TOPICS
+    topics: tuple = fmt.DEFAULT_TOPICS
     block_steps: int = 10
     released_block_steps: int = 1
     ramp_rate_n_s: float = 500.0
