@@ -28,7 +28,10 @@ from .integrator import advance, hermite_crossing, invalidate, record, workspace
 from .parameters import INDEX, defaults
 
 DT_S = 1e-4
-N_SUB = 1   # internal steps per 0.1 ms output row (see above)
+# internal Radau steps per 0.1 ms output row: the model's default (see above).  Every n_sub
+# and *_N_SUB in the package means this count; they differ by what they integrate (the rig:
+# rig.config.RIG_N_SUB, the synthesized recordings: diagnosis.synth.SYNTH_N_SUB)
+N_SUB = 1
 RELEASE_LEVEL = 2   # the first step after the release as 2**RELEASE_LEVEL sub-steps
 # the hold is integrated only in a kernel with a state hook (``model.state_hook`` compiles a
 # copy of ``_run`` with this True): without one the static bite is an exact equilibrium
@@ -116,7 +119,7 @@ def _round_robin(n_trials: int, n_threads: int) -> np.ndarray:
 
 
 @dataclasses.dataclass
-class Trial:
+class SimulatedTrial:
     """One simulated trial: the recorded channels and its summary numbers (SI units)."""
 
     condition: Condition
@@ -160,7 +163,7 @@ def _kernel(kernel):
 
 def simulate_batch(conditions, params=None, *, static_s=0.005, after_impact_s=0.010,
                    t_max_s=0.2, dt_s=DT_S, n_sub=N_SUB, aux_hooks=None,
-                   kernel=None, state_hook=None, hook_q=None) -> list[Trial]:
+                   kernel=None, state_hook=None, hook_q=None) -> list[SimulatedTrial]:
     """
     Simulate many trials in one parallel call.
 
@@ -180,7 +183,7 @@ def simulate_batch(conditions, params=None, *, static_s=0.005, after_impact_s=0.
     p = defaults() if params is None else np.asarray(params, dtype=np.float64)
     P = np.array(np.broadcast_to(p, (nb, p.shape[-1])), dtype=np.float64)
     if state_hook is not None:
-        from . import state_hook as hooked
+        from . import state_hook as hooked    # here: state_hook imports this module
         P = np.ascontiguousarray(P)     # one compiled layout for the hooked kernel
         Q = np.asarray(hook_q, dtype=np.float64).reshape(nb, -1)
         AUX = np.zeros((nb, hooked.aux_size(Q.shape[1])))
@@ -207,7 +210,7 @@ def simulate_batch(conditions, params=None, *, static_s=0.005, after_impact_s=0.
         kernel = 'scalar'
         run, run_batch = hooked.kernels(state_hook)
     if kernel == 'simd':
-        from .simd import run_batch
+        from .simd import run_batch     # here: simd imports this module
         run_batch(P, AUX, Y, dt_s, n_sub, n_static, after_impact_s, t_max_s, OUT, SUM)
     elif nb == 1:   # one trial: the parallel loop's thread start-up would cost more than it gives
         run(P[0], AUX[0], Y[0], dt_s, n_sub, n_static, after_impact_s, t_max_s, OUT[0], SUM[0])
@@ -220,11 +223,12 @@ def simulate_batch(conditions, params=None, *, static_s=0.005, after_impact_s=0.
     trials = []
     for b, c in enumerate(conditions):
         n = int(SUM[b, 0])
-        trials.append(Trial(c, OUT[b, :n].copy(), float(SUM[b, 1]), float(SUM[b, 2]),
-                            bool(SUM[b, 3] > 0.5), (float(recruit[b, 0]), float(recruit[b, 1]))))
+        trials.append(SimulatedTrial(c, OUT[b, :n].copy(), float(SUM[b, 1]), float(SUM[b, 2]),
+                                     bool(SUM[b, 3] > 0.5),
+                                     (float(recruit[b, 0]), float(recruit[b, 1]))))
     return trials
 
 
-def simulate(condition: Condition, params=None, **kw) -> Trial:
+def simulate(condition: Condition, params=None, **kw) -> SimulatedTrial:
     """Simulate one trial (see ``simulate_batch`` for the keywords)."""
     return simulate_batch([condition], params, **kw)[0]

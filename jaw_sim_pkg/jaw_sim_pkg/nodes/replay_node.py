@@ -27,10 +27,19 @@ after a warning.
 from __future__ import annotations
 
 import argparse
-import importlib
 import sys
 import time
 import warnings
+
+import rclpy
+import yaml
+from rclpy.duration import Duration
+from rclpy.executors import ExternalShutdownException
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from ..analysis import bags
+from ..recording import format as fmt
+from .messages import split_ros_args
 
 ACK_TIMEOUT_S = 10.0
 BEHIND_S = 0.1         # lag behind the recorded pace that is worth a warning
@@ -60,16 +69,8 @@ def schedule(messages, rate: float = 1.0, start_offset_s: float = 0.0):
     return [((k - t0) * 1e-9 / rate, m) for k, m in keyed if k >= t0]
 
 
-def message_class(type_name: str):
-    """Return the generated Python class of 'pkg/msg/Type' (ImportError if not installed)."""
-    pkg, kind, name = type_name.split('/')
-    return getattr(importlib.import_module(f'{pkg}.{kind}'), name)
-
-
 def qos_of(channel_metadata: dict):
     """Return the QoS the bag recorded for a channel (rosbag2's offered_qos_profiles)."""
-    import yaml
-    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
     text = channel_metadata.get('offered_qos_profiles', '')
     try:
         profiles = yaml.safe_load(text) if text else None
@@ -114,7 +115,6 @@ def _fail(text: str) -> int:
 
 def main(args=None):
     """Play a bag (see the module docstring)."""
-    from .messages import split_ros_args
     argv, ros_args = split_ros_args(sys.argv[1:] if args is None else args)
     try:
         opts = _parser().parse_args(argv)
@@ -124,7 +124,6 @@ def main(args=None):
         return _fail(f'--rate {opts.rate:g}: must be > 0')
     if opts.start_offset < 0.0:
         return _fail(f'--start-offset {opts.start_offset:g}: must be >= 0')
-    from ..analysis import bags
     try:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter('always', bags.TruncatedBagWarning)
@@ -148,7 +147,7 @@ def main(args=None):
     if not messages:
         return _fail(f'{opts.bag}: no message on {", ".join(topics)}')
     try:
-        types = {t: message_class(sc.channels[t].type) for t in topics}
+        types = {t: fmt.message_class(sc.channels[t].type) for t in topics}
     except (ImportError, AttributeError, ValueError) as error:
         return _fail(f'{opts.bag}: a message type is not available here ({error}); source '
                      'ros2_ws/env.sh')
@@ -160,9 +159,6 @@ def main(args=None):
 
 
 def _play(opts, sc, topics, types, plan, ros_args) -> int:
-    import rclpy
-    from rclpy.duration import Duration
-    from rclpy.executors import ExternalShutdownException
     try:
         ros = rclpy.init(args=['replay'] + ros_args)
     except Exception as error:  # noqa: BLE001  a malformed --ros-args line

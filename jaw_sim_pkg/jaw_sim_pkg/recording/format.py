@@ -14,12 +14,13 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import importlib
 import math
 import os
 import time
 
 from .. import model
-from ..model.parameters import INDEX as P_INDEX
+from ..model.parameters import INDEX
 from ..model.parameters import defaults
 
 NS_PER_SAMPLE = 100_000        # 0.1 ms: rig sample n is stamped exactly n * 100000 ns
@@ -41,6 +42,12 @@ class Channel:
     def ros_name(self) -> str:
         """Return the node-relative name on the ROS graph (a namespace applies to it)."""
         return self.topic.lstrip('/')
+
+
+def message_class(full_type: str):
+    """Return the generated message class of 'pkg/msg/Type' (ImportError if not installed)."""
+    pkg, kind, name = full_type.split('/')
+    return getattr(importlib.import_module(f'{pkg}.{kind}'), name)
 
 
 CLOCK = Channel('/clock', 'rosgraph_msgs/msg/Clock')
@@ -94,7 +101,7 @@ FLUSH_TOPICS = frozenset((EVENTS.topic, TRIAL_CONDITION.topic))
 
 def tuned_opener_force_n() -> float:
     """Return the registry's Fopeners [N], used by a condition without its own."""
-    return float(defaults()[P_INDEX['opener_force']])
+    return float(defaults()[INDEX['opener_force']])
 
 
 def opener_force_n(cond: model.Condition, params=None) -> float:
@@ -102,7 +109,7 @@ def opener_force_n(cond: model.Condition, params=None) -> float:
     if cond.opener_force_n is not None:
         return float(cond.opener_force_n)
     p = defaults() if params is None else params
-    return float(p[P_INDEX['opener_force']])
+    return float(p[INDEX['opener_force']])
 
 
 def condition_fields(cond: model.Condition, params=None) -> dict:

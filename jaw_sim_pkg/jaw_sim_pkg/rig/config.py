@@ -15,31 +15,16 @@ import math
 from .. import model
 from ..model import conditions as model_conditions
 from ..model import equilibrium
-from ..model.parameters import INDEX as P_INDEX
+from ..model.parameters import INDEX
 from ..recording import format as fmt
 
 DT_S = 1e-4                 # the model's output step (the paper's 0.1 ms)
 STEP_RATE_HZ = 10000        # 1 / DT_S; sensor rates are this divided by an integer
-# internal Radau steps per output step: two, where the offline model takes one, because the
-# device enters each 0.1 ms block as a linearization of Fresistance (the magnet decays in
-# 0.1 ms), and the finer step keeps the rig within 0.1 um of the exact device model
-N_SUB = 2
-
-# Topics and services: defined once in recording.format (re-exported under the old names).
-TOPIC_CLOCK = fmt.CLOCK.topic
-TOPIC_JAW_STATE = fmt.JAW_STATE.topic
-TOPIC_BAR_STATE_BLOCK = fmt.BAR_STATE_BLOCK.topic
-TOPIC_RESISTANCE_BLOCK = fmt.RESISTANCE_BLOCK.topic
-TOPIC_RESISTANCE = fmt.RESISTANCE.topic
-TOPIC_STRAIN_GAUGE = fmt.STRAIN_GAUGE.topic
-TOPIC_POSITION = fmt.POSITION.topic
-TOPIC_EVENTS = fmt.EVENTS.topic
-TOPIC_TRIAL_CONDITION = fmt.TRIAL_CONDITION.topic
-SERVICE_ARM = fmt.SERVICE_ARM
-SERVICE_RELEASE = fmt.SERVICE_RELEASE
-SERVICE_START_TRIAL = fmt.SERVICE_START_TRIAL
-DEFAULT_TOPICS = fmt.DEFAULT_TOPICS
-default_bag_path = fmt.default_bag_path
+# internal Radau steps per 0.1 ms output step in the rig's simulator (the model's own
+# default is model.simulate.N_SUB = 1): two, because the device enters each 0.1 ms block as
+# a linearization of Fresistance (the magnet decays in 0.1 ms), and the finer step keeps the
+# rig within 0.1 um of the exact device model
+RIG_N_SUB = 2
 
 
 class ConfigError(ValueError):
@@ -80,7 +65,7 @@ class Spec:
         return value * (1.0 / self.to_si) if self.to_si != 1.0 else value
 
 
-_OPENER_TUNED_N = float(model.defaults()[P_INDEX['opener_force']])
+_OPENER_TUNED_N = float(model.defaults()[INDEX['opener_force']])
 _F_LO, _F_HI = model_conditions.FSTART_RANGE_N
 _MO_LO, _MO_HI = model_conditions.MOUTH_OPENING_RANGE_M
 _TD_LO, _TD_HI = model_conditions.TRAVEL_RANGE_M
@@ -123,7 +108,7 @@ SPECS = (
                      '"none" = no recording)'),
     Spec('overwrite', False, 'bool', '',
          description='replace an existing file at bag_path (false: refuse to start)'),
-    Spec('topics', list(DEFAULT_TOPICS), 'str_list', '',
+    Spec('topics', list(fmt.DEFAULT_TOPICS), 'str_list', '',
          description='topics the recorder writes'),
     Spec('block_steps', 10, 'int', 'steps', 1, 100, 1.0,
          'lockstep block while the solenoid holds the bar (10 = 1 ms)'),
@@ -200,7 +185,7 @@ class RigConfig:
     realtime: bool = True
     bag_path: str = ''
     overwrite: bool = False
-    topics: tuple = DEFAULT_TOPICS
+    topics: tuple = fmt.DEFAULT_TOPICS
     block_steps: int = 10
     released_block_steps: int = 1
     ramp_rate_n_s: float = 500.0
@@ -435,4 +420,4 @@ def check_condition(cond: model.Condition, params=None) -> None:
 
 
 def _opener(p, cond):
-    return p[P_INDEX['opener_force']] if cond.opener_force_n is None else cond.opener_force_n
+    return p[INDEX['opener_force']] if cond.opener_force_n is None else cond.opener_force_n

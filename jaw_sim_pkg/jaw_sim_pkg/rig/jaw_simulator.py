@@ -22,7 +22,7 @@ import numpy as np
 from ..model import layout as L
 from ..model.dynamics import evaluate
 from ..model.integrator import step_block
-from .config import DT_S, N_SUB
+from .config import DT_S, RIG_N_SUB
 from .subject import Phase, Subject
 
 
@@ -54,7 +54,7 @@ class Snapshot:
 class JawSimulator:
     """Model state y/aux at global sample ``n`` (time n * dt) and the subject driving it."""
 
-    def __init__(self, params: np.ndarray, dt_s: float = DT_S, n_sub: int = N_SUB):
+    def __init__(self, params: np.ndarray, dt_s: float = DT_S, n_sub: int = RIG_N_SUB):
         self.p = np.ascontiguousarray(params, dtype=np.float64)
         self.dt_s = dt_s
         self.n_sub = n_sub
@@ -124,7 +124,7 @@ class JawSimulator:
         if self.phase == Phase.RELEASED:
             # t at the block start as n * dt (not accumulated): the same in every replay
             step_block(self.n * self.dt_s, self.y, self.dt_s, n_steps, self.n_sub, self.p,
-                       self.aux, out)
+                       self.aux, out, f' after the release in {self.subject.condition.label}')
             self.n += n_steps
             self.phase_samples += n_steps
             phases[:] = Phase.RELEASED
