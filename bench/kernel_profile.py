@@ -275,13 +275,16 @@ def python_side(n_trials, p, repeats) -> dict:
     OUT = out_array()
     SUM = np.tile([300.0, 0.01, 1.0, 1.0], (n_trials, 1))
 
-    def trials():
-        return [sim.SimulatedTrial(c, OUT[b, :int(SUM[b, 0])].copy(), float(SUM[b, 1]),
+    def trials(copy):
+        return [sim.SimulatedTrial(c, OUT[b, :int(SUM[b, 0])].copy() if copy else
+                                   OUT[b, :int(SUM[b, 0])], float(SUM[b, 1]),
                                    float(SUM[b, 2]), bool(SUM[b, 3] > 0.5), (0.5, 0.1))
                 for b, c in enumerate(conds)]
+    # simulate_batch gives views of its output array (it copied each trial's rows before)
     return {k: _median_time(fn, repeats) / n_trials
             for k, fn in (('static_state', statics), ('output_array', out_array),
-                          ('trial_objects', trials))}
+                          ('trials as copies', lambda: trials(True)),
+                          ('trials as views', lambda: trials(False)))}
 
 
 def report(c: Counts, n_trials: int, t: dict, batch_s: float) -> str:

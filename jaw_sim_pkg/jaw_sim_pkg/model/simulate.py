@@ -123,7 +123,9 @@ class SimulatedTrial:
     """One simulated trial: the recorded channels and its summary numbers (SI units)."""
 
     condition: Condition
-    data: np.ndarray            # rows x layout.CHANNELS
+    # rows x layout.CHANNELS; from ``simulate_batch`` a view of the batch's output array
+    # (the trials' rows never overlap)
+    data: np.ndarray
     impact_time_s: float
     impact_velocity_m_s: float
     converged: bool
@@ -223,7 +225,10 @@ def simulate_batch(conditions, params=None, *, static_s=0.005, after_impact_s=0.
     trials = []
     for b, c in enumerate(conditions):
         n = int(SUM[b, 0])
-        trials.append(SimulatedTrial(c, OUT[b, :n].copy(), float(SUM[b, 1]), float(SUM[b, 2]),
+        # a view, not a copy: a copy of the rows into fresh pages costs some 150 us per trial
+        # (bench/kernel_profile.py); the rows past n are never written, and their untouched
+        # pages take no memory
+        trials.append(SimulatedTrial(c, OUT[b, :n], float(SUM[b, 1]), float(SUM[b, 2]),
                                      bool(SUM[b, 3] > 0.5),
                                      (float(recruit[b, 0]), float(recruit[b, 1]))))
     return trials
