@@ -374,12 +374,26 @@ def before_after(commit: str, conditions, p, repeats) -> str:
     return '\n'.join(lines)
 
 
+def flop_limits(c: Counts, n_trials: int) -> dict:
+    """Seconds per trial at ``bench/flops.py``'s two limits, for these counts (1 core)."""
+    sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
+    import flops
+    # every evaluation here is after the release (the hold is not integrated); the held rows
+    # but the first are copies, not evaluations
+    counts = flops.Counts(rhs_released=c.rhs_stage + c.rhs_jacobian,
+                          evaluate_released=c.rows - n_trials, evaluate_held=n_trials)
+    rates = flops.machine_rates()
+    return {'libm': flops.limit_s(counts, rates) / n_trials,
+            'strict': flops.limit_s(counts, rates, flops.TRANSCENDENTAL_FLOPS) / n_trials}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     ap.add_argument('--repeats', type=int, default=5)
     ap.add_argument('--python-trials', type=int, default=1300)
     ap.add_argument('--before', metavar='COMMIT', help='also time the kernel of this commit')
     ap.add_argument('--only-before', action='store_true', help='skip the profile')
+    ap.add_argument('--flops', action='store_true', help="ratios to bench/flops.py's limits")
     a = ap.parse_args(argv)
     p = defaults()
     conds = experiment_grid()
@@ -391,6 +405,11 @@ def main(argv=None) -> int:
     t = piece_times(p, a.repeats)
     batch_s = batch_time(conds, p, a.repeats)
     print(report(c, len(conds), t, batch_s))
+    if a.flops:
+        lim = flop_limits(c, len(conds))
+        print('batch on 1 thread against bench/flops.py\'s limits: '
+              + ', '.join(f'{batch_s / len(conds) / v:.1f}x the {k} limit'
+                          for k, v in lim.items()))
     py = python_side(a.python_trials, p, a.repeats)
     print(f'Python side per trial ({a.python_trials} trials): '
           + ', '.join(f'{k} {v * 1e6:.1f} us' for k, v in py.items())
