@@ -402,6 +402,12 @@ def _select(data, pool, budget, progress, max_effects) -> Diagnosis:
     current, accepted, removed = eliminate(data, current, accepted, budget)
     unconfirmed = [c for c in accepted if c.provisional and not confirmed(data, current, c)]
     if unconfirmed:
+        # the final model polished (another budget from its optimum, on its Jacobian) before
+        # its windows are judged: a fit stopped by its budget leaves a window above the noise
+        # that the converged one brings down (a hinge damping: 1.8 -> 1.2 x the floor)
+        current = polish(data, current, budget)
+        unconfirmed = [c for c in accepted if c.provisional and not confirmed(data, current, c)]
+    if unconfirmed:
         # the final model leaves a provisionally accepted mechanism's window above the noise:
         # what it explains is partial, so nothing is named with confidence
         alikes = alikes or [c.mechanism.name for c in accepted]
