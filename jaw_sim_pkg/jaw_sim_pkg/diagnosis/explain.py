@@ -100,13 +100,21 @@ class Diagnosis:
 
 @dataclasses.dataclass
 class Screen:
-    """A candidate's screening: profiled chi-square and where the full refit starts."""
+    """A candidate's screening: its gain, and the short fit the full refit starts from."""
 
     mechanism: Mechanism
     delta_bic: float
-    start_unit: np.ndarray
-    values: dict
-    fit: FitResult | None = None    # the screening's short fit (its Jacobian starts the refit)
+    fit: FitResult     # the screening's short fit (its Jacobian starts the refit)
+
+    @property
+    def start_unit(self) -> np.ndarray:
+        """Return where the full refit starts, in [0, 1] coordinates."""
+        return self.fit.unit_x
+
+    @property
+    def values(self) -> dict:
+        """Return the mechanism values the screening reached."""
+        return self.fit.values
 
 
 def candidates_of(mechanisms) -> list[Mechanism]:
@@ -150,8 +158,7 @@ def screen(data, current: FitResult, mech: Mechanism) -> Screen:
                 values=values, reuse=current, final_jacobian=False, max_refresh=0)
         if best is None or f.chi2 + f.prior_chi2 < best.chi2 + best.prior_chi2:
             best = f
-    return Screen(mech, float(current.bic() - best.bic()), best.unit_x, dict(best.values),
-                  best)
+    return Screen(mech, float(current.bic() - best.bic()), best)
 
 
 def loco_chi2(f: FitResult) -> float:
@@ -262,7 +269,7 @@ def refit_candidate(data, current: FitResult, s: Screen, budget) -> FitResult:
     """
     return fit(data, current.mechanisms + [s.mechanism], start=current.params, budget=budget,
                free=_base_free(current), start_unit=s.start_unit,
-               reuse=s.fit if s.fit is not None else current)
+               reuse=s.fit)
 
 
 def select_round(data, current: FitResult, remaining, budget, round_, progress=None):

@@ -64,9 +64,6 @@ XTOL = 1e-7
 LAMBDA_MAX = 1e8
 RADIUS_MAX = 1.0       # the trust radius (max-norm of a step, unit-box coordinates)
 RADIUS_MIN = 1e-6
-GEODESIC = False
-GEODESIC_H = 0.1
-GEODESIC_ALPHA = 0.75
 
 
 def _free_mask(x, g):
@@ -77,7 +74,7 @@ def _free_mask(x, g):
 
 
 def least_squares_lm(fun, jac, x0, max_steps: int, *, jac0=None, ftol=FTOL, gtol=GTOL,
-                     xtol=XTOL, lam0=1e-3, radius0=0.2, geodesic=None,
+                     xtol=XTOL, lam0=1e-3, radius0=0.2,
                      final_jacobian=True, max_refresh=None) -> Result:
     """
     Minimize ``sum(fun(x)**2)`` over the unit box from ``x0``.
@@ -91,7 +88,6 @@ def least_squares_lm(fun, jac, x0, max_steps: int, *, jac0=None, ftol=FTOL, gtol
     caps the finite-difference Jacobians after the first (None: as many as steps fail on an
     updated one); at the cap a failed step only raises the damping.
     """
-    geodesic = GEODESIC if geodesic is None else geodesic
     x = np.clip(np.asarray(x0, dtype=np.float64), 0.0, 1.0)
     r = fun(x)
     cost = float(r @ r)
@@ -140,20 +136,6 @@ def least_squares_lm(fun, jac, x0, max_steps: int, *, jac0=None, ftol=FTOL, gtol
             step_f = -np.linalg.lstsq(a, g[free], rcond=None)[0]
         step = np.zeros_like(x)
         step[free] = step_f
-        if geodesic:
-            # geodesic acceleration (Transtrum and Sethna 2012): the second directional
-            # derivative along the step bends it along a curved valley; one residual more
-            hv = GEODESIC_H
-            x_h = np.clip(x + hv * step, 0.0, 1.0)
-            r_h = fun(x_h)
-            nfev += 1
-            r_vv = (2.0 / hv) * ((r_h - r) / hv - J @ step)
-            try:
-                acc_f = -np.linalg.solve(a, J[:, free].T @ r_vv)
-            except np.linalg.LinAlgError:
-                acc_f = np.zeros(int(free.sum()))
-            if 2.0 * np.linalg.norm(acc_f) <= GEODESIC_ALPHA * np.linalg.norm(step_f):
-                step[free] = step_f + 0.5 * acc_f
         # a trust radius in the unit box caps the damped step: far from the optimum (an impact
         # spike misaligned in time) a Gauss-Newton step can leave the region the model can
         # integrate at all, and such failed steps would spend the budget
