@@ -9,6 +9,7 @@ refused with one line before any fit.
 """
 
 import dataclasses
+import math
 import textwrap
 
 import numba
@@ -16,11 +17,13 @@ import numpy as np
 import pytest
 
 import _cli as cli
-from jaw_sim_pkg.diagnosis import refit
-from jaw_sim_pkg.diagnosis.dataset import group
+from jaw_sim_pkg.diagnosis import predict as predict_mod, refit
+from jaw_sim_pkg.diagnosis.dataset import PRE_S, group
+from jaw_sim_pkg.diagnosis.predict import predict
 from jaw_sim_pkg.diagnosis.synth import Protocol, synthesize
-from jaw_sim_pkg.mechanisms import PluginError, load_plugin
-from jaw_sim_pkg.mechanisms.hooks import batch_state_hook
+from jaw_sim_pkg.mechanisms import LIBRARY, PluginError, load_plugin
+from jaw_sim_pkg.mechanisms.hooks import (DRAWS, DRAWS_SEED, apply_sensors, batch_state_hook,
+                                          is_stochastic)
 from jaw_sim_pkg.mechanisms.base import fill_tables, table_times
 from jaw_sim_pkg.model import Condition
 from jaw_sim_pkg.model.parameters import INDEX, defaults
@@ -176,6 +179,102 @@ def test_synthesis_and_prediction_agree_on_the_hook(name):
     assert np.max(np.abs(r_off)) > 5.0, np.max(np.abs(r_off))
 
 
+# --- per-trial randomness: the finder predicts the expectation over trials ----------------
+
+def _subject(trials):
+    return [cd for cd in group(trials) if cd.fixture is None]
+
+
+def test_a_mechanism_without_randomness_is_predicted_from_one_trial_per_condition():
+    """Not stochastic: one trial per condition, trial and rng None, held 5 ms (bit for bit)."""
+    for m in list(LIBRARY.values()) + [_example(n) for n in (
+            'hinge_viscous_friction', 'opener_stretch_reflex', 'strain_gauge_drift')]:
+        assert not is_stochastic(m, m.defaults(), COND), m.name
+    mech = _example('hinge_viscous_friction')
+    vals = {'hinge_damping_n_s_m': 20.0}
+    data = _subject(synthesize('none', 2, 0.5, NOISE_FREE)[0])
+    got = predict(data, defaults(), mech, vals)
+    # the one trial per condition, by hand
+    p = mech.apply(defaults(), vals)
+    conds = predict_mod.release_conditions(data, p)
+    hook, q = batch_state_hook([mech], vals, conds)
+    dt = float(data[0].t_s[1] - data[0].t_s[0])
+    sims = simulate_batch(conds, np.repeat(p[None, :], len(conds), axis=0),
+                          static_s=PRE_S + 2e-3, t_max_s=max(cd.t_s[-1] for cd in data) + 1e-3,
+                          after_impact_s=predict_mod.AFTER_IMPACT_S, n_sub=predict_mod.N_SUB,
+                          kernel=predict_mod.KERNEL, state_hook=hook, hook_q=q)
+    for cd, tr, row in zip(data, sims, got):
+        f = tr['f_output_n'].copy()
+        f[tr.t < 0.0] = predict_mod.true_force(cd.hold_force(tr.t[tr.t < 0.0]), p)
+        f, x = predict_mod.sensor_view(tr.t, f, tr['lower_bar_position_m'], p, dt)
+        f, x = apply_sensors([mech], vals, cd.condition, tr.t, f, x)
+        assert np.array_equal(row['force_n'], np.interp(cd.t_s, tr.t, f))
+        assert np.array_equal(row['position_m'], np.interp(cd.t_s, tr.t, x))
+
+
+def test_a_mechanism_drawing_from_its_generator_is_stochastic_unless_it_says_otherwise():
+    mech = _example('physiological_tremor')
+    assert is_stochastic(mech, mech.defaults(), COND)       # it draws a hold phase
+    mech.stochastic = False
+    assert not is_stochastic(mech, mech.defaults(), COND)
+    hinge = _example('hinge_viscous_friction')
+    hinge.stochastic = True
+    assert is_stochastic(hinge, hinge.defaults(), COND)
+
+
+def test_the_finder_predicts_a_stochastic_mechanism_as_the_mean_of_synthesis_trials():
+    """
+    The finder's expectation is the mean of DRAWS trials through synthesis's own hooks.
+
+    A noise-free set of DRAWS repeats with the finder's seed holds the finder's draws: from
+    the same bite, prediction and data mean agree to rounding (one code path); two
+    predictions are identical (common random numbers).
+    """
+    mech = _example('physiological_tremor')
+    vals = {'tremor_force_n': 2.5}
+    prot = dataclasses.replace(NOISE_FREE, fstarts_n=(40.0, 100.0), mouth_openings_m=(0.0335,),
+                               repeats=DRAWS)
+    data = _subject(synthesize(mech.name, DRAWS_SEED, 0.5, prot, mech, settings=vals)[0])
+    bite = [dataclasses.replace(cd, hold_line=(cd.condition.fstart_n, 0.0)) for cd in data]
+    pr = predict(bite, defaults(), mech, vals)
+    again = predict(bite, defaults(), mech, vals)
+    for cd, row, row2 in zip(data, pr, again):
+        moving = cd.t_s >= 0.0
+        assert np.array_equal(row['position_m'], row2['position_m'])
+        assert np.ptp(cd.position_m[:, moving], axis=0).max() > 1e-6    # the trials differ
+        for s, tol in (('force_n', 1e-9), ('position_m', 1e-12)):
+            assert np.max(np.abs(cd.mean(s) - row[s])[moving]) < tol
+
+
+def test_a_hold_push_moves_the_held_line_but_not_the_movement():
+    """
+    Why the random hold tremor defeats a finder that reads the bite from the held line.
+
+    The tremor pushes the mandible shut while held (phase -90 degrees): the strain gauge
+    reads a bite 2.4 N above the muscles' 40 N, and the reset at the release takes the push
+    away, so the movement is that of the muscles' bite.  Released from the held line, the
+    prediction is wrong by some 200 um; from the muscles' bite, it is the data.
+    """
+    class Fixed(type(_example('physiological_tremor'))):
+        stochastic = True     # the mean of identical draws: the 10 ms hold of synthesis
+
+        def hook_values(self, values, condition, trial=None, rng=None):
+            a = values['tremor_force_n']
+            return np.array([a, self.frequency_hz, a, -0.5 * math.pi])
+
+    mech = Fixed()
+    vals = {'tremor_force_n': 2.5}
+    prot = dataclasses.replace(NOISE_FREE, fstarts_n=(40.0,), mouth_openings_m=(0.0245,))
+    cd = _subject(synthesize(mech.name, 1, 0.5, prot, mech, settings=vals)[0])[0]
+    assert cd.release_force_n == pytest.approx(40.0 + 0.97 * 2.5, abs=0.1)
+    held = predict([cd], defaults(), mech, vals)[0]
+    bite = predict([dataclasses.replace(cd, hold_line=(40.0, 0.0))], defaults(), mech, vals)[0]
+    moving = cd.t_s >= 0.0
+    miss = np.max(np.abs(cd.mean('position_m') - held['position_m'])[moving])
+    assert miss > 100e-6, miss
+    assert np.max(np.abs(cd.mean('position_m') - bite['position_m'])[moving]) < 1e-12
+
+
 # --- the finder, given the example's file ---------------------------------------------------
 
 SMALL = Protocol(fstarts_n=(40.0, 100.0), mouth_openings_m=(0.0245, 0.0335),
@@ -241,6 +340,7 @@ BAD = [
      'state_hook does not compile with numba'),
     (dict(extra='    def hook_values(self, values, condition, trial=None, rng=None):\n'
           '        return np.array([np.nan])\n'), 'hook_values returned NaN or infinite'),
+    (dict(extra="    stochastic = 'yes'\n"), "stochastic must be True, False or None"),
     (dict(extra='    def hook_values(self, values, condition, trial=None, rng=None):\n'
           '        return np.ones((2, 2))\n'), 'hook_values returned shape (2, 2)'),
     (dict(extra='    def sensor(self, values, condition, t_s, force_n, position_m, trial=None,'
@@ -273,7 +373,7 @@ def test_a_bad_hook_is_refused_with_one_line_naming_it(tmp_path, kwargs, expect)
     assert expect in msg and str(f) in msg and 'p_hook' in msg and '\n' not in msg, msg
 
 
-@pytest.mark.parametrize('kwargs, expect', [BAD[2], BAD[7], BAD[10]])
+@pytest.mark.parametrize('kwargs, expect', [BAD[2], BAD[7], BAD[11]])
 def test_the_command_line_exits_2_on_a_bad_hook(tmp_path, kwargs, expect):
     f = _plugin(tmp_path, **kwargs)
     cli.assert_refused_in_one_line(cli.list_mechanisms(f), expect)

@@ -7,7 +7,9 @@ the strain gauge's calibration), so a subject released during the ramp is releas
 force the ramp had reached.  Before the release the predicted force *is* that held bite (the
 subject's force is the experiment's input, not the model's output); from the release on it
 is the model's.  Several mechanisms may act at once: parameter slots are set in turn, table
-forces add and recruitment multipliers multiply.
+forces add and recruitment multipliers multiply.  A mechanism with per-trial randomness is
+predicted as its expectation over trials, the mean of a fixed set of seeded draws
+(``predict_many``).
 """
 
 from __future__ import annotations
@@ -18,7 +20,8 @@ from collections.abc import Sequence
 import numpy as np
 
 from ..mechanisms.base import Mechanism, check_tables, fill_tables, table_times
-from ..mechanisms.hooks import apply_sensors, batch_state_hook, check_hooked_trials
+from ..mechanisms.hooks import (DRAWS, DRAWS_SEED, apply_sensors, batch_state_hook,
+                                check_hooked_trials, is_stochastic)
 from ..model import sensors, simulate_batch
 from ..model.conditions import FSTART_RANGE_N
 from ..model.parameters import INDEX
@@ -102,6 +105,9 @@ KERNEL = 'scalar'
 # integrate this long past each trial's own impact: the recordings' window plus a margin for
 # a model whose impact comes earlier than the data's (beyond it the last value holds)
 AFTER_IMPACT_S = POST_IMPACT_S + 3e-3
+# the hold synthesis integrates before the release (with a state hook), and the finder's draws
+# of a stochastic mechanism too: a random hold effect starts as it did in the data
+SYNTH_HOLD_S = 0.01
 
 
 def release_conditions(data: list[ConditionData], params) -> list:
@@ -127,6 +133,13 @@ def predict(data: list[ConditionData], params: np.ndarray, mechanism=None,
     return predict_many(data, [(params, values)], mechanism, signals, n_sub)[0]
 
 
+def trial_draws(mechanisms, values: dict | None, data: list[ConditionData]) -> int:
+    """Return the trials per condition a prediction averages: ``DRAWS`` if stochastic, else 1."""
+    if any(is_stochastic(m, values or {}, data[0].condition) for m in mechanisms):
+        return DRAWS
+    return 1
+
+
 def predict_many(data: list[ConditionData], points, mechanism=None, signals=SIGNALS,
                  n_sub: int = N_SUB) -> list[list[dict]]:
     """
@@ -135,42 +148,62 @@ def predict_many(data: list[ConditionData], points, mechanism=None, signals=SIGN
     ``points``: (registry vector, mechanism values) pairs.  A finite-difference Jacobian
     evaluates all its columns in one call: the batch fills the kernel's SIMD lanes and
     threads, where one point's dozen conditions leave most of them idle.
+
+    A stochastic mechanism (``hooks.is_stochastic``) is predicted as the expectation over
+    trials: each condition is the mean of ``hooks.DRAWS`` trials, draw ``i`` of condition ``c``
+    being trial ``c * DRAWS + i`` of synthesis's hooks with the generators of
+    ``hooks.DRAWS_SEED`` (the same draws at every point), held ``SYNTH_HOLD_S`` as in
+    synthesis.  Without one, one trial per condition (trial and rng None), held 5 ms.
     """
     mechs = as_list(mechanism)
     t_max = max(cd.t_s[-1] for cd in data) + 1e-3
     dt = float(data[0].t_s[1] - data[0].t_s[0])
+    k = trial_draws(mechs, points[0][1], data)
+    seed = None if k == 1 else DRAWS_SEED
     ps, conds, hooks, hook_q = [], [], [], []
     for params, values in points:
         p = apply_all(params, mechs, values)
         ps.append(p)
         cs = release_conditions(data, p)
+        hooks += [h for h in mechanism_hooks(mechs, values, cs) or [None] * len(cs)
+                  for _ in range(k)]
+        cs = [c for c in cs for _ in range(k)]
         conds += cs
-        hooks += mechanism_hooks(mechs, values, cs) or [None] * len(cs)
-        # plug-in state hooks at the condition means (no trial, no generator)
-        state_hook, q = batch_state_hook(mechs, values or {}, cs)
+        # plug-in state hooks: the condition means (no trial, no generator), or k draws each
+        state_hook, q = batch_state_hook(mechs, values or {}, cs, seed=seed)
         hook_q.append(q)
-    P = np.repeat(np.array(ps), len(data), axis=0)
-    trials = simulate_batch(conds, P, static_s=PRE_S + 2e-3, t_max_s=t_max,
-                            after_impact_s=AFTER_IMPACT_S, n_sub=n_sub,
+    P = np.repeat(np.array(ps), len(data) * k, axis=0)
+    trials = simulate_batch(conds, P, static_s=PRE_S + 2e-3 if k == 1 else SYNTH_HOLD_S,
+                            t_max_s=t_max, after_impact_s=AFTER_IMPACT_S, n_sub=n_sub,
                             aux_hooks=hooks if any(h is not None for h in hooks) else None,
                             kernel=KERNEL, state_hook=state_hook,
                             hook_q=None if state_hook is None else np.concatenate(hook_q))
     check_hooked_trials(mechs, trials)
-    out = []
-    for k, p in enumerate(ps):
-        rows = []
-        for cd, tr in zip(data, trials[k * len(data):(k + 1) * len(data)]):
-            f_true = tr['f_output_n'].copy()
-            held = tr.t < 0.0
-            # before the release the bite is the subject's (the data's held line), in true
-            # force
-            f_true[held] = true_force(cd.hold_force(tr.t[held]), p)
-            f_s, x_s = sensor_view(tr.t, f_true, tr['lower_bar_position_m'], p, dt)
-            f_s, x_s = apply_sensors(mechs, points[k][1] or {}, cd.condition, tr.t, f_s, x_s)
-            x_grid = np.interp(cd.t_s, tr.t, x_s)
-            row = {'force_n': np.interp(cd.t_s, tr.t, f_s), 'position_m': x_grid, 'trial': tr}
-            if 'velocity_m_s' in signals:
-                row['velocity_m_s'] = velocity(x_grid, dt)
-            rows.append(row)
-        out.append(rows)
-    return out
+    n = len(data) * k
+    return [[_condition_row(cd, trials[j * n + c * k:j * n + (c + 1) * k], p, mechs,
+                            points[j][1] or {}, dt, signals, c * k, seed)
+             for c, cd in enumerate(data)] for j, p in enumerate(ps)]
+
+
+def _condition_row(cd: ConditionData, draws, p, mechs, values: dict, dt: float, signals,
+                   first: int, seed) -> dict:
+    """One condition's predicted signals on its grid: the mean over its draws (often one)."""
+    force, position = [], []
+    for i, tr in enumerate(draws):
+        f_true = tr['f_output_n'].copy()
+        held = tr.t < 0.0
+        # before the release the bite is the subject's (the data's held line), in true force
+        f_true[held] = true_force(cd.hold_force(tr.t[held]), p)
+        f_s, x_s = sensor_view(tr.t, f_true, tr['lower_bar_position_m'], p, dt)
+        f_s, x_s = apply_sensors(mechs, values, cd.condition, tr.t, f_s, x_s,
+                                 trial=None if seed is None else first + i, seed=seed)
+        force.append(np.interp(cd.t_s, tr.t, f_s))
+        position.append(np.interp(cd.t_s, tr.t, x_s))
+    one = len(draws) == 1
+    x_grid = position[0] if one else np.mean(position, axis=0)
+    # 'trial': the first draw's states (what explain's residual description regresses on)
+    row = {'force_n': force[0] if one else np.mean(force, axis=0), 'position_m': x_grid,
+           'trial': draws[0]}
+    if 'velocity_m_s' in signals:
+        row['velocity_m_s'] = velocity(x_grid, dt)
+    return row

@@ -23,7 +23,7 @@ from ..model.parameters import INDEX, REGISTRY, defaults
 from . import variants as variant_mod
 from .dataset import TrialRecord
 from ..mechanisms.hooks import apply_sensors, batch_state_hook, check_hooked_trials
-from .predict import apply_all, mechanism_hooks, sensor_view
+from .predict import SYNTH_HOLD_S, apply_all, mechanism_hooks, sensor_view
 
 DEFAULT_FSTARTS_N = (40.0, 70.0, 100.0)
 DEFAULT_MOUTH_OPENINGS_M = (0.0245, 0.0335)
@@ -183,7 +183,7 @@ def synthesize(mechanism, seed: int, magnitude=None, protocol: Protocol | None =
     # the finder never profits from sharing the data's discretization
     # plug-in state hooks per trial: trial i is conds[i], with generators seeded from the seed
     hook, hook_q = batch_state_hook(mechs, values, conds, seed=seed)
-    sims = simulate_batch(conds, np.array(params), static_s=0.01, t_max_s=t_max,
+    sims = simulate_batch(conds, np.array(params), static_s=SYNTH_HOLD_S, t_max_s=t_max,
                           after_impact_s=0.01, dt_s=dt, n_sub=SYNTH_N_SUB,
                           aux_hooks=mechanism_hooks(mechs, values, conds),
                           state_hook=hook, hook_q=hook_q)

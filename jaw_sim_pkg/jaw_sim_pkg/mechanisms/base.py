@@ -124,6 +124,10 @@ class Mechanism(abc.ABC):
     state_hook = None
     state_outputs: tuple = ()        # what state_hook writes: names of model.state_hook.OUTPUTS
     compile_state_hook: bool = True  # False: run state_hook as plain Python (10-100x slower)
+    # per-trial randomness: True, the finder predicts the mechanism as the mean of
+    # ``hooks.DRAWS`` trials drawn with seeded generators; False, from one call with trial
+    # and rng None; None (default), True if ``hook_values`` or ``sensor`` draws from its rng
+    stochastic: bool | None = None
 
     def hook_values(self, values: dict, condition, trial=None, rng=None):
         """
@@ -131,8 +135,9 @@ class Mechanism(abc.ABC):
 
         Default: the parameter values in declaration order.  ``trial`` (the trial's index) and
         ``rng`` (a numpy Generator seeded for that trial and this mechanism) are given in
-        synthesis; the finder predicts condition means and passes None for both, so return
-        the mean behaviour there (e.g. no random-phase part).
+        synthesis, and in the finder's draws of a stochastic mechanism (``stochastic``); a
+        mechanism that is not is predicted from one call with both None (return the mean
+        behaviour there).
         """
         return np.array([values[q.name] for q in self.parameters], dtype=np.float64)
 

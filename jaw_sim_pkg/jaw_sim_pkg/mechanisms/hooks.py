@@ -10,7 +10,12 @@ fitted model are one computation:
   and position, after the device's own sensor model and before the noise.
 
 Per-trial randomness: in synthesis each mechanism's hooks get a numpy Generator seeded by
-(set seed, trial index, mechanism position, hook); the finder passes none (condition means).
+(set seed, trial index, mechanism position, hook).  The finder predicts condition means: a
+mechanism without randomness once per condition with ``trial`` and ``rng`` None; a stochastic
+one (``is_stochastic``: declared, or seen drawing from its generator) as the mean of ``DRAWS``
+trials per condition, drawn through these same functions with generators of the fixed seed
+``DRAWS_SEED`` (common random numbers: the same draws at every evaluation of a fit, so its
+chi-square stays a smooth function of the parameters).
 Every output is checked (shape, NaN, infinity, exceptions) with one-line ``PluginError``s.
 """
 
@@ -30,6 +35,12 @@ from .base import Mechanism, PluginError
 
 _STATE, _SENSOR = 0, 1      # which hook a per-trial generator is for
 SENSOR_KEYS = ('force_n', 'position_m')
+# The finder's draws of a stochastic mechanism: trials per condition, and the seed of their
+# generators.  Cost against bias, measured on physiological_tremor.py at 2.5 N (examples/
+# README.md): the mean of K draws scatters about the expectation by the trials' spread over
+# sqrt(K), and a condition costs K trials.
+DRAWS = 16
+DRAWS_SEED = 20261220
 
 
 def raw_state_hook(mech):
@@ -48,6 +59,9 @@ def _base_sensor():
 
 def check_hook_class(cls, who: str) -> None:
     """Check the hook attributes statically (called by ``base.check_class``)."""
+    if cls.stochastic not in (None, True, False):
+        raise PluginError(f'{who}: stochastic must be True, False or None (detected), not '
+                          f'{cls.stochastic!r}')
     fn = inspect.getattr_static(cls, 'state_hook', None)
     fn = fn.__func__ if isinstance(fn, staticmethod) else fn
     outs = cls.state_outputs
@@ -105,6 +119,35 @@ def hook_values(mech, values: dict, condition, trial=None, rng=None, who: str = 
         raise PluginError(f'{who}: hook_values returned NaN or infinite values (condition '
                           f'{condition.label})')
     return q
+
+
+def _draws_from(call) -> bool:
+    """Return whether ``call(rng)`` draws from the generator it is given."""
+    rng = np.random.default_rng(0)
+    before = rng.bit_generator.state
+    call(rng)
+    return rng.bit_generator.state != before
+
+
+def is_stochastic(mech, values: dict, condition) -> bool:
+    """
+    Return whether the finder predicts ``mech`` as the mean of ``DRAWS`` trials.
+
+    ``Mechanism.stochastic`` True or False decides; None (the default): True if its
+    ``hook_values`` or ``sensor`` draws from the trial generator it is given (one checked call
+    each, at ``values`` and ``condition``).
+    """
+    declared = getattr(mech, 'stochastic', None)
+    if declared is not None:
+        return bool(declared)
+    if raw_state_hook(mech) is not None and _draws_from(
+            lambda g: hook_values(mech, values, condition, 0, g)):
+        return True
+    if has_sensor(mech):
+        t = np.arange(-30, 400) * 1e-4
+        f, x = np.full(t.size, float(condition.fstart_n)), np.clip(t, 0.0, None) * 0.2
+        return _draws_from(lambda g: check_sensor(mech, values, condition, t, f, x, 0, g))
+    return False
 
 
 def trial_rng(seed, trial, position: int, which: int):
