@@ -4,9 +4,13 @@ A plug-in acting during the hold and with a per-trial random part: physiological
 The closers' drive carries a 10 Hz physiological tremor, felt as an oscillating force on the
 mandible during the bite and the movement.  During the hold its phase is random from trial
 to trial (a numpy Generator per trial in synthesis); the unloading resets it, so after the
-release it is locked to the release.  The finder predicts condition means: there the random
-hold tremor averages out (``rng`` is None: no hold part) and what remains is the part locked
-to the release; the random part shows up as trial-to-trial scatter of the held state.
+release it is locked to the release.  It draws from its generator, so the finder predicts it
+as the mean of 16 seeded draws per condition, hold phases included (examples/README.md).
+Called without a generator it returns its mean behaviour: no hold part.
+
+While held, the tremor's push is read by the strain gauge as bite force: the finder, which
+takes a condition's bite from the mean held force of its few trials, is released from the
+wrong bite.  This is why the set is not found (examples/README.md).
 
     synth --mechanism physiological_tremor \
           --mechanism-file examples/physiological_tremor.py --seed 1 --out /tmp/tremor
@@ -50,6 +54,6 @@ class PhysiologicalTremor(Mechanism):
     def hook_values(self, values, condition, trial=None, rng=None):
         """(A, f, hold amplitude, hold phase): the hold's phase drawn per trial, else no hold."""
         a, f = values['tremor_force_n'], self.frequency_hz
-        if rng is None:         # condition means: a random-phase oscillation averages to zero
+        if rng is None:         # the mean behaviour: a random-phase oscillation averages out
             return np.array([a, f, 0.0, 0.0])
         return np.array([a, f, a, rng.uniform(0.0, 2.0 * math.pi)])
