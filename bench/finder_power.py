@@ -42,6 +42,7 @@ import numpy as np
 from jaw_sim_pkg import sweep
 from jaw_sim_pkg.diagnosis import explain
 from jaw_sim_pkg.diagnosis.dataset import group
+from jaw_sim_pkg.diagnosis.refit import fit
 from jaw_sim_pkg.diagnosis.synth import Protocol, synthesize
 from jaw_sim_pkg.diagnosis.variants import VARIANTS
 from jaw_sim_pkg.mechanisms import LIBRARY, load_plugin
@@ -150,12 +151,46 @@ def run_one(spec: dict, proto: Protocol) -> dict:
                 covered += abs(f.values[k] - v) <= sd
                 sizes.append({'name': k, 'truth': v, 'fitted': f.values[k], 'sd': sd})
     ratios = [c.window_rms / c.window_floor for c in d.accepted if c.window_floor > 0]
-    return {**spec, 'verdict': d.verdict, 'named': named, 'truth': truth,
+    oracle = oracle_gain(d, [h for h in hidden if h['name'] in LIBRARY])
+    return {**spec, 'verdict': d.verdict, 'named': named, 'truth': truth, 'oracle_dbic': oracle,
             'identified': bool(truth) and set(truth) <= set(named)
             and not (set(named) - set(truth)) & PHYSIOLOGY,
             'wrong_physiology': sorted((set(named) - set(truth)) & PHYSIOLOGY),
             'covered': covered, 'n_values': n_values, 'sizes': sizes, 'window_ratios': ratios,
             'seconds': time.time() - t0}
+
+
+def oracle_gain(d: explain.Diagnosis, hidden: list[dict]) -> float:
+    """
+    What the least identifiable hidden library mechanism adds to the truth (nan if none).
+
+    The hidden mechanisms are refitted together from their true values (the subject's from the
+    finder's baseline and from the registry, the better kept); then each is dropped in turn and the rest refitted from there.  The smallest BIC
+    cost of a drop says whether every hidden effect can be identified at all in this protocol
+    and noise (under ``explain.MIN_DELTA_BIC`` no finder may name it), as against the finder's
+    search failing to reach the truth's basin.  For one effect it is the truth's gain over the
+    baseline.
+    """
+    if not hidden:
+        return float('nan')
+    base = d.baseline
+    mechs = [LIBRARY[h['name']] for h in hidden]
+    truth = {k: v for h in hidden for k, v in h['values'].items()}
+    # from the baseline's subject values and from the registry's (the subjects' centre): the
+    # baseline's have absorbed part of the hidden effects and can hold a joint fit far off
+    full = min((fit(d.data, mechs, start=start, free=explain.base_free(base),
+                    values={**base.values, **truth}, reuse=base)
+                for start in (base.params, None)), key=lambda f: f.bic())
+    costs = []
+    for m in mechs:
+        rest = [q for q in mechs if q is not m]
+        names = {q.name for q in m.parameters}
+        keep = {k: v for k, v in full.values.items() if k not in names}
+        f = (fit(d.data, rest or None, start=full.params, free=explain.base_free(base),
+                 values=keep, reuse=full))
+        f = f if f.bic() < base.bic() else base
+        costs.append(f.bic() - full.bic())
+    return float(min(costs))
 
 
 def set_id(spec: dict, protocol: str) -> str:
@@ -175,14 +210,19 @@ FAMILY_TITLES = {'a': 'single effects', 'b': 'two effects at once',
                  'e': 'experiment sets, nothing hidden', 'f': 'out-of-library plug-ins'}
 
 
+def _oracle_cell(r: dict) -> str:
+    x = r.get('oracle_dbic', np.nan)
+    return '-' if not np.isfinite(x) else f'{x:.0f}'
+
+
 def report(results: list[dict]) -> str:
     """One table per family, then the overall coverage and time."""
     lines = []
     for fam in sorted({r['family'] for r in results}):
         rs = [r for r in results if r['family'] == fam]
         lines += [f'## ({fam}) {FAMILY_TITLES[fam]}', '',
-                  '| set | hidden | variants | verdict | named | identified | s |',
-                  '|---|---|---|---|---|---|---|']
+                  '| set | hidden | variants | verdict | named | identified | oracle dBIC | s |',
+                  '|---|---|---|---|---|---|---|---|']
         for r in rs:
             hid = ', '.join(r['truth'] or ([r['plugin'].split('/')[-1]] if r.get('plugin')
                                            else ['-']))
@@ -190,7 +230,7 @@ def report(results: list[dict]) -> str:
             lines.append(f'| {r["seed"]} | {hid} | {var} | {r["verdict"]} | '
                          f'{", ".join(r["named"]) or "-"} | '
                          f'{"yes" if r["identified"] else "no" if r["truth"] else "-"} | '
-                         f'{r["seconds"]:.0f} |')
+                         f'{_oracle_cell(r)} | {r["seconds"]:.0f} |')
         with_truth = [r for r in rs if r['truth']]
         wrong = [r for r in rs if r['wrong_physiology']]
         lines.append('')
@@ -198,6 +238,13 @@ def report(results: list[dict]) -> str:
             k = sum(r['identified'] for r in with_truth)
             lines.append(f'Identified: {k} of {len(with_truth)} ({k / len(with_truth):.0%}; '
                          'target >= 90 % for a, b, d)')
+            able = [r for r in with_truth
+                    if r.get('oracle_dbic', np.nan) >= explain.MIN_DELTA_BIC]
+            if able:
+                k = sum(r['identified'] for r in able)
+                lines.append(f'Identified among the identifiable sets (every hidden effect adds '
+                             f'>= {explain.MIN_DELTA_BIC:g} BIC): {k} of {len(able)} '
+                             f'({k / len(able):.0%})')
         k = len(wrong)
         lines.append(f'Wrong physiological names: {k} of {len(rs)} (95 % upper bound '
                      f'{_upper95(k, len(rs)):.0%}; target <= 5 % for c, e, f)')

@@ -52,7 +52,7 @@ TOP_K = 4                  # refitted in full per round whatever their screened 
 MIN_SCREENED_GAIN = 0.0    # ... and every candidate whose screened BIC gain is above this
 MAX_EFFECTS = 3
 SCREEN_BUDGET = 8          # optimizer steps per screening start
-SCREEN_MAGNITUDES = (0.5,)
+SCREEN_MAGNITUDES = (0.1, 0.5, 0.9)
 LOCO_DAMPING = 0.01        # Marquardt damping of the leave-one-condition-out steps
 PROVISIONAL_SHARE = 0.5    # window RMS after / before for a provisional acceptance
 AT_BOUND_UNIT = 1e-3       # within this share of the range of the upper bound: at it
@@ -122,12 +122,8 @@ def candidates_of(mechanisms) -> list[Mechanism]:
     return [m for m in mechanisms if getattr(m, 'kind', 'physiology') != 'calibration']
 
 
-def _bic(chi2_total, n_res, n_free):
-    n = n_res / CORRELATION
-    return n * np.log(chi2_total / n_res) + n_free * np.log(n)
-
-
-def _base_free(current: FitResult):
+def base_free(current: FitResult):
+    """Return the subject and calibration parameters a fit extending ``current`` frees."""
     return tuple(f for f in current.free if f.role in ('subject', 'calibration'))
 
 
@@ -137,13 +133,16 @@ def screen(data, current: FitResult, mech: Mechanism) -> Screen:
 
     The optimizer (``optimize.least_squares_lm``) starts from the current model's Jacobian
     (only the candidate's columns are new) and never recomputes it, so a screening costs about
-    a dozen model runs a start. Two starts: the mechanism's null values (the current optimum
-    itself, so a screened candidate never ends worse than the model it extends) and mid-range
-    (``SCREEN_MAGNITUDES``), where a parameter idle at the null (a time constant of a zero
-    force) acts.
+    a dozen model runs a start. The starts: the mechanism's null values (the current optimum
+    itself, so a screened candidate never ends worse than the model it extends), and its
+    physiological range at low, middle and high magnitude (``SCREEN_MAGNITUDES``), where a
+    parameter idle at the null (a time constant of a zero force) acts.  A grid, because a
+    size's chi-square is not one valley: a hidden short-range stiffness of 98 was reached from
+    20 (magnitude 0.1) and from 98, but from 50 or 70 the baseline parameters' fit slid to a
+    stiffness near 0.
     """
     mechs = current.mechanisms + [mech]
-    base = _base_free(current)
+    base = base_free(current)
     starts = []
     null = mech.null_values(current.params)
     if null is not None:
@@ -254,7 +253,7 @@ def polish(data, current: FitResult, budget) -> FitResult:
     this, what a budget-stopped fit still had to gain would be credited to the candidate.
     """
     f = fit(data, current.mechanisms, start=current.params, budget=budget,
-            free=_base_free(current), values=current.values, reuse=current)
+            free=base_free(current), values=current.values, reuse=current)
     return f if f.bic() < current.bic() and f.jac is not None else current
 
 
@@ -268,7 +267,7 @@ def refit_candidate(data, current: FitResult, s: Screen, budget) -> FitResult:
     refitted candidate nests the model it extends.
     """
     return fit(data, current.mechanisms + [s.mechanism], start=current.params, budget=budget,
-               free=_base_free(current), start_unit=s.start_unit,
+               free=base_free(current), start_unit=s.start_unit,
                reuse=s.fit)
 
 
@@ -334,7 +333,7 @@ def eliminate(data, current: FitResult, accepted: list, budget) -> tuple:
             rest = [m for m in current.mechanisms if m is not c.mechanism]
             keep = {k: v for k, v in current.values.items()
                     if k not in {q.name for q in c.mechanism.parameters}}
-            f = fit(data, rest, start=current.params, budget=budget, free=_base_free(current),
+            f = fit(data, rest, start=current.params, budget=budget, free=base_free(current),
                     values=keep, reuse=current)
             if f.bic() - current.bic() < MIN_DELTA_BIC:
                 accepted.remove(c)

@@ -263,10 +263,22 @@ class FitResult:
         return self.mechanisms[0] if self.mechanisms else None
 
     def bic(self, correlation: int = 4) -> float:
-        """BIC with the residuals counted as N / correlation independent samples."""
+        """
+        BIC with the residuals counted as N / correlation independent samples.
+
+        The residuals are in units of the condition means' standard errors, and the noise
+        variance s^2 in those units is profiled: s^2 = chi2 / N (the misfit of a model that
+        does not reach the noise is noise of its own), but never below 1, the floor the
+        trials' spread measures.  A fit that has reached the floor is then judged on its
+        chi-square with the noise known; with s^2 free there, a spurious mechanism gained
+        n ln(chi2 / chi2') from the last noise-sized wiggles (a sarcomere spread added to a
+        converged short-range stiffness fit at chi2 / N = 0.69: 16.6 BIC free, 8.8 known).
+        The two forms agree in value and slope at chi2 = N.
+        """
         n = self.n_residuals / correlation
-        total = self.chi2 + self.prior_chi2
-        return n * np.log(total / self.n_residuals) + self.n_free * np.log(n)
+        x = (self.chi2 + self.prior_chi2) / self.n_residuals
+        misfit = n * (np.log(x) + 1.0) if x >= 1.0 else n * x
+        return misfit + self.n_free * np.log(n)
 
     def value_of(self, name: str) -> float:
         """Return a fitted value by name (mechanism values first, then the registry)."""
