@@ -269,7 +269,9 @@ def radau_step(t, y, h, p, aux, y_new, ws):
             for i in range(2 * n):
                 z[i] += g[i]
                 e = abs(g[i]) / (_NEWTON_ATOL * _SCALE[i % n] + _NEWTON_RTOL * abs(z[i]))
-                if e > err:
+                # not (e <= err): a NaN increment makes err NaN (caught below); with
+                # e > err it was skipped and a NaN step could pass as converged
+                if not e <= err:
                     err = e
             if not np.isfinite(err):
                 break

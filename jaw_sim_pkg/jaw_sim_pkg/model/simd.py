@@ -247,7 +247,9 @@ def _newton(general, lanes, m, fresh, TB, HB, YC, Z, ST_ETA, C, AUX, LU, LUS, PI
             for i in range(N2):
                 Z[i, b] += G[i, b]
                 e = abs(G[i, b]) / (_NEWTON_ATOL * _SCALE[i % N] + _NEWTON_RTOL * abs(Z[i, b]))
-                if e > err:
+                # not (e <= err): a NaN increment makes err NaN (caught below); with
+                # e > err it was skipped and a NaN step could pass as converged
+                if not e <= err:
                     err = e
             if not np.isfinite(err):
                 continue
