@@ -82,7 +82,7 @@ def test_sensor_and_state_messages_by_value_equal_the_built_ones(records):
                   msgs.jaw_state_msg(n, i, final.rows[i], final.recruitment[i]))
         if len(final.rows):
             _same(msgs.stamp_values(n), Clock(clock=msgs.stamp_of_sample(n)))
-        if not s.sample:
+        if not s.size:      # the block's sensor samples (arrays)
             continue
         blocks += 1
         _same(msgs.sensor_block_values(s.sample, s.counter, s.force_n, s.bridge_mv_v,
@@ -92,19 +92,19 @@ def test_sensor_and_state_messages_by_value_equal_the_built_ones(records):
         j = 0
         stamp = msgs.stamp_values(s.sample[j])
         header = dict(stamp=msgs.stamp_of_sample(s.sample[j]))
-        g = StrainGaugeForce(sample_index=s.counter[j], force_n=s.force_n[j],
+        g = StrainGaugeForce(sample_index=int(s.counter[j]), force_n=s.force_n[j],
                              bridge_signal_mv_per_v=s.bridge_mv_v[j])
         g.header.stamp, g.header.frame_id = header['stamp'], fmt.STRAIN_GAUGE.frame_id
         _same(stamp + (fmt.STRAIN_GAUGE.frame_id, s.counter[j], s.force_n[j],
                        s.bridge_mv_v[j]), g)
         _same(msgs.gauge_values(s.sample[j], s.counter[j], s.force_n[j], s.bridge_mv_v[j]), g)
         assert msgs.gauge_msg(s.sample[j], s.counter[j], s.force_n[j], s.bridge_mv_v[j]) == g
-        x = LowerBarPosition(sample_index=s.counter[j], position_m=s.position_m[j])
+        x = LowerBarPosition(sample_index=int(s.counter[j]), position_m=s.position_m[j])
         x.header.stamp, x.header.frame_id = header['stamp'], fmt.POSITION.frame_id
         _same(stamp + (fmt.POSITION.frame_id, s.counter[j], s.position_m[j]), x)
         _same(msgs.position_values(s.sample[j], s.counter[j], s.position_m[j]), x)
         assert msgs.position_msg(s.sample[j], s.counter[j], s.position_m[j]) == x
-        r = DeviceResistance(sample_index=s.counter[j], solenoid_holding=bool(s.holding[j]))
+        r = DeviceResistance(sample_index=int(s.counter[j]), solenoid_holding=bool(s.holding[j]))
         (r.f_resistance_n, r.f_offset_n, r.f_magnet_n, r.f_vibration_n,
          r.f_end_n) = s.resistance[j].tolist()
         r.header.stamp, r.header.frame_id = header['stamp'], fmt.RESISTANCE.frame_id

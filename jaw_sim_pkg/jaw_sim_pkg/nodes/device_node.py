@@ -111,24 +111,26 @@ class DeviceNode(Node):
     def _publish_samples(self, out) -> None:
         # by value (CDR packed from the numbers): building three messages with headers
         # 10 000 times a second was the device's largest cost
-        ns = out.sample
-        if not ns:
+        if not out.size:
             return
+        ns = out.sample
+        first = int(ns[0])
         self.pub_block.publish_values(msgs.sensor_block_values(
             ns, out.counter, out.force_n, out.bridge_mv_v, out.position_m, out.holding,
-            out.resistance, self.config.decimation), ns[0] * msgs.NS_PER_SAMPLE)
+            out.resistance, self.config.decimation), first * msgs.NS_PER_SAMPLE)
         every = self.config.display_every
-        for j in range(len(ns)):
-            counter = out.counter[j]
-            if counter % every:
-                continue
-            n, t = ns[j], ns[j] * msgs.NS_PER_SAMPLE
+        counter0 = int(out.counter[0])
+        # the samples of the display rate: counters that are multiples of ``every``
+        for j in range(-counter0 % every, out.size, every):
+            n, counter = int(ns[j]), counter0 + j
+            t = n * msgs.NS_PER_SAMPLE
             self.pub_gauge.publish_values(
-                msgs.gauge_values(n, counter, out.force_n[j], out.bridge_mv_v[j]), t)
-            self.pub_position.publish_values(msgs.position_values(n, counter, out.position_m[j]),
-                                             t)
+                msgs.gauge_values(n, counter, float(out.force_n[j]), float(out.bridge_mv_v[j])),
+                t)
+            self.pub_position.publish_values(
+                msgs.position_values(n, counter, float(out.position_m[j])), t)
             self.pub_resistance.publish_values(
-                msgs.resistance_values(n, counter, out.holding[j], out.resistance[j]), t)
+                msgs.resistance_values(n, counter, bool(out.holding[j]), out.resistance[j]), t)
 
     # --- services --------------------------------------------------------------------------------
     def _answer(self, response, action):

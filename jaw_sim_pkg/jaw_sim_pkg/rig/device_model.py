@@ -136,12 +136,44 @@ _GL_NODES, _GL_WEIGHTS = (tuple(a) for a in np.polynomial.legendre.leggauss(8))
 _GL_NODE_ARRAY, _GL_WEIGHT_ARRAY = np.array(_GL_NODES), np.array(_GL_WEIGHTS)
 
 
+class NormalStream:
+    """
+    A seeded generator's standard normal draws, taken one or a block at a time.
+
+    Drawn ahead in batches (``Generator.standard_normal(size)`` gives the same numbers, in
+    the same order, as that many ``normal()`` calls), so the compiled sensor block can take
+    its draws from an array; the i-th draw is the same however they are taken.
+    """
+
+    BATCH = 4096
+
+    def __init__(self, rng: np.random.Generator):
+        self.rng = rng
+        self.buffer = np.empty(0)
+        self.at = 0
+
+    def ensure(self, k: int) -> None:
+        """Have at least ``k`` draws ready from ``at`` on."""
+        if self.at + k > len(self.buffer):
+            self.buffer = np.concatenate((self.buffer[self.at:],
+                                          self.rng.standard_normal(max(k, self.BATCH))))
+            self.at = 0
+
+    def normal(self) -> float:
+        """Return the next draw."""
+        self.ensure(1)
+        z = float(self.buffer[self.at])
+        self.at += 1
+        return z
+
+
 class StrainGauge:
     """Strain gauge in the upper bar: low-pass, calibration gain/offset, noise (seeded)."""
 
     def __init__(self, cfg: SensorConfig, rng: np.random.Generator, dt_s: float = DT_S):
         self.cfg = cfg
         self.rng = rng
+        self.noise = NormalStream(rng)
         self.alpha = (1.0 - math.exp(-2.0 * math.pi * cfg.gauge_bandwidth_hz * dt_s)
                       if cfg.enabled else 1.0)
         self.state = None
@@ -159,7 +191,8 @@ class StrainGauge:
             f = self.state
         else:
             c = self.cfg
-            f = c.gauge_gain * self.state + c.gauge_offset_n + c.gauge_noise_n * self.rng.normal()
+            z = self.noise.normal()
+            f = c.gauge_gain * self.state + c.gauge_offset_n + c.gauge_noise_n * z
         return f, f * GAUGE_SENSITIVITY_MV_PER_V_PER_N
 
 
@@ -169,11 +202,12 @@ class PositionSensor:
     def __init__(self, cfg: SensorConfig, rng: np.random.Generator):
         self.cfg = cfg
         self.rng = rng
+        self.noise = NormalStream(rng)
 
     def read(self, x_m: float) -> float:
         if not self.cfg.enabled:
             return x_m
-        x = x_m + self.cfg.position_noise_m * self.rng.normal()
+        x = x_m + self.cfg.position_noise_m * self.noise.normal()
         q = self.cfg.position_resolution_m
         return round(x / q) * q if q > 0.0 else x
 
@@ -242,3 +276,64 @@ def _linearize(t_rel_s, x_m, v_m_s, block_s, fstart_n, travel_m, offset_n, magne
     model_device.components(t_mid, x_ref, v_m_s - FD_DV_M_S, *args, out)
     dfdv = (f_hi - out[0]) / (2.0 * FD_DV_M_S)
     return mean, dfdx, dfdv, slope, x_ref, t_mid
+
+
+# what sense_block stops at
+SENSE_TO_END, SENSE_TO_TRIGGER, SENSE_TO_REST = 0, 1, 2
+
+
+@njit
+def sense_block(n0, decimation, f, x, phase, held_phases, rest_phase, stop, threshold_n,
+                enabled, alpha, has_state, state, gain, offset_n, gauge_sd, zg, ig, pos_sd,
+                resolution_m, zp, ip, has_last, measured, device_offset_n, out_n, out_force,
+                out_bridge, out_position, out_resistance):
+    """
+    Run the sensors over the held samples n0 .. of a block, as the per-sample loop does.
+
+    Per sample: the gauge's low-pass (``StrainGauge.step``), and at the sensor samples its
+    reading and the position sensor's (draws ``zg[ig]``, ``zp[ip]``), into ``out_*`` with
+    the held bar's resistance (the solenoid takes the bite).  Stops after the sample at
+    which the device must act: ``stop`` SENSE_TO_TRIGGER, the first sensor sample of a held
+    phase at the armed ``threshold_n``; SENSE_TO_REST, the first sample at rest.  Returns
+    (samples taken, stopped, sensor samples written, gauge state, ig, ip, last measured).
+    """
+    m = 0
+    lo = threshold_n * (1.0 - THRESHOLD_RELATIVE_TOLERANCE)
+    for i in range(f.shape[0]):
+        fi = f[i]
+        if not has_state or not enabled:
+            state = fi
+            has_state = True
+        else:
+            state += alpha * (fi - state)
+        sampled = (n0 + i) % decimation == 0
+        if not has_last:
+            measured = fi
+        if sampled:
+            if enabled:
+                measured = gain * state + offset_n + gauge_sd * zg[ig]
+                ig += 1
+                xx = x[i] + pos_sd * zp[ip]
+                ip += 1
+                pos = np.rint(xx / resolution_m) * resolution_m if resolution_m > 0.0 else xx
+            else:
+                measured = state
+                pos = x[i]
+            out_n[m] = n0 + i
+            out_force[m] = measured
+            out_bridge[m] = measured * GAUGE_SENSITIVITY_MV_PER_V_PER_N
+            out_position[m] = pos
+            out_resistance[m, 0] = fi
+            out_resistance[m, 1] = device_offset_n
+            out_resistance[m, 2] = fi - device_offset_n
+            out_resistance[m, 3] = 0.0
+            out_resistance[m, 4] = 0.0
+            m += 1
+        has_last = True
+        ph = phase[i]
+        if stop == SENSE_TO_TRIGGER:
+            if sampled and (ph == held_phases[0] or ph == held_phases[1]) and measured >= lo:
+                return i + 1, True, m, state, ig, ip, measured
+        elif stop == SENSE_TO_REST and ph == rest_phase:
+            return i + 1, True, m, state, ig, ip, measured
+    return f.shape[0], False, m, state, ig, ip, measured

@@ -20,10 +20,12 @@ import dataclasses
 import numpy as np
 
 from ..model import layout as L
-from ..model.dynamics import evaluate
+from ..model._jit import njit
+from ..model.dynamics import evaluate, evaluate_into
+from ..model.equilibrium import _OK as _STATIC_OK, _static_core
 from ..model.integrator import step_block
 from .config import DT_S, RIG_N_SUB
-from .subject import Phase, Subject
+from .subject import RECRUITMENT_SLOTS, Phase, Subject
 
 
 @dataclasses.dataclass
@@ -131,6 +133,30 @@ class JawSimulator:
             recruit[:, 0] = self.aux[L.CLOSER_RECRUITMENT]
             recruit[:, 1] = self.aux[L.OPENER_RECRUITMENT]
             return out, phases, recruit
+        # the held samples: the subject's bites and their static states in one compiled call
+        # (per sample from Python, the static solve and its checks cost ~35 us, 20 x the
+        # numbers themselves); bitwise the same as ``_advance_static``, which remains for
+        # the sample whose bite cannot be held, to raise its error
+        s = self.subject
+        forces, phase, k = s.forces(self.phase, self.phase_samples, self.n, phases)
+        y, aux = self.y.copy(), self.aux.copy()
+        lo_f, hi_f = s.force_range_n
+        bad = (_static_samples(self.p, self.n, self.dt_s, forces, s.f_start_n, s.f_op_n,
+                               s.contact_mtu_m[0], s.contact_mtu_m[1], s.suspension_k_n_m,
+                               s.flags, s.y_ref, s.aux_ref, y, aux, out, recruit)
+               if lo_f <= forces.min() and forces.max() <= hi_f else 0)
+        if bad >= 0:
+            return self._advance_static(n_steps)
+        self.y, self.aux = y, aux
+        self.n += n_steps
+        self.phase, self.phase_samples = phase, k
+        return out, phases, recruit
+
+    def _advance_static(self, n_steps: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``advance`` of held samples one by one (raises the subject's ConditionError)."""
+        out = np.empty((n_steps, L.N_CHANNELS))
+        phases = np.empty(n_steps, dtype=np.uint8)
+        recruit = np.empty((n_steps, 2))
         for i in range(n_steps):
             self.n += 1
             t = self.n * self.dt_s
@@ -167,3 +193,43 @@ class JawSimulator:
         self.restore(snap)
         if sample > snap.n:
             self.advance(sample - snap.n)
+
+
+@njit
+def _static_samples(p, n0, dt, forces, f_start, f_op, lc_contact, lo_contact, k_ts, flags,
+                    y_ref, aux_ref, y, aux, out, recruit):
+    """
+    Fill the held samples n0+1 .. of bite ``forces``: channels into ``out``, recruitments.
+
+    Per sample what ``Subject.static`` and ``evaluate`` give (the same operations in the
+    same order as ``equilibrium.static_state``); ``y`` and ``aux`` end as the last
+    sample's.  Returns -1, or the first sample whose bite has no static state (the caller
+    then raises its error from the Python path).
+    """
+    dy = np.empty(y.shape[0])
+    tmp = np.empty(5)
+    info = np.empty(2)
+    y_f = np.empty(y.shape[0])
+    aux_f = np.empty(aux.shape[0])
+    for i in range(forces.shape[0]):
+        f = forces[i]
+        if f == f_start:
+            y[:] = y_ref
+            aux[:] = aux_ref
+        else:
+            y_f[:] = 0.0
+            aux_f[:] = 0.0
+            d0 = max(f, 0.0) / k_ts
+            if _static_core(p, f, f_op, d0, lc_contact - d0, lo_contact + d0, flags, y_f,
+                            aux_f, info) != _STATIC_OK:
+                return i
+            y[:] = y_f
+            aux[:] = aux_ref
+            for slot in RECRUITMENT_SLOTS:
+                aux[slot] = aux_f[slot]
+            y[L.MANDIBLE_POSITION] = (aux_f[L.SUSPENSION_PRECOMPRESSION]
+                                      - aux_ref[L.SUSPENSION_PRECOMPRESSION])
+        evaluate_into((n0 + i + 1) * dt, y, p, aux, dy, out[i], tmp)
+        recruit[i, 0] = aux[L.CLOSER_RECRUITMENT]
+        recruit[i, 1] = aux[L.OPENER_RECRUITMENT]
+    return -1

@@ -43,8 +43,9 @@ from ..model.integrator import hermite_crossing
 from ..model.parameters import defaults
 from .config import DT_S, ConfigError, RigConfig
 from ..recording.format import EventKind
-from .device_model import (CommandRejected, DeviceParams, PositionSensor, ResistanceModel,
-                           Solenoid, SolenoidMachine, StrainGauge, ThresholdOutOfRange)
+from .device_model import (SENSE_TO_END, SENSE_TO_REST, SENSE_TO_TRIGGER, CommandRejected,
+                           DeviceParams, PositionSensor, ResistanceModel, Solenoid,
+                           SolenoidMachine, StrainGauge, ThresholdOutOfRange, sense_block)
 from .jaw_simulator import JawSimulator, Linearization
 from .subject import Phase, Subject
 
@@ -54,6 +55,7 @@ _CH_F = L.CH['f_output_n']
 _CH_XM = L.CH['mandible_position_m']
 _CH_VM = L.CH['mandible_velocity_m_s']
 _HELD_PHASES = (Phase.LOADING, Phase.HOLDING)
+_HELD_PHASE_CODES = np.array(_HELD_PHASES, np.uint8)
 
 
 class TrialState(enum.Enum):
@@ -132,18 +134,47 @@ class Event:
     by_service: bool = False
 
 
-@dataclasses.dataclass
 class DeviceOutput:
-    """What the device publishes for one block: sensor samples and events."""
+    """
+    What the device publishes for one block: sensor samples and events.
 
-    sample: list = dataclasses.field(default_factory=list)     # global sample index
-    counter: list = dataclasses.field(default_factory=list)    # running sensor sample counter
-    force_n: list = dataclasses.field(default_factory=list)
-    bridge_mv_v: list = dataclasses.field(default_factory=list)
-    position_m: list = dataclasses.field(default_factory=list)
-    resistance: list = dataclasses.field(default_factory=list)  # 5 components per sample
-    holding: list = dataclasses.field(default_factory=list)
-    events: list = dataclasses.field(default_factory=list)
+    The samples are arrays (``size`` of them once ``finish`` has run): the held samples are
+    written by the compiled sensor block, the released ones one by one.
+    """
+
+    __slots__ = ('sample', 'counter', 'force_n', 'bridge_mv_v', 'position_m', 'resistance',
+                 'holding', 'events', 'size')
+
+    def __init__(self, capacity: int = 0):
+        self.sample = np.empty(capacity, np.int64)      # global sample index
+        self.counter = np.empty(capacity, np.int64)     # running sensor sample counter
+        self.force_n = np.empty(capacity)
+        self.bridge_mv_v = np.empty(capacity)
+        self.position_m = np.empty(capacity)
+        self.resistance = np.empty((capacity, 5))       # 5 components per sample
+        self.holding = np.empty(capacity, bool)
+        self.events = []
+        self.size = 0
+
+    def add(self, n, counter, force_n, bridge_mv_v, position_m, holding, resistance):
+        """Append one sensor sample."""
+        k = self.size
+        self.sample[k] = n
+        self.counter[k] = counter
+        self.force_n[k] = force_n
+        self.bridge_mv_v[k] = bridge_mv_v
+        self.position_m[k] = position_m
+        self.holding[k] = holding
+        self.resistance[k] = resistance
+        self.size = k + 1
+
+    def finish(self) -> 'DeviceOutput':
+        """Cut the arrays to the samples written."""
+        k = self.size
+        for name in ('sample', 'counter', 'force_n', 'bridge_mv_v', 'position_m',
+                     'resistance', 'holding'):
+            setattr(self, name, getattr(self, name)[:k])
+        return self
 
 
 @dataclasses.dataclass
@@ -342,7 +373,7 @@ class DeviceEndpoint:
             return self._on_bar_state(b)
 
     def _on_bar_state(self, b: BarBlock) -> tuple[ResistanceReply, DeviceOutput]:
-        out = DeviceOutput()
+        out = DeviceOutput(b.steps)
         boundary = max(b.first_sample - 1, 0)   # block 0 is sample 0 alone
         command, at = Command.NONE, -1
         if self._trial is TrialState.STARTING:   # its first block: the loading's samples
@@ -362,11 +393,65 @@ class DeviceEndpoint:
             cond, self._start_requested = self._start_requested, None
             command, at = self._start(out, boundary, cond, by_service=True)
         if command == Command.NONE:
-            command, at = self._process(b, out)
+            command, at = (self._process_held(b, out) if self._resistance is None
+                           else self._process(b, out))
         reply = self._reply(b, command, at)
-        return reply, out
+        return reply, out.finish()
+
+    def _process_held(self, b: BarBlock, out: DeviceOutput):
+        """
+        ``_process`` while the solenoid holds the bar: the sensors in one compiled call.
+
+        The same samples, draws and decisions as the per-sample loop (which runs after the
+        release): it stops at the sample where the threshold triggers or a trial starts,
+        and the device acts there as the loop would.
+        """
+        cfg = self.config
+        running = self._trial is TrialState.RUNNING
+        if running:
+            stop = SENSE_TO_TRIGGER if self.solenoid.state == Solenoid.ARMED else SENSE_TO_END
+        else:
+            starts = (not self.finished
+                      and ((cfg.autostart and self.trials_done < cfg.trials)
+                           or self._start_requested is not None))
+            stop = SENSE_TO_REST if starts else SENSE_TO_END
+        gauge, position, sc = self.gauge, self.position, cfg.sensors
+        if sc.enabled:
+            gauge.noise.ensure(b.steps)
+            position.noise.ensure(b.steps)
+        last = self._last
+        taken, stopped, m, state, ig, ip, measured = sense_block(
+            b.first_sample, self.decimation, b.f_n, b.x_m, b.phase, _HELD_PHASE_CODES,
+            int(Phase.REST), stop, self.solenoid.threshold_n, sc.enabled, gauge.alpha,
+            gauge.state is not None, 0.0 if gauge.state is None else gauge.state,
+            sc.gauge_gain, sc.gauge_offset_n, sc.gauge_noise_n, gauge.noise.buffer,
+            gauge.noise.at, sc.position_noise_m, sc.position_resolution_m,
+            position.noise.buffer, position.noise.at, last is not None,
+            0.0 if last is None else last.measured_n, self.dp.offset_n, out.sample,
+            out.force_n, out.bridge_mv_v, out.position_m, out.resistance)
+        gauge.state, gauge.noise.at, position.noise.at = state, ig, ip
+        out.counter[:m] = np.arange(self.counter, self.counter + m)
+        out.holding[:m] = True
+        out.size = m
+        self.counter += m
+        i = taken - 1
+        n = b.first_sample + i
+        self._last = LastSample(n, float(b.x_m[i]), float(b.v_m_s[i]), float(b.f_n[i]),
+                                measured, float(b.xm_m[i]), float(b.vm_m_s[i]),
+                                Phase(int(b.phase[i])))
+        if not stopped:
+            return Command.NONE, -1
+        if running:
+            self.solenoid.state = Solenoid.RELEASED
+            self._released(out, n, f'threshold {self.solenoid.threshold_n:g} N reached', False)
+            return Command.RELEASE, n
+        if cfg.autostart and self.trials_done < cfg.trials:
+            return self._start(out, n, self.config.condition())
+        cond, self._start_requested = self._start_requested, None
+        return self._start(out, n, cond, by_service=True)
 
     def _process(self, b: BarBlock, out: DeviceOutput):
+        """Take a block's samples one by one (after the release)."""
         cfg = self.config
         travel = self.condition.travel_m
         free_jaw = self.condition.free_jaw
@@ -380,23 +465,17 @@ class DeviceEndpoint:
             measured = self._last.measured_n if self._last is not None else f
             if sampled:
                 measured, bridge = self.gauge.read()
-                out.sample.append(n)
-                out.counter.append(self.counter)
-                self.counter += 1
-                out.force_n.append(measured)
-                out.bridge_mv_v.append(bridge)
-                out.position_m.append(self.position.read(x))
                 released = self._resistance is not None
-                out.holding.append(not released)
                 if released and not free_jaw:
-                    out.resistance.append(self._resistance.components(
-                        n * DT_S - self._t_release, x, v))
+                    res = self._resistance.components(n * DT_S - self._t_release, x, v)
                 else:
                     # held (or free jaw): the solenoid takes whatever the bite gives
                     f_res = 0.0 if released else f
-                    out.resistance.append(np.array(
-                        [f_res, 0.0 if released else self.dp.offset_n,
-                         0.0 if released else f_res - self.dp.offset_n, 0.0, 0.0]))
+                    res = (f_res, 0.0 if released else self.dp.offset_n,
+                           0.0 if released else f_res - self.dp.offset_n, 0.0, 0.0)
+                out.add(n, self.counter, measured, bridge, self.position.read(x),
+                        not released, res)
+                self.counter += 1
             prev = self._last
             self._last = LastSample(n, x, v, f, measured, xm, vm, phase)
             if self._resistance is not None:
@@ -555,11 +634,10 @@ def run_offline(config: RigConfig, commands=(), params=None, max_blocks=10_000_0
     sim = SimulatorEndpoint(config, params)
     dev = DeviceEndpoint(config, params)
     cmds = sorted(commands, key=lambda c: c[0])
-    acc = DeviceOutput()
+    outs, events = [], []
     jaw_s, jaw, jaw_ph, jaw_tr = [], [], [], []
     bar = sim.first_block()
     blocks = 0
-    block_n = []
     while bar is not None and blocks < max_blocks:
         while cmds and cmds[0][0] <= bar.first_sample - 1:
             _, kind, arg = cmds.pop(0)
@@ -570,10 +648,8 @@ def run_offline(config: RigConfig, commands=(), params=None, max_blocks=10_000_0
             elif kind == 'start':
                 dev.start_trial(arg)
         reply, out = dev.on_bar_state(bar)
-        block_n.append(len(out.sample))
-        for name in ('sample', 'counter', 'force_n', 'bridge_mv_v', 'position_m', 'resistance',
-                     'holding', 'events'):
-            getattr(acc, name).extend(getattr(out, name))
+        outs.append(out)
+        events.extend(out.events)
         final, bar = sim.on_resistance(reply)
         n = len(final.rows)
         jaw_s.append(np.arange(final.first_sample, final.first_sample + n))
@@ -581,12 +657,14 @@ def run_offline(config: RigConfig, commands=(), params=None, max_blocks=10_000_0
         jaw_ph.append(final.phase)
         jaw_tr.append(np.full(n, final.trial_index))
         blocks += 1
+
+    def joined(name):
+        return np.concatenate([getattr(o, name) for o in outs])
     return OfflineRun(
-        np.array(acc.sample, np.int64), np.array(acc.counter, np.int64),
-        np.array(acc.force_n), np.array(acc.bridge_mv_v), np.array(acc.position_m),
-        np.array(acc.resistance).reshape(-1, 5), np.array(acc.holding, bool),
+        joined('sample'), joined('counter'), joined('force_n'), joined('bridge_mv_v'),
+        joined('position_m'), joined('resistance').reshape(-1, 5), joined('holding'),
         np.concatenate(jaw_s), np.concatenate(jaw), np.concatenate(jaw_ph),
-        np.concatenate(jaw_tr), acc.events, blocks, np.array(block_n, np.int64))
+        np.concatenate(jaw_tr), events, blocks, np.array([o.size for o in outs], np.int64))
 
 
 def warm_up(params=None) -> float:

@@ -21,8 +21,10 @@ import math
 import numpy as np
 
 from ..model import layout as L
-from ..model.conditions import Condition
-from ..model.equilibrium import static_state
+from ..model._jit import njit
+from ..model.conditions import FSTART_RANGE_N, Condition
+from ..model.equilibrium import contact_muscle_lengths, static_state
+from ..model.parameters import INDEX
 from .config import DT_S, highest_holdable_force_n, lowest_holdable_force_n
 
 
@@ -38,8 +40,8 @@ class Phase(enum.IntEnum):
 
 # aux slots that follow the momentary bite (recruitment and what depends on it); the others
 # describe the trial's geometry at Fstart and stay those of the reference bite
-_RECRUITMENT_SLOTS = (L.CLOSER_RECRUITMENT, L.OPENER_RECRUITMENT, L.CLOSER_VMAX, L.OPENER_VMAX,
-                      L.CLOSER_K, L.OPENER_K, L.CLOSER_TENDON_RIGID_LENGTH)
+RECRUITMENT_SLOTS = (L.CLOSER_RECRUITMENT, L.OPENER_RECRUITMENT, L.CLOSER_VMAX, L.OPENER_VMAX,
+                     L.CLOSER_K, L.OPENER_K, L.CLOSER_TENDON_RIGID_LENGTH)
 
 TREMOR_COMPONENTS = 5
 TREMOR_BAND_HZ = (8.0, 12.0)   # physiological tremor of the jaw-closing muscles
@@ -69,6 +71,38 @@ class Subject:
             self.f_max_n = highest_holdable_force_n(params, condition)
         self._cache_f = None
         self._cache = None
+        # what ``static`` solves with at every bite but the force (``static_state``'s
+        # inputs for this condition), for the compiled held samples (jaw_simulator)
+        c = condition
+        self.f_op_n = float(params[INDEX['opener_force']] if c.opener_force_n is None
+                            else c.opener_force_n)
+        self.flags = ((0 if c.ablation is None else L.ABLATIONS[c.ablation])
+                      | (L.FREE_JAW if c.free_jaw else 0))
+        self.contact_mtu_m = contact_muscle_lengths(params, c.mouth_opening_m)
+        self.suspension_k_n_m = float(params[INDEX['tooth_suspension_stiffness']])
+        self.force_range_n = FSTART_RANGE_N   # bites Condition.validate lets through
+
+    def forces(self, phase: Phase, samples_in_phase: int, n: int, phases: np.ndarray):
+        """
+        Return the bites [N] of the next ``len(phases)`` samples n+1 .., as ``force`` would.
+
+        Fills ``phases`` with each sample's phase; returns (forces, phase and samples in it
+        after the last sample).  Without tremor in one compiled call.
+        """
+        forces = np.empty(len(phases))
+        if self.tremor_rms_n <= 0.0:
+            code, k = _ramp(int(phase), samples_in_phase, self.ramp_rate_n_s, self.dt_s,
+                            self.f_rest_n, self.f_start_n, forces, phases)
+            if code >= 0:
+                return forces, Phase(code), k
+        for i in range(len(phases)):
+            n += 1
+            phases[i] = phase
+            samples_in_phase += 1
+            forces[i], nxt = self.force(phase, samples_in_phase, n * self.dt_s)
+            if nxt != phase:
+                phase, samples_in_phase = nxt, 0
+        return forces, phase, samples_in_phase
 
     def tremor_n(self, t_s: float) -> float:
         """Tremor force [N] at simulated time ``t_s`` (0 when off)."""
@@ -117,7 +151,7 @@ class Subject:
                                                                   fstart_n=force_n))
             y = y_f
             aux = self.aux_ref.copy()
-            for slot in _RECRUITMENT_SLOTS:
+            for slot in RECRUITMENT_SLOTS:
                 aux[slot] = aux_f[slot]
             # the suspension is compressed less at a smaller bite: the incisors sit that much
             # further open than at the Fstart bite, which is the frame's zero
@@ -126,3 +160,42 @@ class Subject:
         self._cache_f = force_n
         self._cache = (y, aux)
         return y.copy(), aux.copy()
+
+
+_LOADING, _HOLDING, _RELAX, _REST = (int(Phase.LOADING), int(Phase.HOLDING), int(Phase.RELAX),
+                                     int(Phase.REST))
+
+
+@njit
+def _ramp(phase, k, rate, dt, f_rest, f_start, forces, phases):
+    """
+    ``Subject.force`` without tremor over a block: (phase after it or -1, samples in it).
+
+    -1: a phase without a static bite (the caller lets ``force`` raise its error).
+    """
+    for i in range(forces.shape[0]):
+        phases[i] = phase
+        k += 1
+        ramp = rate * k * dt
+        nxt = phase
+        if phase == _LOADING:
+            f = f_rest + ramp
+            if f >= f_start:
+                f = f_start
+                nxt = _HOLDING
+        elif phase == _HOLDING:
+            f = f_start
+        elif phase == _RELAX:
+            f = f_start - ramp
+            if f <= f_rest:
+                f = f_rest
+                nxt = _REST
+        elif phase == _REST:
+            f = f_rest
+        else:
+            return -1, k
+        forces[i] = f
+        if nxt != phase:
+            phase = nxt
+            k = 0
+    return phase, k
