@@ -187,7 +187,11 @@ class SimulatorNode(Node):
                 self._anchor = None
                 return 0.0
             if self._anchor is None:
-                self._anchor = (time.monotonic(), block.first_sample * rc.DT_S)
+                # the wait's first block goes out at once, the pace holds from its end: the
+                # auto-trigger releases in it (ramp at Fstart), and a paced first block cost a
+                # timer's wake-up (1-8 ms) in every trial
+                self._anchor = (time.monotonic(), t_end)
+                return 0.0
         wall0, sim0 = self._anchor
         now = time.monotonic()
         if self.config.realtime:

@@ -67,6 +67,7 @@ class JawSimulator:
         self.phase_samples = 0   # samples already produced in the current phase
         self.subject: Subject | None = None
         self._dy = np.empty(L.N_STATE)
+        self._where = (None, '')     # (subject, where its integration error happened)
 
     # --- sample 0 and the phase changes the device asks for -------------------------------
     def begin(self, subject: Subject) -> tuple[np.ndarray, np.ndarray]:
@@ -125,8 +126,11 @@ class JawSimulator:
         recruit = np.empty((n_steps, 2))
         if self.phase == Phase.RELEASED:
             # t at the block start as n * dt (not accumulated): the same in every replay
+            if self._where[0] is not self.subject:    # the label, once per trial
+                self._where = (self.subject,
+                               f' after the release in {self.subject.condition.label}')
             step_block(self.n * self.dt_s, self.y, self.dt_s, n_steps, self.n_sub, self.p,
-                       self.aux, out, f' after the release in {self.subject.condition.label}')
+                       self.aux, out, self._where[1])
             self.n += n_steps
             self.phase_samples += n_steps
             phases[:] = Phase.RELEASED
