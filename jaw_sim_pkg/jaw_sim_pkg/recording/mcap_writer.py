@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import collections
 import errno
+import functools
 import json
 import os
 import re
@@ -177,6 +178,13 @@ def open_exclusive(path: str, overwrite: bool = False):
 _MESSAGE = struct.Struct('<BQHIQQ')     # opcode, length, channel, sequence, log, publish
 _CHUNK_HEAD = struct.Struct('<BQQQQII')  # opcode, length, start, end, size, crc, len(comp)
 _U64 = struct.Struct('<Q')
+_OP_MESSAGE, _OP_MESSAGE_INDEX = int(Opcode.MESSAGE), int(Opcode.MESSAGE_INDEX)
+
+
+@functools.lru_cache(maxsize=None)
+def _index_struct(k: int) -> struct.Struct:
+    """The MessageIndex record of k/2 (log time, offset) pairs."""
+    return struct.Struct(f'<BQHI{k}Q')
 
 
 class ChunkWriter:
@@ -237,20 +245,24 @@ class ChunkWriter:
 
     def add_message(self, channel_id: int, log_time: int, data: bytes, publish_time: int,
                     sequence: int) -> None:
+        size = self._size
         index = self._index.get(channel_id)
-        if index is None:
-            index = self._index[channel_id] = []
-        index.append((log_time, self._size))
-        record = _MESSAGE.pack(Opcode.MESSAGE, 22 + len(data), channel_id, sequence, log_time,
-                               publish_time)
-        self._parts += (record, data)
-        self._size += len(record) + len(data)
-        if self._start is None or log_time < self._start:
+        if index is None:      # (log time, offset) pairs, flat: packed as they are
+            self._index[channel_id] = [log_time, size]
+        else:
+            index += (log_time, size)
+        n = len(data)
+        self._parts += (_MESSAGE.pack(_OP_MESSAGE, 22 + n, channel_id, sequence, log_time,
+                                      publish_time), data)
+        self._size = size = size + _MESSAGE.size + n
+        if self._start is None:
+            self._start = self._end = log_time
+        elif log_time < self._start:
             self._start = log_time
-        if self._end is None or log_time > self._end:
+        elif log_time > self._end:
             self._end = log_time
         self._counts[channel_id] += 1
-        if self._size > self._chunk_size:
+        if size > self._chunk_size:
             self._finish_chunk()
 
     def _finish_chunk(self) -> None:
@@ -274,10 +286,9 @@ class ChunkWriter:
         offset = self._stream.tell()
         index_start = offset + len(chunk_bytes)
         offsets, parts, pos = {}, [], index_start
-        for cid, entries in self._index.items():
-            flat = [x for entry in entries for x in entry]
-            rec = struct.pack(f'<BQHI{len(flat)}Q', Opcode.MESSAGE_INDEX, 6 + 8 * len(flat),
-                              cid, 8 * len(flat), *flat)
+        for cid, flat in self._index.items():
+            k = len(flat)
+            rec = _index_struct(k).pack(_OP_MESSAGE_INDEX, 6 + 8 * k, cid, 8 * k, *flat)
             offsets[cid] = pos
             pos += len(rec)
             parts.append(rec)
