@@ -32,6 +32,7 @@ from ..recording import format as fmt  # noqa: E402
 from . import messages as mm  # noqa: E402
 
 WAIT_S = 10.0
+DEVICE_NODE = 'unloading_device'    # the node that offers the rig's services
 SETTLE_S = 2.5     # after the first rig appears, time for the others to be discovered (DDS
 #                  discovery of a second rig took over 1 s on a loaded 2-core machine)
 
@@ -87,21 +88,33 @@ def rig_namespaces(node) -> list[str]:
     return sorted(out)
 
 
+def device_namespaces(node) -> list[str]:
+    """Namespaces of the unloading-device nodes on the graph (their services may lag)."""
+    return sorted(ns or '/' for name, ns in node.get_node_names_and_namespaces()
+                  if name == DEVICE_NODE)
+
+
 def find_rig(node, wanted: str | None, timeout_s: float):
     """
     Return (namespace, None, 0) of the one rig to command, else (None, reason, exit code).
 
-    Waits up to ``timeout_s`` for a first rig, then ``SETTLE_S`` for others.
+    Waits up to ``timeout_s`` for a first rig, then until the rigs seen have not changed
+    for ``SETTLE_S``: every rig seen (a release service, or a device node whose services
+    are still being discovered) restarts that wait, and a device node without its service
+    yet is waited for.  On a loaded machine discovery comes in bursts seconds apart, and
+    a fixed wait after the first rig could miss the second one and command the first.
     """
     deadline = time.monotonic() + timeout_s
-    found, settle = [], None
+    found, settle, seen = [], None, None
     while time.monotonic() < deadline:
         found = rig_namespaces(node)
         if wanted is not None and wanted in found:
             return wanted, None, 0
-        if found and settle is None:
+        pending = sorted(set(device_namespaces(node)) - set(found))
+        if found and (found, pending) != seen:
+            seen = (found, pending)
             settle = min(deadline, time.monotonic() + SETTLE_S)
-        if settle is not None and time.monotonic() >= settle:
+        if settle is not None and time.monotonic() >= settle and not pending:
             break
         rclpy.spin_once(node, timeout_sec=0.05)
     if wanted is not None:

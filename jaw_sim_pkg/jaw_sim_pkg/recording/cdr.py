@@ -185,6 +185,8 @@ _LITTLE = sys.byteorder == 'little'
 
 def _sequence_bytes(v, code: str) -> bytes:
     """Return the little-endian bytes of a sequence of ``code`` elements (array, list)."""
+    if type(v) is np.ndarray and v.dtype.char == code and _LITTLE:   # the usual case
+        return v.tobytes()
     if isinstance(v, (bytes, bytearray)):
         return bytes(v)
     if isinstance(v, np.ndarray) and v.dtype.char == code and _LITTLE:

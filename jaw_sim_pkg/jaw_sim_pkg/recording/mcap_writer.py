@@ -183,7 +183,7 @@ _OP_MESSAGE, _OP_MESSAGE_INDEX = int(Opcode.MESSAGE), int(Opcode.MESSAGE_INDEX)
 
 @functools.lru_cache(maxsize=None)
 def _index_struct(k: int) -> struct.Struct:
-    """The MessageIndex record of k/2 (log time, offset) pairs."""
+    """Return the struct of a MessageIndex record of k/2 (log time, offset) pairs."""
     return struct.Struct(f'<BQHI{k}Q')
 
 

@@ -28,7 +28,7 @@ from .config import DT_S, RIG_N_SUB
 from .subject import RECRUITMENT_SLOTS, Phase, Subject
 
 
-@dataclasses.dataclass
+@dataclasses.dataclass(slots=True)    # slots: made per block
 class Linearization:
     """Fresistance = f0 + dfdx (x - x0) + dfdv (v - v0) + dfdt (t_rel - t0) within a block."""
 
@@ -41,7 +41,7 @@ class Linearization:
     t0_s: float = 0.0
 
 
-@dataclasses.dataclass(frozen=True)
+@dataclasses.dataclass(slots=True)    # not frozen: made per block, never changed
 class Snapshot:
     """Everything that decides what the next samples are."""
 

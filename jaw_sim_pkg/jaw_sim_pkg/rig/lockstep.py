@@ -89,7 +89,7 @@ class Command(enum.IntEnum):
     STOP = 4          # last trial done at rollback_sample: no further block
 
 
-@dataclasses.dataclass
+@dataclasses.dataclass(slots=True)    # slots: made per block
 class BarBlock:
     """Simulator -> device: the samples of one block (SI)."""
 
@@ -108,7 +108,7 @@ class BarBlock:
         return len(self.x_m)
 
 
-@dataclasses.dataclass
+@dataclasses.dataclass(slots=True)    # slots: made per block
 class ResistanceReply:
     """Device -> simulator: what to do with block b and how the device resists in b + 1."""
 
@@ -177,7 +177,7 @@ class DeviceOutput:
         return self
 
 
-@dataclasses.dataclass
+@dataclasses.dataclass(slots=True)    # slots: made per block
 class FinalSamples:
     """Simulator samples that no rollback can change any more (to publish as JawState)."""
 
