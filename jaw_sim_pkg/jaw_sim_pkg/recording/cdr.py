@@ -134,7 +134,7 @@ def _compile(full_type: str, ops, n_values: int):
     tracked at run time only after the first variable-length field.
     """
     env = {'ENC': ENCAPSULATION, 'PADS': _PADS, 'U32': _U32.pack, 'SEQ': _sequence_bytes,
-           'N': n_values, 'TYPE': full_type}
+           'N': n_values, 'TYPE': full_type, 'NDARRAY': np.ndarray}
     names = [f'v{i}' for i in range(n_values)]
     src = ['def encode(values):',
            '    if len(values) != N:',
@@ -168,7 +168,10 @@ def _compile(full_type: str, ops, n_values: int):
                     '    parts += (PADS[pad], U32(len(d)), d)', '    off += pad + 4 + len(d)']
             continue
         code, size = arg
-        src += [f'    d = SEQ({v}, {code!r})', '    pad = -off & 3', '    off += pad + 4']
+        # a native numpy array of the element type (the rig's blocks): its bytes directly
+        fast = (f'{v}.tobytes() if type({v}) is NDARRAY and {v}.dtype.char == {code!r} '
+                f'else ') if _LITTLE else ''
+        src += [f'    d = {fast}SEQ({v}, {code!r})', '    pad = -off & 3', '    off += pad + 4']
         if size == 1:
             src += ['    parts += (PADS[pad], U32(len(d)), d)', '    off += len(d)']
         else:

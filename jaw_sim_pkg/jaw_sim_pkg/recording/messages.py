@@ -299,7 +299,8 @@ def sensor_block_msg(steps, counters, force_n, bridge_mv_v, position_m, holding,
 def sensor_block_values(steps, counters, force_n, bridge_mv_v, position_m, holding,
                         resistance, stride: int) -> tuple:
     """Return the SensorBlock field values (as ``sensor_block_msg``)."""
-    cols = np.asarray(resistance, dtype=np.float64).reshape(-1, 5).T
+    # the five components as contiguous rows: one copy, then each packs as it is
+    cols = np.ascontiguousarray(np.asarray(resistance, dtype=np.float64).reshape(-1, 5).T)
     return (stamp_values(steps[0]) + (fmt.SENSOR_BLOCK.frame_id, int(counters[0]),
                                       int(steps[0]), int(stride), force_n, bridge_mv_v,
                                       position_m, np.asarray(holding, dtype=bool))
