@@ -193,6 +193,50 @@ def test_offline_run_is_deterministic(auto_run):
     assert run.events == again.events
 
 
+def _per_sample(sim, dev):
+    """Make a simulator and a device endpoint take their held samples one by one."""
+    js = sim.sim
+    compiled = js.advance
+    js.advance = lambda n: compiled(n) if js.phase == Phase.RELEASED else js._advance_static(n)
+    dev._process_held = dev._process
+
+
+@pytest.mark.parametrize('values', [
+    dict(auto_trigger=True, ramp_rate=2000, noise=True, trials=2, seed=4),
+    dict(auto_trigger=True, ramp_rate=3000, noise=True, tremor=1.5, sample_rate_hz=5000),
+    dict(ramp_rate=4000, initial_force=60, mouth_opening=24.5, travel_distance=1.1)])
+def test_compiled_held_blocks_equal_the_per_sample_path(values):
+    """
+    The held blocks in one compiled call each (the subject's bites, static states and
+    channels; the device's sensors, noise draws and trigger) give bitwise the blocks,
+    replies and sensor samples of the per-sample Python path, rollbacks, trial starts and
+    the relaxation between trials included.
+    """
+    c = cfg(**values)
+    fast = (ls.SimulatorEndpoint(c), ls.DeviceEndpoint(c))
+    slow = (ls.SimulatorEndpoint(c), ls.DeviceEndpoint(c))
+    _per_sample(*slow)
+    bars = [ep.first_block() for ep, _ in (fast, slow)]
+    blocks = 0
+    while bars[0] is not None:
+        assert bars[1] is not None
+        for name in ('x_m', 'v_m_s', 'f_n', 'xm_m', 'vm_m_s', 'phase'):
+            assert np.array_equal(getattr(bars[0], name), getattr(bars[1], name)), name
+        if blocks == 40 and 'ramp_rate' in values and not values.get('auto_trigger'):
+            for _, dev in (fast, slow):      # a manual release inside the ramp
+                dev.release()
+        replies = [dev.on_bar_state(bar) for (_, dev), bar in zip((fast, slow), bars)]
+        (r0, o0), (r1, o1) = replies
+        assert r0 == r1
+        assert o0.events == o1.events
+        for name in ('sample', 'counter', 'force_n', 'bridge_mv_v', 'position_m',
+                     'resistance', 'holding'):
+            assert np.array_equal(getattr(o0, name), getattr(o1, name)), name
+        bars = [sim.on_resistance(r)[1] for (sim, _), (r, _) in zip((fast, slow), replies)]
+        blocks += 1
+    assert bars[1] is None and blocks > 100
+
+
 def test_lockstep_vs_exact_device_simulate(auto_run, simulated):
     """
     Stated difference (1-step blocks after the release): before the impact < 0.02 N and
