@@ -54,7 +54,9 @@ _CH_V = L.CH['lower_bar_velocity_m_s']
 _CH_F = L.CH['f_output_n']
 _CH_XM = L.CH['mandible_position_m']
 _CH_VM = L.CH['mandible_velocity_m_s']
+_BAR_CHANNELS = [_CH_X, _CH_V, _CH_F, _CH_XM, _CH_VM]    # BarBlock's arrays, in order
 _HELD_PHASES = (Phase.LOADING, Phase.HOLDING)
+_PHASE_OF = tuple(Phase(k) if k in Phase._value2member_map_ else None for k in range(256))
 _HELD_PHASE_CODES = np.array(_HELD_PHASES, np.uint8)
 
 
@@ -251,10 +253,9 @@ class SimulatorEndpoint:
         return pend, self._bar_block(self._pending)
 
     def _bar_block(self, s: FinalSamples) -> BarBlock:
-        rows = s.rows
-        return BarBlock(self.block_index, s.first_sample, s.trial_index,
-                        rows[:, _CH_X].copy(), rows[:, _CH_V].copy(), rows[:, _CH_F].copy(),
-                        rows[:, _CH_XM].copy(), rows[:, _CH_VM].copy(), s.phase.copy())
+        cols = s.rows[:, _BAR_CHANNELS].T.copy()     # one copy; each row contiguous
+        return BarBlock(self.block_index, s.first_sample, s.trial_index, cols[0], cols[1],
+                        cols[2], cols[3], cols[4], s.phase.copy())
 
 
 class DeviceEndpoint:
@@ -457,7 +458,9 @@ class DeviceEndpoint:
         free_jaw = self.condition.free_jaw
         for i in range(b.steps):
             n = b.first_sample + i
-            phase = Phase(int(b.phase[i]))
+            phase = _PHASE_OF[b.phase[i]]
+            if phase is None:
+                phase = Phase(int(b.phase[i]))      # not a phase: its ValueError
             x, v, f = float(b.x_m[i]), float(b.v_m_s[i]), float(b.f_n[i])
             xm, vm = float(b.xm_m[i]), float(b.vm_m_s[i])
             self.gauge.step(f)
