@@ -56,7 +56,7 @@ _CH_XM = L.CH['mandible_position_m']
 _CH_VM = L.CH['mandible_velocity_m_s']
 _BAR_CHANNELS = [_CH_X, _CH_V, _CH_F, _CH_XM, _CH_VM]    # BarBlock's arrays, in order
 _HELD_PHASES = (Phase.LOADING, Phase.HOLDING)
-_PHASE_OF = tuple(Phase(k) if k in Phase._value2member_map_ else None for k in range(256))
+_PHASE_OF = tuple({int(p): p for p in Phase}.get(k) for k in range(256))   # uint8 -> Phase
 _HELD_PHASE_CODES = np.array(_HELD_PHASES, np.uint8)
 
 
