@@ -8,8 +8,8 @@ Explain a misfit: forward selection of candidate mechanisms, then backward elimi
 3. *Forward selection*, round by round on the current model (the baseline, then the baseline
    plus what was accepted): every remaining candidate is *screened* by a short joint fit
    (``SCREEN_BUDGET`` steps, everything free) from the current optimum, on its Jacobian
-   (Broyden-updated, never recomputed), from two starts, one of them the mechanism's null
-   values (so a screened candidate never ends worse than the model it extends); the best
+   (Broyden-updated, never recomputed), from the mechanism's null values (so a screened
+   candidate never ends worse than the model it extends) and a grid of magnitudes; the best
    ``TOP_K``, and every one with a positive screened gain, are refitted in full from there, to
    convergence. A refitted candidate is *accepted* when (a) its BIC gain reaches
    ``MIN_DELTA_BIC``, (b) the residual where its refit improved the fit (``locate.footprint``)
