@@ -186,8 +186,8 @@ def oracle_gain(d: explain.Diagnosis, hidden: list[dict]) -> float:
         rest = [q for q in mechs if q is not m]
         names = {q.name for q in m.parameters}
         keep = {k: v for k, v in full.values.items() if k not in names}
-        f = (fit(d.data, rest or None, start=full.params, free=explain.base_free(base),
-                 values=keep, reuse=full))
+        f = fit(d.data, rest or None, start=full.params, free=explain.base_free(base),
+                values=keep, reuse=full)
         f = f if f.bic() < base.bic() else base
         costs.append(f.bic() - full.bic())
     return float(min(costs))

@@ -124,6 +124,15 @@ def _static_core(p, fstart_n, f_op, d0, lc_mtu, lo_mtu, flags, state, aux, info)
     return _OK
 
 
+def static_inputs(p: np.ndarray, cond: Condition) -> tuple[float, int]:
+    """Return (opener force [N], model flags) a static bite of ``cond`` is solved with."""
+    flags = 0 if cond.ablation is None else L.ABLATIONS[cond.ablation]
+    if cond.free_jaw:
+        flags |= L.FREE_JAW
+    f_op = p[INDEX['opener_force']] if cond.opener_force_n is None else cond.opener_force_n
+    return float(f_op), flags
+
+
 def static_state(p: np.ndarray, cond: Condition) -> tuple[np.ndarray, np.ndarray]:
     """
     Return (state, aux) of the exact static bite for ``cond``.
@@ -132,10 +141,7 @@ def static_state(p: np.ndarray, cond: Condition) -> tuple[np.ndarray, np.ndarray
     muscle can give at that opening) or below 0 (its passive force alone exceeds the force).
     """
     cond.validate()
-    flags = 0 if cond.ablation is None else L.ABLATIONS[cond.ablation]
-    if cond.free_jaw:
-        flags |= L.FREE_JAW
-    f_op = p[INDEX['opener_force']] if cond.opener_force_n is None else cond.opener_force_n
+    f_op, flags = static_inputs(p, cond)
     d0 = tooth_suspension.compression_at_force(cond.fstart_n,
                                                p[INDEX['tooth_suspension_stiffness']])
     lc_contact, lo_contact = contact_muscle_lengths(p, cond.mouth_opening_m)

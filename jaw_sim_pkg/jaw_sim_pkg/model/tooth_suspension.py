@@ -17,6 +17,7 @@ def force(compression_m, stiffness_n_m, compression_rate_m_s=0.0, damping_n_s_m=
     return f if f > 0.0 else 0.0
 
 
+@njit
 def compression_at_force(force_n: float, stiffness_n_m: float) -> float:
     """Return the static pre-compression [m] of the suspension under ``force_n``."""
     return max(force_n, 0.0) / stiffness_n_m

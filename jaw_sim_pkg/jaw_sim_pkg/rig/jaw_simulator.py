@@ -24,6 +24,7 @@ from ..model._jit import njit
 from ..model.dynamics import evaluate, evaluate_into
 from ..model.equilibrium import _OK as _STATIC_OK, _static_core
 from ..model.integrator import step_block
+from ..model.tooth_suspension import compression_at_force
 from .config import DT_S, RIG_N_SUB
 from .subject import RECRUITMENT_SLOTS, Phase, Subject
 
@@ -223,7 +224,7 @@ def _static_samples(p, n0, dt, forces, f_start, f_op, lc_contact, lo_contact, k_
         else:
             y_f[:] = 0.0
             aux_f[:] = 0.0
-            d0 = max(f, 0.0) / k_ts
+            d0 = compression_at_force(f, k_ts)
             if _static_core(p, f, f_op, d0, lc_contact - d0, lo_contact + d0, flags, y_f,
                             aux_f, info) != _STATIC_OK:
                 return i

@@ -23,7 +23,7 @@ import numpy as np
 from ..model import layout as L
 from ..model._jit import njit
 from ..model.conditions import FSTART_RANGE_N, Condition
-from ..model.equilibrium import contact_muscle_lengths, static_state
+from ..model.equilibrium import contact_muscle_lengths, static_inputs, static_state
 from ..model.parameters import INDEX
 from .config import DT_S, highest_holdable_force_n, lowest_holdable_force_n
 
@@ -73,12 +73,8 @@ class Subject:
         self._cache = None
         # what ``static`` solves with at every bite but the force (``static_state``'s
         # inputs for this condition), for the compiled held samples (jaw_simulator)
-        c = condition
-        self.f_op_n = float(params[INDEX['opener_force']] if c.opener_force_n is None
-                            else c.opener_force_n)
-        self.flags = ((0 if c.ablation is None else L.ABLATIONS[c.ablation])
-                      | (L.FREE_JAW if c.free_jaw else 0))
-        self.contact_mtu_m = contact_muscle_lengths(params, c.mouth_opening_m)
+        self.f_op_n, self.flags = static_inputs(params, condition)
+        self.contact_mtu_m = contact_muscle_lengths(params, condition.mouth_opening_m)
         self.suspension_k_n_m = float(params[INDEX['tooth_suspension_stiffness']])
         self.force_range_n = FSTART_RANGE_N   # bites Condition.validate lets through
 
