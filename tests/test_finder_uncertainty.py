@@ -4,7 +4,9 @@ The finder's reported intervals (diagnosis/uncertainty.py): a cluster bootstrap 
 A linear problem whose answer is known: one parameter, the mean force offset of the
 recordings.  Its least-squares estimate is the grand mean; when subjects differ, the honest
 standard error is the spread of the subject means / sqrt(S), several times what the Jacobian's
-sample-independent 1-sigma says.
+sample-independent 1-sigma says.  The reported sd is that standard error times the 68.3 %
+Student-t factor of S - 1 degrees of freedom, so that +- 1 sd covers the truth in 68 % of
+sets even with two subjects.
 """
 
 from __future__ import annotations
@@ -71,7 +73,7 @@ def test_bootstrap_gives_the_standard_error_of_the_subject_means():
                                for i in range(cd.n) if cd.subjects[i] == f's{s}'])
                       for s in range(len(offsets))]
         se = np.std(subj_means, ddof=1) / np.sqrt(len(subj_means))
-        ratios.append(sd_b / se)
+        ratios.append(sd_b / (se * uncertainty.t_factor(len(subj_means) - 1)))
         jac_ratios.append(f.uncertainty['force_offset'] / se)
     assert 0.8 < np.median(ratios) < 1.25, ratios
     # the sample-independent curvature is blind to the subjects: far too narrow
@@ -87,7 +89,26 @@ def test_without_subject_labels_trials_are_resampled_per_condition():
     n_trials = sum(cd.n for cd in data)
     n_samples = int(refit.fit_mask(data[0]).sum())
     se = TRIAL_SD_N / np.sqrt(n_trials * n_samples)
-    assert 0.7 < sd_b / se < 1.4, (sd_b, se)
+    assert 0.7 < sd_b / (se * uncertainty.t_factor(data[0].n - 1)) < 1.4, (sd_b, se)
+
+
+def test_one_sd_covers_the_truth_in_68_percent_of_sets_with_two_subjects():
+    """
+    The truth is the population's mean (10 N); each set has two subjects, two repeats each.
+
+    Without the Student-t factor the interval is a one-degree-of-freedom sd: it covers 50 %.
+    """
+    rng = np.random.default_rng(11)
+    hits, hits_plain, n_sets = 0, 0, 400
+    for k in range(n_sets):
+        data, _ = _data(rng, subjects=2, repeats=2, conditions=2)
+        f, mean = _offset_fit(data)
+        sd = uncertainty.bootstrap_sd(data, f, n_boot=100, seed=k)['force_offset']
+        err = abs(mean - 10.0)
+        hits += err <= sd
+        hits_plain += err <= sd / uncertainty.t_factor(1)
+    assert 0.62 <= hits / n_sets <= 0.75, hits / n_sets
+    assert hits_plain / n_sets < 0.57, hits_plain / n_sets
 
 
 def test_a_fit_without_a_jacobian_has_no_bootstrap():

@@ -15,6 +15,13 @@ sec. 6.2).  With S subjects the resampled between-subject variance is (S - 1) / 
 sample's; the deviations are scaled by sqrt(S / (S - 1)) to undo that.  Recordings without
 subject labels (or of one subject) resample trials per condition instead.
 
+With few independent units the bootstrap's variance has few degrees of freedom (two subjects:
+one), and an interval of one such sd covers the truth far less often than 68 %: 50 % for two
+subjects, as the benchmark's 46 % showed.  The reported sd is therefore the half-width of the
+Student-t interval of U - 1 degrees of freedom at 68.3 % for U units (x 1.84 for two
+subjects, 1.32 for three, 1.07 for nine): the few-clusters correction of Cameron and Miller
+(2015, J. Human Resources 50:317, sec. VI.C).
+
 A bias (a model-form error the fit absorbs) widens no interval; the discrepancy and the window
 residuals of the report say how far the final model is from the data.
 """
@@ -24,16 +31,24 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+from scipy import stats
 
 from .refit import FIT_SIGNALS, FitResult, fit_mask, noise_scale
 
 N_BOOTSTRAP = 400
 SEED = 20261218
+ONE_SIGMA = float(stats.norm.cdf(1.0))      # 0.8413: the upper end of a 68.3 % interval
 METHOD = ('linearized cluster bootstrap over subjects: subjects resampled with replacement, '
           'each with all its trials in every condition; the fit\'s answer to a resample is its '
           'Gauss-Newton step at the optimum; {n} resamples; deviations scaled by sqrt(S/(S-1)) '
           'for S subjects. Without subject labels (or with one subject): trials resampled per '
-          'condition.')
+          'condition. The sd given is the half-width of the 68.3 % Student-t interval of '
+          'U - 1 degrees of freedom for U resampled units (subjects, or trials).')
+
+
+def t_factor(dof: int) -> float:
+    """Return the 68.3 % Student-t half-width of ``dof`` degrees of freedom, in its sd."""
+    return float(stats.t.ppf(ONE_SIGMA, max(int(dof), 1)))
 
 
 def _clusters(cd) -> list[np.ndarray]:
@@ -47,11 +62,12 @@ def _clusters(cd) -> list[np.ndarray]:
     return [np.array(v) for _, v in sorted(out.items())]
 
 
-def resampled_residual_shifts(data, n_boot: int, rng) -> tuple[np.ndarray, float]:
+def resampled_residual_shifts(data, n_boot: int, rng) -> tuple[np.ndarray, float, int]:
     """
-    Return the data residuals' change per resample, and the variance correction.
+    Return the data residuals' change per resample, the variance correction and the units.
 
-    The first is n_boot x n_data (noise units, the fit's samples); the second S / (S - 1).
+    The first is n_boot x n_data (noise units, the fit's samples); the second U / (U - 1);
+    the third U, the independent units resampled (subjects, or trials per condition).
     """
     subject_sets = [sorted(set(getattr(cd, 'subjects', ()) or ())) for cd in data]
     labels = sorted({s for ss in subject_sets for s in ss})
@@ -77,19 +93,19 @@ def resampled_residual_shifts(data, n_boot: int, rng) -> tuple[np.ndarray, float
                 d_mean = x[idx].mean(axis=0) - x.mean(axis=0)
                 parts.append((d_mean / noise_scale(cd, s))[m])
         shifts.append(np.concatenate(parts))
-    return np.array(shifts), factor
+    return np.array(shifts), factor, n_units
 
 
 def bootstrap_sd(data, f: FitResult, n_boot: int = N_BOOTSTRAP, seed: int = SEED) -> dict:
     """
-    1-sigma of every free parameter of ``f`` (SI units) from the two-stage bootstrap.
+    1-sigma of every free parameter of ``f`` (SI units): the cluster bootstrap's, t-corrected.
 
     Returns {} when the fit has no Jacobian (nothing to linearize about).
     """
     if f.jac is None or f.unit_x is None:
         return {}
     rng = np.random.default_rng(seed)
-    shifts, factor = resampled_residual_shifts(data, n_boot, rng)
+    shifts, factor, n_units = resampled_residual_shifts(data, n_boot, rng)
     n_data = shifts.shape[1]
     if f.jac.shape[0] < n_data:
         return {}
@@ -98,7 +114,7 @@ def bootstrap_sd(data, f: FitResult, n_boot: int = N_BOOTSTRAP, seed: int = SEED
     rhs = np.zeros((f.jac.shape[0], n_boot))
     rhs[:n_data] = shifts.T
     du = -np.linalg.lstsq(f.jac, rhs, rcond=None)[0]       # n_free x n_boot
-    sd_u = np.sqrt(factor) * du.std(axis=1, ddof=1)
+    sd_u = np.sqrt(factor) * du.std(axis=1, ddof=1) * t_factor(n_units - 1)
     out = {}
     for p, ui, s in zip(f.free, f.unit_x, sd_u):
         h = 1e-6
