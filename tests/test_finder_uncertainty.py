@@ -118,3 +118,14 @@ def test_a_fit_without_a_jacobian_has_no_bootstrap():
     f.jac = None
     assert uncertainty.bootstrap_sd(data, f) == {}
     assert uncertainty.with_bootstrap(data, f) is f
+
+
+def test_the_curvature_is_the_floor_when_the_subjects_happen_to_agree():
+    """Two subjects with the same offset: the bootstrap sees no spread, the noise is still there."""
+    rng = np.random.default_rng(6)
+    data, _ = _data(rng, subjects=2, repeats=2, conditions=2, subject_sd=0.0)
+    f, _ = _offset_fit(data)
+    boot = uncertainty.bootstrap_sd(data, f, n_boot=200)['force_offset']
+    reported = uncertainty.with_bootstrap(data, f, n_boot=200).uncertainty['force_offset']
+    assert reported == max(boot, f.uncertainty['force_offset'])
+    assert reported >= f.uncertainty['force_offset'] > 0

@@ -40,7 +40,8 @@ from ..mechanisms import LIBRARY, Mechanism
 from . import locate as loc_mod
 from . import uncertainty
 from .dataset import ConditionData
-from .refit import DEFAULT_BUDGET, FitResult, Problem, fit, residual_vector
+from .refit import (DEFAULT_BUDGET, FitResult, Problem, condition_free, fit, residual_vector,
+                    start_vector)
 from .refit import calibrate as refit_calibrate
 
 WINDOW_FACTOR = 1.5
@@ -53,6 +54,7 @@ MIN_SCREENED_GAIN = 0.0    # ... and every candidate whose screened BIC gain is 
 MAX_EFFECTS = 3
 SCREEN_BUDGET = 8          # optimizer steps per screening start
 SCREEN_MAGNITUDES = (0.1, 0.5, 0.9)
+REGISTRY_MAGNITUDES = (0.5,)   # ... and from the registry's subject (``screen``)
 LOCO_DAMPING = 0.01        # Marquardt damping of the leave-one-condition-out steps
 PROVISIONAL_SHARE = 0.5    # window RMS after / before for a provisional acceptance
 AT_BOUND_UNIT = 1e-3       # within this share of the range of the upper bound: at it
@@ -123,8 +125,8 @@ def candidates_of(mechanisms) -> list[Mechanism]:
 
 
 def base_free(current: FitResult):
-    """Return the subject and calibration parameters a fit extending ``current`` frees."""
-    return tuple(f for f in current.free if f.role in ('subject', 'calibration'))
+    """Return the subject, calibration (and condition) parameters ``current`` frees."""
+    return tuple(f for f in current.free if f.role in ('subject', 'calibration', 'condition'))
 
 
 def screen(data, current: FitResult, mech: Mechanism) -> Screen:
@@ -140,20 +142,30 @@ def screen(data, current: FitResult, mech: Mechanism) -> Screen:
     size's chi-square is not one valley: a hidden short-range stiffness of 98 was reached from
     20 (magnitude 0.1) and from 98, but from 50 or 70 the baseline parameters' fit slid to a
     stiffness near 0.
+
+    And from the registry's subject (the centre of the subject's priors, the calibration
+    trials' device) at ``REGISTRY_MAGNITUDES``: a large missing effect bends the current
+    model's subject parameters to absorb it, and from there its mechanism may not be reached
+    at all.  A hidden short-range stiffness of 98 left a baseline at chi2 31 992: from the
+    baseline's subject the screening's starts ended at 33 900 or worse, from the registry's
+    at mid-range at 540 (and whether the baseline's subject was close enough to reach it
+    depended on floating-point noise in where the baseline's budget ran out).
     """
     mechs = current.mechanisms + [mech]
     base = base_free(current)
     starts = []
     null = mech.null_values(current.params)
     if null is not None:
-        starts.append({**current.values, **null})
-    for mag in SCREEN_MAGNITUDES:
-        prob = Problem(data, mechs, current.params, base)
-        _, vals = prob.unpack(prob.start_unit(current.values, magnitude=mag))
-        starts.append({**current.values, **vals})
+        starts.append((current.params, {**current.values, **null}))
+    registry = start_vector(data)
+    for params, mags in ((current.params, SCREEN_MAGNITUDES), (registry, REGISTRY_MAGNITUDES)):
+        for mag in mags:
+            prob = Problem(data, mechs, params, base)
+            _, vals = prob.unpack(prob.start_unit(current.values, magnitude=mag))
+            starts.append((params, {**current.values, **vals}))
     best = None
-    for values in starts:
-        f = fit(data, mechs, start=current.params, budget=SCREEN_BUDGET, free=base,
+    for params, values in starts:
+        f = fit(data, mechs, start=params, budget=SCREEN_BUDGET, free=base,
                 values=values, reuse=current, final_jacobian=False, max_refresh=0)
         if best is None or f.chi2 + f.prior_chi2 < best.chi2 + best.prior_chi2:
             best = f
@@ -374,12 +386,33 @@ def diagnose(data: list[ConditionData], mechanisms=None, budget=DEFAULT_BUDGET,
         progress('calibration')
     d = _select(data, candidates_of(mechanisms), budget, progress, max_effects)
     d.calibration = cal_fit
+    if d.accepted:
+        d.final = with_cocontraction(data, d.final, budget)
     # the reported intervals: trials and subjects are the independent units, not samples
     for c in d.accepted:
         c.fit = uncertainty.with_bootstrap(data, c.fit)
     d.final = uncertainty.with_bootstrap(data, d.final)
     d.baseline = uncertainty.with_bootstrap(data, d.baseline)
     return d
+
+
+def with_cocontraction(data, f: FitResult, budget) -> FitResult:
+    """
+    Refit the final model with each condition's cocontraction offset (``refit.condition_free``).
+
+    The sizes it reports are this fit's.  A condition's mean over its few repeats has its own
+    cocontraction, which one fitted Fopeners cannot follow, so a mechanism's size bends to
+    mimic it (a short-range stiffness of 98.25 refitted to 92.0 from the truth, noise-free).
+    The selection does not free the offsets: a scalar a condition also mimics any effect
+    whose size differs between conditions, and took up a hidden activation dynamics (its BIC
+    gain 65 -> 10).  Kept only if better than ``f`` (it nests it, offsets at 0).
+    """
+    extra = condition_free(data)
+    if not extra or f is None or any(g.role == 'condition' for g in f.free):
+        return f
+    g = fit(data, f.mechanisms, start=f.params, budget=budget, free=base_free(f) + extra,
+            values=f.values)
+    return g if g.chi2 + g.prior_chi2 < f.chi2 + f.prior_chi2 and g.jac is not None else f
 
 
 def _select(data, pool, budget, progress, max_effects) -> Diagnosis:

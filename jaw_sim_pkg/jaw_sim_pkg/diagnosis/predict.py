@@ -10,6 +10,11 @@ is the model's.  Several mechanisms may act at once: parameter slots are set in 
 forces add and recruitment multipliers multiply.  A mechanism with per-trial randomness is
 predicted as its expectation over trials, the mean of a fixed set of seeded draws
 (``predict_many``).
+
+A subject's cocontraction (Fopeners) varies from trial to trial, so a condition's mean over
+its few repeats has its own: ``values`` may hold a cocontraction offset per condition
+(``cocontraction_name``), added to the registry's ``opener_force`` for that condition's
+trials, as a trial's own Fopeners is in synthesis.
 """
 
 from __future__ import annotations
@@ -24,11 +29,30 @@ from ..mechanisms.hooks import (DRAWS, DRAWS_SEED, apply_sensors, batch_state_ho
                                 check_hooked_trials, is_stochastic)
 from ..model import sensors, simulate_batch
 from ..model.conditions import FSTART_RANGE_N
-from ..model.parameters import INDEX
+from ..model.parameters import INDEX, REGISTRY
 from .dataset import POST_IMPACT_S, PRE_S, SIGNALS, ConditionData, velocity
 
 _GAIN, _OFFSET = INDEX['strain_gauge_gain'], INDEX['strain_gauge_offset']
 _TAU, _DELAY = INDEX['strain_gauge_time_constant'], INDEX['position_sensor_delay']
+_F_OPENER = INDEX['opener_force']
+_F_OPENER_RANGE = (REGISTRY['opener_force'].lower, REGISTRY['opener_force'].upper)
+COCONTRACTION_PREFIX = 'cocontraction_offset@'
+
+
+def cocontraction_name(cd: ConditionData) -> str:
+    """Return the name of a condition's cocontraction offset [N] in a prediction's values."""
+    return COCONTRACTION_PREFIX + cd.condition.label
+
+
+def mechanism_values(values: dict | None) -> dict:
+    """Return ``values`` without the conditions' cocontraction offsets (the mechanisms')."""
+    return {k: v for k, v in (values or {}).items() if not k.startswith(COCONTRACTION_PREFIX)}
+
+
+def cocontraction_offsets(data: list[ConditionData], values: dict | None) -> np.ndarray:
+    """Return each condition's cocontraction offset [N] (0 where ``values`` has none)."""
+    v = values or {}
+    return np.array([float(v.get(cocontraction_name(cd), 0.0)) for cd in data])
 
 
 def as_list(mechanisms) -> list[Mechanism]:
@@ -158,10 +182,12 @@ def predict_many(data: list[ConditionData], points, mechanism=None, signals=SIGN
     mechs = as_list(mechanism)
     t_max = max(cd.t_s[-1] for cd in data) + 1e-3
     dt = float(data[0].t_s[1] - data[0].t_s[0])
-    k = trial_draws(mechs, points[0][1], data)
+    k = trial_draws(mechs, mechanism_values(points[0][1]), data)
     seed = None if k == 1 else DRAWS_SEED
-    ps, conds, hooks, hook_q = [], [], [], []
-    for params, values in points:
+    ps, conds, hooks, hook_q, offsets = [], [], [], [], []
+    for params, all_values in points:
+        values = mechanism_values(all_values)
+        offsets.append(np.repeat(cocontraction_offsets(data, all_values), k))
         p = apply_all(params, mechs, values)
         ps.append(p)
         cs = release_conditions(data, p)
@@ -173,6 +199,8 @@ def predict_many(data: list[ConditionData], points, mechanism=None, signals=SIGN
         state_hook, q = batch_state_hook(mechs, values or {}, cs, seed=seed)
         hook_q.append(q)
     P = np.repeat(np.array(ps), len(data) * k, axis=0)
+    # a condition's Fopeners stays inside the registry's range whatever its offset
+    P[:, _F_OPENER] = np.clip(P[:, _F_OPENER] + np.concatenate(offsets), *_F_OPENER_RANGE)
     trials = simulate_batch(conds, P, static_s=PRE_S + 2e-3 if k == 1 else SYNTH_HOLD_S,
                             t_max_s=t_max, after_impact_s=AFTER_IMPACT_S, n_sub=n_sub,
                             aux_hooks=hooks if any(h is not None for h in hooks) else None,
@@ -181,7 +209,7 @@ def predict_many(data: list[ConditionData], points, mechanism=None, signals=SIGN
     check_hooked_trials(mechs, trials)
     n = len(data) * k
     return [[_condition_row(cd, trials[j * n + c * k:j * n + (c + 1) * k], p, mechs,
-                            points[j][1] or {}, dt, signals, c * k, seed)
+                            mechanism_values(points[j][1]), dt, signals, c * k, seed)
              for c, cd in enumerate(data)] for j, p in enumerate(ps)]
 
 

@@ -38,7 +38,7 @@ from ..model.conditions import ConditionError
 from ..model.parameters import INDEX, REGISTRY, defaults
 from .dataset import ConditionData
 from .optimize import least_squares_lm
-from .predict import N_SUB, as_list, predict, predict_many
+from .predict import N_SUB, as_list, cocontraction_name, predict, predict_many
 
 FIT_SIGNALS = ('force_n', 'position_m')
 DECIMATE = 5                # every 5th sample (0.5 ms at 10 kHz)
@@ -138,6 +138,30 @@ BASELINE = tuple(
 GRID_START = {'device_vibration_frequency': (100.0, 140.0, 180.0, 250.0, 330.0, 450.0, 650.0),
               'device_magnet_time_constant': (1.1e-4, 3e-4, 1e-3),
               'device_vibration_time_constant': (1.5e-3, 4e-3, 1e-2)}
+
+
+# A subject's cocontraction varies from trial to trial (it is not recorded), so the mean of
+# a condition's few repeats has its own Fopeners.  One fitted Fopeners cannot follow that,
+# and other parameters bend to mimic it: on noise-free synthetic data with 0.15 N of trial-
+# to-trial cocontraction (4 trials a condition) a hidden short-range stiffness of 98.25 was
+# refitted to 93.1 from the truth, and stays at the truth with a condition's own offset.
+# Assumed: a trial's cocontraction within 0.25 N (1 sd; 5 % of the paper's 5.1 N) of the
+# subject's, so the mean of a condition's n trials within 0.25 / sqrt(n); at most 2 N.  A
+# scalar a condition also mimics any effect whose size differs between conditions, so the
+# offsets are freed in the final refit of a diagnosis only (``explain.with_cocontraction``),
+# not in the selection: there they took up a hidden activation dynamics (its BIC gain 65 ->
+# 3 with a 0.5 N prior, 10 with this one).  Each offset moves one condition only, so its
+# Jacobian columns cost one evaluation for all conditions (``Problem.fd_jacobian``).
+COCONTRACTION_TRIAL_SD_N = 0.25
+COCONTRACTION_BOUND_N = 2.0
+
+
+def condition_free(data: list[ConditionData]) -> tuple[FreeParameter, ...]:
+    """Return the conditions' cocontraction offsets [N] (subject trials only, not fixtures)."""
+    return tuple(FreeParameter(cocontraction_name(cd), 'condition', -COCONTRACTION_BOUND_N,
+                               COCONTRACTION_BOUND_N,
+                               prior_sd=COCONTRACTION_TRIAL_SD_N / np.sqrt(max(cd.n, 1)))
+                 for cd in data if cd.fixture is None)
 
 
 def baseline_free(data: list[ConditionData]) -> tuple[FreeParameter, ...]:
@@ -304,13 +328,30 @@ class Problem:
         # start of a refit, so every refit of one set has the same posterior
         centre = start_vector(data)
         self.centre = np.array([centre[INDEX[f.name]] if f.name in INDEX and
-                                f.role in ('subject', 'calibration') else np.nan
+                                f.role in ('subject', 'calibration') else
+                                0.0 if f.role == 'condition' else np.nan
                                 for f in self.free])
+        self.n_data = _n_res(data)
+        self._condition_rows = self._rows_of_conditions(data)
         self.n_failed = 0
         # a refit from another fit's optimum starts there, not at FreeParameter.start
         self.started = start is not None
         self._cache = {}
-        self.n_data = _n_res(data)
+
+    def _rows_of_conditions(self, data) -> dict:
+        """Free index of each cocontraction offset -> (its condition's data rows, prior row)."""
+        starts, i0 = {}, 0
+        for cd in data:
+            size = int(fit_mask(cd).sum()) * len(FIT_SIGNALS)
+            starts[cocontraction_name(cd)] = slice(i0, i0 + size)
+            i0 += size
+        out, prior_row = {}, self.n_data
+        for i, (f, c) in enumerate(zip(self.free, self.centre)):
+            has_prior = f.prior_sd is not None and np.isfinite(c)
+            if f.role == 'condition' and f.name in starts:
+                out[i] = (starts[f.name], prior_row if has_prior else None)
+            prior_row += has_prior
+        return out
 
     def unpack(self, u):
         """(registry vector, mechanism values) at the [0, 1] coordinates ``u``."""
@@ -321,7 +362,7 @@ class Problem:
             if f.role in ('subject', 'calibration'):
                 p[INDEX[f.name]] = x
             else:
-                vals[f.name] = x
+                vals[f.name] = x            # a mechanism's, or a condition's offset
         return p, vals
 
     def priors(self, u) -> np.ndarray:
@@ -377,15 +418,42 @@ class Problem:
         """
         u = np.asarray(u, dtype=np.float64)
         r0 = self.residuals(u)
+        columns = [int(i) for i in columns]
+        grouped = [i for i in columns if i in self._condition_rows]
         points, steps = [], []
         for i in columns:
+            if i in grouped:
+                continue
             h = DIFF_STEP if u[i] + DIFF_STEP <= 1.0 else -DIFF_STEP
             v = u.copy()
             v[i] = u[i] + h
             points.append(v)
             steps.append(v[i] - u[i])
+        if grouped:
+            # the cocontraction offsets, each acting on its own condition only: all stepped
+            # at once, each column read from its condition's rows and its prior's row
+            v = u.copy()
+            for i in grouped:
+                v[i] = u[i] + (DIFF_STEP if u[i] + DIFF_STEP <= 1.0 else -DIFF_STEP)
+            points.append(v)
         rs = self.residuals_many(points)
-        return np.array([(r - r0) / h for r, h in zip(rs, steps)]).T.reshape(r0.size, -1)
+        jac = np.zeros((r0.size, len(columns)))
+        k = 0
+        for j, i in enumerate(columns):
+            if i in grouped:
+                continue
+            jac[:, j] = (rs[k] - r0) / steps[k]
+            k += 1
+        if grouped:
+            d = rs[-1] - r0
+            for j, i in enumerate(columns):
+                if i in grouped:
+                    rows, prior_row = self._condition_rows[i]
+                    h = v[i] - u[i]
+                    jac[rows, j] = d[rows] / h
+                    if prior_row is not None:
+                        jac[prior_row, j] = d[prior_row] / h
+        return jac
 
     def start_unit(self, values: dict | None = None, magnitude: float = 0.5) -> np.ndarray:
         """[0, 1] start: the base vector, mechanisms at ``values`` or mid-range."""
@@ -393,6 +461,8 @@ class Problem:
         for f in self.free:
             if f.role in ('subject', 'calibration'):
                 x = self.base[INDEX[f.name]] if f.start is None or self.started else f.start
+            elif f.role == 'condition':
+                x = (values or {}).get(f.name, 0.0)
             elif values and f.name in values:
                 x = values[f.name]
             else:
@@ -543,7 +613,7 @@ def idle_parameters(prob: Problem, u0: np.ndarray) -> list[int]:
     r0 = prob.residuals(u0)
     out = []
     for i, f in enumerate(prob.free):
-        if f.role in ('subject', 'calibration'):
+        if f.role in ('subject', 'calibration', 'condition'):
             continue
         u = u0.copy()
         u[i] = u[i] + 0.1 if u[i] < 0.85 else u[i] - 0.1
@@ -565,9 +635,10 @@ def staged_start(prob: Problem, u0: np.ndarray, budget: int) -> np.ndarray:
     oscillatory ones is judged at the right offset, not against an error a hundred times
     their size.
     """
-    held = [i for i, f in enumerate(prob.free) if f.name in GRID_START]
-    if not held:
+    if not any(f.name in GRID_START for f in prob.free):
         return u0
+    # the conditions' offsets are small corrections of the optimum, not of the basin
+    held = [i for i, f in enumerate(prob.free) if f.name in GRID_START or f.role == 'condition']
     move = np.array([i for i in range(len(prob.free)) if i not in held])
 
     def fun(v):

@@ -21,6 +21,7 @@ from . import locate as loc_mod
 from .dataset import SIGNAL_WORDS
 from . import uncertainty
 from .explain import Diagnosis
+from .predict import mechanism_values
 
 
 def as_dict(d: Diagnosis) -> dict:
@@ -42,7 +43,7 @@ def as_dict(d: Diagnosis) -> dict:
                        f'{fit["window_rms_before"]:.3g} to {fit["window_rms_after"]:.3g} '
                        f'against a noise floor of {fit["window_noise_floor"]:.3g}.')
         pars = {k: {'value': v, 'sd': d.chosen.fit.uncertainty.get(k, float('nan'))}
-                for k, v in d.chosen.fit.values.items()}
+                for k, v in mechanism_values(d.chosen.fit.values).items()}
     elif d.verdict == 'unexplained':
         accepted = [c for c in d.candidates if c.accepted]
         if accepted:
@@ -76,7 +77,8 @@ def as_dict(d: Diagnosis) -> dict:
                         'window_rms_after': _finite(c.window_rms),
                         'window_noise_floor': _finite(c.window_floor),
                         'cv_gain': _finite(c.cv_gain), 'refitted': c.refitted,
-                        'values': c.fit.values if c.fit is not None else {}}
+                        'values': mechanism_values(c.fit.values if c.fit is not None
+                                                   else {})}
                        for c in d.candidates],
         'conditions': [cd.condition.label for cd in d.data],
         'trials': int(sum(cd.n for cd in d.data)),

@@ -43,7 +43,8 @@ METHOD = ('linearized cluster bootstrap over subjects: subjects resampled with r
           'Gauss-Newton step at the optimum; {n} resamples; deviations scaled by sqrt(S/(S-1)) '
           'for S subjects. Without subject labels (or with one subject): trials resampled per '
           'condition. The sd given is the half-width of the 68.3 % Student-t interval of '
-          'U - 1 degrees of freedom for U resampled units (subjects, or trials).')
+          'U - 1 degrees of freedom for U resampled units (subjects, or trials), and never '
+          'less than the curvature\'s (Jacobian) sd at the measured noise floor.')
 
 
 def t_factor(dof: int) -> float:
@@ -125,12 +126,24 @@ def bootstrap_sd(data, f: FitResult, n_boot: int = N_BOOTSTRAP, seed: int = SEED
 
 
 def with_bootstrap(data, f: FitResult | None, n_boot: int = N_BOOTSTRAP) -> FitResult | None:
-    """Return ``f`` with its uncertainty replaced by the bootstrap's (where it has one)."""
+    """
+    Return ``f`` with its uncertainty the larger of the bootstrap's and the curvature's.
+
+    With two subjects the bootstrap's sd has one degree of freedom: when the two happen to
+    agree it comes out near zero (a hyoid follow fraction +- 0.0017, 9 of those from the
+    truth, where the curvature says +- 0.056).  The noise alone bounds the interval from
+    below: the curvature's sd (``refit.uncertainty``, at the measured noise floor) is the
+    floor, as Angrist and Pischke (2009, sec. 8.2.3) take the larger of the conventional and
+    the cluster-robust standard error when the clusters are few.
+    """
     if f is None:
         return None
     sd = bootstrap_sd(data, f, n_boot)
     if not sd:
         return f
+    floor = f.uncertainty or {}
+    sd = {k: max([x for x in (v, floor.get(k, np.nan)) if np.isfinite(x)], default=v)
+          for k, v in sd.items()}
     return dataclasses.replace(f, uncertainty={**f.uncertainty, **sd})
 
 

@@ -1,0 +1,101 @@
+"""
+The conditions' cocontraction offsets (diagnosis/refit.py, ``condition_free``).
+
+A subject's cocontraction (Fopeners) varies from trial to trial; a condition's mean over a few
+repeats has its own.  One fitted Fopeners cannot follow that, and a mechanism's size bends to
+mimic it.  With an offset per condition the truth is again (nearly) the optimum.  The finder
+frees them in the final refit of a diagnosis (``explain.with_cocontraction``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from jaw_sim_pkg.diagnosis import refit
+from jaw_sim_pkg.diagnosis import synth as synth_mod
+from jaw_sim_pkg.diagnosis.dataset import group
+from jaw_sim_pkg.diagnosis.predict import cocontraction_name
+from jaw_sim_pkg.diagnosis.synth import SUBJECT_SPREAD, Protocol, synthesize
+from jaw_sim_pkg.mechanisms import LIBRARY
+from jaw_sim_pkg.model.parameters import INDEX, REGISTRY, defaults
+
+SMALL = Protocol(fstarts_n=(40.0, 100.0), mouth_openings_m=(0.0245, 0.0335),
+                 travels_m=(0.0037,), subjects=1, repeats=2, noise=False,
+                 calibration_repeats=0)
+SEED = 1002
+STIFFNESS = 'short_range_stiffness'
+
+
+def _subject_vector(seed, protocol):
+    """The one subject's registry vector, drawn as ``synthesize`` draws it."""
+    rng = np.random.default_rng(seed)
+    p = defaults().copy()
+    for name, sd in SUBJECT_SPREAD.items():
+        q = REGISTRY[name]
+        p[INDEX[name]] = float(np.clip(p[INDEX[name]] * (1 + sd * rng.standard_normal()),
+                                       q.lower, q.upper))
+    return p
+
+
+@pytest.fixture(scope='module')
+def stiffness_set():
+    trials, answer = synthesize(STIFFNESS, SEED, 0.78, SMALL)
+    return group(trials), answer['hidden_parameters']
+
+
+def _refit_from_truth(data, hidden, offsets):
+    free = refit.baseline_free(data) + (refit.condition_free(data) if offsets else ())
+    return refit.fit(data, LIBRARY[STIFFNESS], start=_subject_vector(SEED, SMALL),
+                     values=hidden, budget=40, free=free)
+
+
+def test_with_offsets_the_truth_stays_the_optimum(stiffness_set):
+    data, hidden = stiffness_set
+    assert synth_mod.OPENER_FORCE_TRIAL_SD_N > 0     # the recordings' cocontraction varies
+    f = _refit_from_truth(data, hidden, offsets=True)
+    k = hidden[STIFFNESS]
+    assert f.values[STIFFNESS] == pytest.approx(k, rel=0.02), (f.values[STIFFNESS], k)
+    offsets = [f.values[cocontraction_name(cd)] for cd in data]
+    # the offsets are the conditions' own cocontraction, a tenth of a newton or so
+    assert max(abs(o) for o in offsets) < 0.5, offsets
+
+
+def test_without_offsets_the_stiffness_bends(stiffness_set):
+    data, hidden = stiffness_set
+    f = _refit_from_truth(data, hidden, offsets=False)
+    assert not any(n.startswith('cocontraction_offset') for n in f.values)
+    assert abs(f.values[STIFFNESS] / hidden[STIFFNESS] - 1.0) > 0.03, f.values[STIFFNESS]
+
+
+def test_offset_columns_are_the_single_column_differences(stiffness_set):
+    """All offsets are stepped in one evaluation; each acts on its own condition only."""
+    data, _ = stiffness_set
+    prob = refit.Problem(data, None, free=refit.baseline_free(data) + refit.condition_free(data))
+    u = prob.start_unit()
+    jac = prob.fd_jacobian(u, np.arange(u.size))
+    r0 = prob.residuals(u)
+    offsets = [i for i, f in enumerate(prob.free) if f.role == 'condition']
+    assert len(offsets) == len(data)
+    for i in offsets:
+        v = u.copy()
+        v[i] += refit.DIFF_STEP
+        col = (prob.residuals(v) - r0) / (v[i] - u[i])
+        assert np.abs(col).max() > 0
+        np.testing.assert_allclose(jac[:, i], col, rtol=0, atol=1e-9 * np.abs(col).max())
+
+
+def test_a_condition_offset_moves_only_its_condition(stiffness_set):
+    data, _ = stiffness_set
+    p = defaults()
+    base = refit.predict(data, p, None, {}, signals=refit.FIT_SIGNALS)
+    moved = refit.predict(data, p, None, {cocontraction_name(data[0]): 0.3},
+                          signals=refit.FIT_SIGNALS)
+    assert np.abs(moved[0]['force_n'] - base[0]['force_n']).max() > 0.01
+    for a, b in zip(base[1:], moved[1:]):
+        np.testing.assert_array_equal(a['force_n'], b['force_n'])
+    # the same as the condition's trials at that Fopeners
+    p2 = p.copy()
+    p2[INDEX['opener_force']] += 0.3
+    direct = refit.predict(data[:1], p2, None, {}, signals=refit.FIT_SIGNALS)
+    np.testing.assert_allclose(direct[0]['force_n'], moved[0]['force_n'], rtol=0, atol=1e-9)
