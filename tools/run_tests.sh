@@ -24,6 +24,10 @@ else
     echo "run_tests: ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST; pytest takes a free ROS domain (header)"
 fi
 
+# numba compiles the kernels on first use (minutes in a fresh checkout on a loaded machine):
+# done here, outside pytest's per-test timeout
+python -c 'from jaw_sim_pkg.model.simulate import warm_kernels as w; print(f"run_tests: kernels compiled or loaded in {w():.0f} s")'
+
 rc=0
 python -m pytest "$@" || rc=$?
 [ -z "${JAW_PYTEST_RC_FILE:-}" ] || echo "$rc" > "$JAW_PYTEST_RC_FILE"

@@ -237,3 +237,20 @@ def simulate_batch(conditions, params=None, *, static_s=0.005, after_impact_s=0.
 def simulate(condition: Condition, params=None, **kw) -> SimulatedTrial:
     """Simulate one trial (see ``simulate_batch`` for the keywords)."""
     return simulate_batch([condition], params, **kw)[0]
+
+
+def warm_kernels() -> float:
+    """
+    Compile both kernels (or load them from numba's cache) with one short trial each.
+
+    In a fresh checkout numba compiles the SIMD kernel on its first call, about a minute and
+    more than two on a loaded machine: `make test` runs this before pytest, so that the
+    compilation does not land inside the first test that simulates (each test has 120 s).
+    Returns the wall seconds it took.
+    """
+    import time
+    t0 = time.perf_counter()
+    for kernel in ('scalar', 'simd'):
+        simulate_batch([Condition(40.0, 0.0245, 0.0037)], defaults()[None, :], static_s=0.005,
+                       t_max_s=0.05, after_impact_s=0.01, dt_s=1e-4, kernel=kernel)
+    return time.perf_counter() - t0
