@@ -16,9 +16,9 @@ from jaw_sim_pkg.diagnosis import refit
 from jaw_sim_pkg.diagnosis import synth as synth_mod
 from jaw_sim_pkg.diagnosis.dataset import group
 from jaw_sim_pkg.diagnosis.predict import cocontraction_name
-from jaw_sim_pkg.diagnosis.synth import SUBJECT_SPREAD, Protocol, synthesize
+from jaw_sim_pkg.diagnosis.synth import Protocol, synthesize, vary_subject
 from jaw_sim_pkg.mechanisms import LIBRARY
-from jaw_sim_pkg.model.parameters import INDEX, REGISTRY, defaults
+from jaw_sim_pkg.model.parameters import INDEX, defaults
 
 SMALL = Protocol(fstarts_n=(40.0, 100.0), mouth_openings_m=(0.0245, 0.0335),
                  travels_m=(0.0037,), subjects=1, repeats=2, noise=False,
@@ -28,14 +28,8 @@ STIFFNESS = 'short_range_stiffness'
 
 
 def _subject_vector(seed, protocol):
-    """The one subject's registry vector, drawn as ``synthesize`` draws it."""
-    rng = np.random.default_rng(seed)
-    p = defaults().copy()
-    for name, sd in SUBJECT_SPREAD.items():
-        q = REGISTRY[name]
-        p[INDEX[name]] = float(np.clip(p[INDEX[name]] * (1 + sd * rng.standard_normal()),
-                                       q.lower, q.upper))
-    return p
+    """The one subject's registry vector: ``synthesize``'s first draws from its seed."""
+    return vary_subject(defaults(), np.random.default_rng(seed))
 
 
 @pytest.fixture(scope='module')

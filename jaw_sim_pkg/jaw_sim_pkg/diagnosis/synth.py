@@ -57,6 +57,16 @@ class Protocol:
                 itertools.product(self.fstarts_n, self.mouth_openings_m, self.travels_m)]
 
 
+def vary_subject(base: np.ndarray, rng) -> np.ndarray:
+    """Return ``base`` with the tuned values varied between subjects (``SUBJECT_SPREAD``)."""
+    subj = base.copy()
+    for name, sd in SUBJECT_SPREAD.items():
+        p = REGISTRY[name]
+        subj[INDEX[name]] = float(np.clip(subj[INDEX[name]] * (1 + sd * rng.standard_normal()),
+                                          p.lower, p.upper))
+    return subj
+
+
 def resolve(name: str | None, plugin=None) -> Mechanism | None:
     """Return the mechanism called ``name``: a plug-in's (one or a list) or the library's."""
     if name in (None, 'none'):
@@ -162,11 +172,7 @@ def synthesize(mechanism, seed: int, magnitude=None, protocol: Protocol | None =
     base = variant_mod.apply(defaults(), variants)
     conds, params, meta = [], [], []
     for s in range(protocol.subjects):
-        subj = base.copy()
-        for name, sd in (SUBJECT_SPREAD if protocol.subject_spread else {}).items():
-            p = REGISTRY[name]
-            subj[INDEX[name]] = float(np.clip(subj[INDEX[name]] * (1 + sd * rng.standard_normal()),
-                                              p.lower, p.upper))
+        subj = vary_subject(base, rng) if protocol.subject_spread else base.copy()
         subj = apply_all(subj, mechs, values)
         for c in protocol.conditions():
             for r in range(protocol.repeats):

@@ -50,7 +50,7 @@ from tqdm import tqdm
 
 from .. import sweep
 from ..analysis import bags
-from ..diagnosis.synth import OPENER_FORCE_TRIAL_SD_N, SUBJECT_SPREAD
+from ..diagnosis.synth import OPENER_FORCE_TRIAL_SD_N, SUBJECT_SPREAD, vary_subject
 from ..model import Condition, conditions as mc
 from ..model.parameters import INDEX, REGISTRY, defaults
 from ..recording import offline as offline_bag
@@ -124,12 +124,7 @@ def _seed(*parts) -> int:
 def subject_parameters(seed: int, subject: int) -> np.ndarray:
     """Parameter vector of virtual subject ``subject`` (1-based): tuned values varied."""
     rng = np.random.default_rng(np.random.SeedSequence([seed, 0x5b1ec7, subject]))
-    p = defaults().copy()
-    for name, rel_sd in SUBJECT_SPREAD.items():
-        reg = REGISTRY[name]
-        p[INDEX[name]] = float(np.clip(p[INDEX[name]] * (1.0 + rel_sd * rng.standard_normal()),
-                                       reg.lower, reg.upper))
-    return p
+    return vary_subject(defaults(), rng)
 
 
 def trial_parameters(subject_p: np.ndarray, plan: TrialPlan) -> np.ndarray:
