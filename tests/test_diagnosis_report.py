@@ -12,7 +12,7 @@ import pathlib
 import numpy as np
 import pytest
 
-from jaw_sim_pkg.diagnosis import explain, figures, report
+from jaw_sim_pkg.diagnosis import explain, figures, predict, report
 from jaw_sim_pkg.diagnosis import locate as loc_mod
 from jaw_sim_pkg.diagnosis.dataset import group
 from jaw_sim_pkg.diagnosis.synth import Protocol, synthesize
@@ -87,7 +87,8 @@ def test_candidate_rows_say_why_and_units_only_where_comparable():
 
 def test_each_verdict_says_what_it_means_with_the_finder_s_thresholds():
     texts = {}
-    for verdict in ('missing_physics', 'unexplained', 'match'):
+    assert {v.value for v in explain.Verdict} == {'missing_physics', 'unexplained', 'match'}
+    for verdict in explain.Verdict:
         rep = copy.deepcopy(REP)
         rep['verdict'] = verdict
         if verdict != 'missing_physics':
@@ -102,7 +103,17 @@ def test_each_verdict_says_what_it_means_with_the_finder_s_thresholds():
     assert f'{explain.WINDOW_FACTOR:g} times the noise floor' in texts['unexplained']
     assert f'beyond {loc_mod.Z_THRESHOLD:g} noise floors' in texts['match']
     assert '108 trials in 12 conditions' in texts['match']
-    assert len(set(texts.values())) == 3
+    assert len(set(texts.values())) == len(explain.Verdict)
+
+
+def test_a_prediction_refuses_a_signal_it_does_not_hold_by_name():
+    t = np.linspace(0.0, 1e-3, 11)
+    pr = predict.Prediction(force_n=np.ones_like(t), position_m=np.zeros_like(t), trial=None)
+    assert pr.signal('force_n') is pr.force_n
+    with pytest.raises(KeyError, match="'velocity_m_s' was not predicted"):
+        pr.signal('velocity_m_s')
+    with pytest.raises(KeyError, match="no predicted signal 'force'.*force_n, position_m"):
+        pr.signal('force')
 
 
 def test_keys_a_later_finder_adds_are_rendered_not_dropped():

@@ -85,11 +85,11 @@ def test_a_condition_offset_moves_only_its_condition(stiffness_set):
     base = refit.predict(data, p, None, {}, signals=refit.FIT_SIGNALS)
     moved = refit.predict(data, p, None, {cocontraction_name(data[0]): 0.3},
                           signals=refit.FIT_SIGNALS)
-    assert np.abs(moved[0]['force_n'] - base[0]['force_n']).max() > 0.01
+    assert np.abs(moved[0].force_n - base[0].force_n).max() > 0.01
     for a, b in zip(base[1:], moved[1:]):
-        np.testing.assert_array_equal(a['force_n'], b['force_n'])
+        np.testing.assert_array_equal(a.force_n, b.force_n)
     # the same as the condition's trials at that Fopeners
     p2 = p.copy()
     p2[INDEX['opener_force']] += 0.3
     direct = refit.predict(data[:1], p2, None, {}, signals=refit.FIT_SIGNALS)
-    np.testing.assert_allclose(direct[0]['force_n'], moved[0]['force_n'], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(direct[0].force_n, moved[0].force_n, rtol=0, atol=1e-9)

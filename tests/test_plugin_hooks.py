@@ -201,15 +201,15 @@ def test_a_mechanism_without_randomness_is_predicted_from_one_trial_per_conditio
     dt = float(data[0].t_s[1] - data[0].t_s[0])
     sims = simulate_batch(conds, np.repeat(p[None, :], len(conds), axis=0),
                           static_s=PRE_S + 2e-3, t_max_s=max(cd.t_s[-1] for cd in data) + 1e-3,
-                          after_impact_s=predict_mod.AFTER_IMPACT_S, n_sub=predict_mod.N_SUB,
+                          after_impact_s=predict_mod.AFTER_IMPACT_S, n_sub=predict_mod.PREDICT_N_SUB,
                           kernel=predict_mod.KERNEL, state_hook=hook, hook_q=q)
     for cd, tr, row in zip(data, sims, got):
         f = tr['f_output_n'].copy()
         f[tr.t < 0.0] = predict_mod.true_force(cd.hold_force(tr.t[tr.t < 0.0]), p)
         f, x = predict_mod.sensor_view(tr.t, f, tr['lower_bar_position_m'], p, dt)
         f, x = apply_sensors([mech], vals, cd.condition, tr.t, f, x)
-        assert np.array_equal(row['force_n'], np.interp(cd.t_s, tr.t, f))
-        assert np.array_equal(row['position_m'], np.interp(cd.t_s, tr.t, x))
+        assert np.array_equal(row.force_n, np.interp(cd.t_s, tr.t, f))
+        assert np.array_equal(row.position_m, np.interp(cd.t_s, tr.t, x))
 
 
 def test_a_mechanism_drawing_from_its_generator_is_stochastic_unless_it_says_otherwise():
@@ -240,10 +240,10 @@ def test_the_finder_predicts_a_stochastic_mechanism_as_the_mean_of_synthesis_tri
     again = predict(bite, defaults(), mech, vals)
     for cd, row, row2 in zip(data, pr, again):
         moving = cd.t_s >= 0.0
-        assert np.array_equal(row['position_m'], row2['position_m'])
+        assert np.array_equal(row.position_m, row2.position_m)
         assert np.ptp(cd.position_m[:, moving], axis=0).max() > 1e-6    # the trials differ
         for s, tol in (('force_n', 1e-9), ('position_m', 1e-12)):
-            assert np.max(np.abs(cd.mean(s) - row[s])[moving]) < tol
+            assert np.max(np.abs(cd.mean(s) - row.signal(s))[moving]) < tol
 
 
 def test_a_hold_push_moves_the_held_line_but_not_the_movement():
@@ -270,9 +270,9 @@ def test_a_hold_push_moves_the_held_line_but_not_the_movement():
     held = predict([cd], defaults(), mech, vals)[0]
     bite = predict([dataclasses.replace(cd, hold_line=(40.0, 0.0))], defaults(), mech, vals)[0]
     moving = cd.t_s >= 0.0
-    miss = np.max(np.abs(cd.mean('position_m') - held['position_m'])[moving])
+    miss = np.max(np.abs(cd.mean('position_m') - held.position_m)[moving])
     assert miss > 100e-6, miss
-    assert np.max(np.abs(cd.mean('position_m') - bite['position_m'])[moving]) < 1e-12
+    assert np.max(np.abs(cd.mean('position_m') - bite.position_m)[moving]) < 1e-12
 
 
 # --- the finder, given the example's file ---------------------------------------------------

@@ -17,6 +17,7 @@ import sys
 import time
 
 from ..mechanisms import LIBRARY, PluginError, load_plugin
+from ..model.conditions import FSTARTS_N, MOUTH_OPENINGS_M, TRAVELS_M
 from .variants import VARIANTS, parse as parse_variants
 
 
@@ -75,6 +76,7 @@ def synth_main(argv=None) -> int:
                     help='standard: 3 forces x 2 openings x 2 travels; small: 40/100 N x '
                          '24.5/33.5 mm x 3.7 mm; paper48: the 48 of the paper')
     a = ap.parse_args(argv)
+    # local: the finder's modules take 1.4 s to import; --help and bad input stay instant
     from .bag_writer import write_set
     from .synth import Protocol, synthesize
     try:
@@ -83,7 +85,6 @@ def synth_main(argv=None) -> int:
         grids = {'standard': Protocol(),
                  'small': Protocol((40.0, 100.0), (0.0245, 0.0335), (0.0037,))}
         if a.grid == 'paper48':
-            from ..model.conditions import FSTARTS_N, MOUTH_OPENINGS_M, TRAVELS_M
             grids['paper48'] = Protocol(FSTARTS_N, MOUTH_OPENINGS_M, TRAVELS_M)
         proto = dataclasses.replace(grids[a.grid], subjects=a.subjects, repeats=a.repeats,
                                     ramp_n_s=a.ramp)
@@ -126,6 +127,7 @@ def diagnose_main(argv=None) -> int:
         return 0
     if not a.bags:
         return _err('diagnose', 'give a folder of bags (or --list-mechanisms)')
+    # local: as in synth_main, so that --list-mechanisms and bad input stay instant
     from ..analysis.bags import BagError, read_trials
     from .dataset import group
     from .explain import diagnose
@@ -138,7 +140,7 @@ def diagnose_main(argv=None) -> int:
         return _err('diagnose', str(e))
     bar = None
     if not a.no_progress:
-        from tqdm import tqdm
+        from tqdm import tqdm   # local: optional (--no-progress runs without it)
         bar = tqdm(total=None, desc='diagnose', unit='fit', file=sys.stderr)
 
     def progress(name):

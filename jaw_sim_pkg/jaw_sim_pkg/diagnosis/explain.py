@@ -33,6 +33,7 @@ description of its residual): never a confident wrong name.  Candidates of kind
 from __future__ import annotations
 
 import dataclasses
+import enum
 
 import numpy as np
 
@@ -40,7 +41,8 @@ from ..mechanisms import LIBRARY, Mechanism
 from . import locate as loc_mod
 from . import uncertainty
 from .dataset import ConditionData
-from .refit import (DEFAULT_BUDGET, FitResult, Problem, condition_free, fit, residual_vector,
+from .refit import (DEFAULT_BUDGET, FIT_SIGNALS, FitResult, Problem, condition_free, fit,
+                    fit_mask, noise_scale, residual_vector,
                     start_vector)
 from .refit import calibrate as refit_calibrate
 
@@ -58,6 +60,14 @@ REGISTRY_MAGNITUDES = (0.5,)   # ... and from the registry's subject (``screen``
 LOCO_DAMPING = 0.01        # Marquardt damping of the leave-one-condition-out steps
 PROVISIONAL_SHARE = 0.5    # window RMS after / before for a provisional acceptance
 AT_BOUND_UNIT = 1e-3       # within this share of the range of the upper bound: at it
+
+
+class Verdict(enum.StrEnum):
+    """What the finder concludes about the model against the recordings (the report's word)."""
+
+    MATCH = 'match'                        # no misfit beyond the noise
+    MISSING_PHYSICS = 'missing_physics'    # a misfit, explained by the accepted mechanisms
+    UNEXPLAINED = 'unexplained'            # a misfit no candidate removes unambiguously
 
 
 @dataclasses.dataclass
@@ -83,7 +93,7 @@ class Candidate:
 class Diagnosis:
     """What the finder concluded, with everything the report shows."""
 
-    verdict: str              # match | missing_physics | unexplained
+    verdict: Verdict
     baseline: FitResult
     location: loc_mod.Location | None
     candidates: list          # the first round's candidates, best first
@@ -454,28 +464,28 @@ def _select(data, pool, budget, progress, max_effects) -> Diagnosis:
     first = rounds[0] if rounds else []
     remaining_loc = loc_mod.locate(data, current.prediction)
     if accepted:
-        return Diagnosis('missing_physics', baseline, accepted[0].location, first, accepted[0],
-                         data, detected_by=how, accepted=accepted, final=current, rounds=rounds,
-                         remaining=remaining_loc, look_alikes=alikes, removed=removed)
+        return Diagnosis(Verdict.MISSING_PHYSICS, baseline, accepted[0].location, first,
+                         accepted[0], data, detected_by=how, accepted=accepted, final=current,
+                         rounds=rounds, remaining=remaining_loc, look_alikes=alikes,
+                         removed=removed)
     if location is None:
         # nothing stands out of the noise; a candidate with a strong BIC gain still detects
         # a misfit, which then is unexplained (not accepted, or not unambiguous)
         strong = [c for c in first if c.delta_bic >= MIN_DELTA_BIC and c.location is not None]
         if not strong:
-            return Diagnosis('match', baseline, None, first, None, data, final=baseline,
+            return Diagnosis(Verdict.MATCH, baseline, None, first, None, data, final=baseline,
                              rounds=rounds)
         location = max(strong, key=lambda c: c.delta_bic).location
     desc = sparse_description(data, baseline, location)
-    return Diagnosis('unexplained', baseline, location, first, None, data, desc, how,
+    return Diagnosis(Verdict.UNEXPLAINED, baseline, location, first, None, data, desc, how,
                      final=baseline, rounds=rounds, remaining=location, look_alikes=alikes)
 
 
 def discrepancy(data, f: FitResult) -> dict:
     """RMS of the final residual per signal, in noise units (what no model term explains)."""
-    from .refit import FIT_SIGNALS, fit_mask, noise_scale
     out = {}
     for s in FIT_SIGNALS:
-        z = np.concatenate([((cd.mean(s) - pr[s]) / noise_scale(cd, s))[fit_mask(cd)]
+        z = np.concatenate([((cd.mean(s) - pr.signal(s)) / noise_scale(cd, s))[fit_mask(cd)]
                             for cd, pr in zip(data, f.prediction)])
         out[s] = float(np.sqrt(np.mean(z ** 2)))
     return out
@@ -492,7 +502,7 @@ def sparse_description(data, baseline: FitResult, location) -> str:
     for cd, pr in zip(data, baseline.prediction):
         if location.local and cd.condition.label not in location.conditions:
             continue
-        tr = pr['trial']
+        tr = pr.trial
         m = (cd.t_s >= location.t_start_s) & (cd.t_s <= location.t_end_s)
         if not m.any():
             continue
@@ -501,7 +511,7 @@ def sparse_description(data, baseline: FitResult, location) -> str:
         feats.append(t)                              # time since release
         feats.append(np.maximum(t, 0.0) ** 2)
         rows.append(np.array(feats).T)
-        y.append((cd.mean(location.signal) - pr[location.signal])[m])
+        y.append((cd.mean(location.signal) - pr.signal(location.signal))[m])
     if not rows:
         return 'no samples in the located window'
     X = np.vstack(rows)

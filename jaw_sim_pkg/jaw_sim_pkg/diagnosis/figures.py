@@ -28,6 +28,7 @@ WINDOW_STYLE = dict(color='C1', alpha=0.18, lw=0)
 
 
 def _plt():
+    # local: matplotlib is heavy and only the figures need it (the finder runs without)
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
@@ -53,7 +54,7 @@ def signal_of(d) -> str:
 
 def smoothed_z(cd, pred, signal: str) -> np.ndarray:
     """Return the residual over the noise floor, 1 ms running mean (as ``locate.z_maps``)."""
-    r = (cd.mean(signal) - pred[signal]) / noise_scale(cd, signal)
+    r = (cd.mean(signal) - pred.signal(signal)) / noise_scale(cd, signal)
     k = max(1, int(round(loc_mod.SMOOTH_S / (cd.t_s[1] - cd.t_s[0]))))
     return np.convolve(r, np.ones(k) / k, mode='same')
 
@@ -107,9 +108,9 @@ def overlay(d, path: pathlib.Path) -> pathlib.Path:
         cd = d.data[i]
         t = cd.t_s * 1e3
         mean, se = cd.mean(signal) * k, noise_scale(cd, signal) * k
-        fits = [(d.baseline.prediction[i][signal] * k, BASELINE_STYLE)]
+        fits = [(d.baseline.prediction[i].signal(signal) * k, BASELINE_STYLE)]
         if after is not None:
-            fits.append((after.prediction[i][signal] * k, AFTER_STYLE))
+            fits.append((after.prediction[i].signal(signal) * k, AFTER_STYLE))
         top, zoom, res = axs[0][col], axs[1][col], axs[2][col]
         for ax in (top, zoom):
             ax.fill_between(t, mean - se, mean + se, color='0.8', lw=0)
@@ -154,7 +155,7 @@ def overlay(d, path: pathlib.Path) -> pathlib.Path:
 
 def _legend(d, show, label_after, with_after: bool) -> list:
     """Return the overlay's legend handles: data, refits, window, impact, thresholds."""
-    from matplotlib.lines import Line2D
+    from matplotlib.lines import Line2D     # local: heavy, figures only (see _plt)
     from matplotlib.patches import Patch
     loc = d.location
     handles = [Patch(color='0.8', label='recordings: mean +- noise floor (SE)'),
@@ -208,7 +209,7 @@ def residual_map(d, path: pathlib.Path) -> tuple:
     condition's impact; the located window is outlined on its worst conditions.
     """
     plt = _plt()
-    from matplotlib.colors import SymLogNorm
+    from matplotlib.colors import SymLogNorm   # local: heavy, figures only (see _plt)
     from matplotlib.patches import Rectangle
     signal = signal_of(d)
     label_after, after = after_fit(d)
@@ -228,7 +229,7 @@ def residual_map(d, path: pathlib.Path) -> tuple:
     worst = set(d.location.conditions) if d.location is not None else set()
     fig, axs = plt.subplots(1, len(panels), figsize=(6.5 * len(panels), max(4.0, 0.34 * n + 2)),
                             squeeze=False)
-    import matplotlib
+    import matplotlib   # local: heavy, figures only (see _plt)
     cmap = matplotlib.colormaps['RdBu_r'].with_extremes(bad='0.72')    # grey: no data
     for ax, (title, _), (grid, z) in zip(axs[0], panels, maps):
         im = ax.imshow(np.ma.masked_invalid(z), aspect='auto', cmap=cmap, norm=norm,

@@ -53,7 +53,7 @@ def z_maps(data: list[ConditionData], prediction: list) -> dict:
         z = np.full((len(data), grid.size), np.nan)
         for i, (cd, pr) in enumerate(zip(data, prediction)):
             dt = cd.t_s[1] - cd.t_s[0]
-            r = (cd.mean(s) - pr[s]) / noise_scale(cd, s)
+            r = (cd.mean(s) - pr.signal(s)) / noise_scale(cd, s)
             k = max(1, int(round(SMOOTH_S / dt)))
             # a 1 ms mean: white sensor noise averages out, a systematic misfit does not (no
             # sqrt(k) rescaling: the between-subject part of the noise is not white)
@@ -212,7 +212,7 @@ def signature(data, prediction, signal, t0, t1, zwin) -> str:
     mean_z = np.nanmean(zwin, axis=1)
     sign = np.sign(np.nanmean(mean_z))
     word = SIGNAL_WORDS[signal]
-    phases = phase_edges(data[0], prediction[0]['force_n'])
+    phases = phase_edges(data[0], prediction[0].force_n)
     mid = 0.5 * (t0 + t1)
     phase = next((k for k, (a, b) in phases.items() if a <= mid <= b), 'movement')
     if signal == 'force_n':
@@ -250,13 +250,13 @@ def window_rms(data, prediction, loc: Location) -> tuple[float, float]:
         m = (cd.t_s >= loc.t_start_s) & (cd.t_s <= loc.t_end_s)
         if not m.any():
             continue
-        res.append((cd.mean(loc.signal) - pr[loc.signal])[m])
+        res.append((cd.mean(loc.signal) - pr.signal(loc.signal))[m])
         floor.append(noise_scale(cd, loc.signal)[m])
     res, floor = np.concatenate(res), np.concatenate(floor)
     return float(np.sqrt(np.mean(res ** 2))), float(np.sqrt(np.mean(floor ** 2)))
 
 
 def overall_rms(data, prediction, signal='force_n') -> tuple[float, float]:
-    res = np.concatenate([cd.mean(signal) - pr[signal] for cd, pr in zip(data, prediction)])
+    res = np.concatenate([cd.mean(signal) - pr.signal(signal) for cd, pr in zip(data, prediction)])
     floor = np.concatenate([noise_scale(cd, signal) for cd in data])
     return float(np.sqrt(np.mean(res ** 2))), float(np.sqrt(np.mean(floor ** 2)))

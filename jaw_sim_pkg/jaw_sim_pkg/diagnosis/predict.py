@@ -27,7 +27,7 @@ import numpy as np
 from ..mechanisms.base import Mechanism, check_tables, fill_tables, table_times
 from ..mechanisms.hooks import (DRAWS, DRAWS_SEED, apply_sensors, batch_state_hook,
                                 check_hooked_trials, is_stochastic)
-from ..model import sensors, simulate_batch
+from ..model import SimulatedTrial, sensors, simulate_batch
 from ..model.conditions import FSTART_RANGE_N
 from ..model.parameters import INDEX, REGISTRY
 from .dataset import POST_IMPACT_S, PRE_S, SIGNALS, ConditionData, velocity
@@ -37,6 +37,31 @@ _TAU, _DELAY = INDEX['strain_gauge_time_constant'], INDEX['position_sensor_delay
 _F_OPENER = INDEX['opener_force']
 _F_OPENER_RANGE = (REGISTRY['opener_force'].lower, REGISTRY['opener_force'].upper)
 COCONTRACTION_PREFIX = 'cocontraction_offset@'
+
+
+@dataclasses.dataclass(frozen=True)
+class Prediction:
+    """
+    One condition's predicted recordings on its grid (``ConditionData.t_s``), in SI units.
+
+    The signals are what the sensors of the data would record (strain-gauge force through its
+    gain, offset and time constant; lower-bar position through its delay and the plug-ins'
+    sensor hooks), the mean over the condition's draws where a mechanism is stochastic.
+    """
+
+    force_n: np.ndarray       # strain-gauge force [N]
+    position_m: np.ndarray    # lower-bar position [m]
+    trial: SimulatedTrial | None   # the first draw's states (explain's residual regression)
+    velocity_m_s: np.ndarray | None = None   # lower-bar velocity [m/s], when asked for
+
+    def signal(self, name: str) -> np.ndarray:
+        """Return the signal ``name`` (one of ``dataset.SIGNALS``), as ``ConditionData.mean``."""
+        if name not in SIGNALS:
+            raise KeyError(f'no predicted signal {name!r}: one of {", ".join(SIGNALS)}')
+        out = getattr(self, name)
+        if out is None:
+            raise KeyError(f'{name!r} was not predicted: ask predict() for it in signals=')
+        return out
 
 
 def cocontraction_name(cd: ConditionData) -> str:
@@ -120,7 +145,7 @@ def true_force(measured_n, params) -> float:
 # discretization error in the fast force decay reaches about 2 noise floors of a recording
 # set against a converged solution and biases every estimate; two stay within a third of a
 # floor (measured on noise-free synthetic sets; tests/test_finder_world.py).
-N_SUB = 2
+PREDICT_N_SUB = 2
 # The finder's kernel: the scalar reference.  The SIMD one agrees with it to 1e-11 on every
 # library mechanism and predicts a 12-condition set in about 60 % of the time, but a baseline
 # that fits badly (chi-square 2e5 on a hidden contact pulse) amplifies such differences into
@@ -145,9 +170,10 @@ def release_conditions(data: list[ConditionData], params) -> list:
 
 
 def predict(data: list[ConditionData], params: np.ndarray, mechanism=None,
-            values: dict | None = None, signals=SIGNALS, n_sub: int = N_SUB) -> list[dict]:
+            values: dict | None = None, signals=SIGNALS,
+            n_sub: int = PREDICT_N_SUB) -> list[Prediction]:
     """
-    Model the recorded signals on each condition's grid (dicts keyed like SIGNALS).
+    Model the recorded signals on each condition's grid (a ``Prediction`` per condition).
 
     ``mechanism`` is None, one mechanism or a sequence (acting together); ``values`` holds
     all their parameters.  ``signals`` limits the work to what the caller reads (the fit's
@@ -165,7 +191,7 @@ def trial_draws(mechanisms, values: dict | None, data: list[ConditionData]) -> i
 
 
 def predict_many(data: list[ConditionData], points, mechanism=None, signals=SIGNALS,
-                 n_sub: int = N_SUB) -> list[list[dict]]:
+                 n_sub: int = PREDICT_N_SUB) -> list[list[Prediction]]:
     """
     ``predict`` at several parameter points in one batch of the kernel (one list per point).
 
@@ -214,7 +240,7 @@ def predict_many(data: list[ConditionData], points, mechanism=None, signals=SIGN
 
 
 def _condition_row(cd: ConditionData, draws, p, mechs, values: dict, dt: float, signals,
-                   first: int, seed) -> dict:
+                   first: int, seed) -> Prediction:
     """One condition's predicted signals on its grid: the mean over its draws (often one)."""
     force, position = [], []
     for i, tr in enumerate(draws):
@@ -229,9 +255,6 @@ def _condition_row(cd: ConditionData, draws, p, mechs, values: dict, dt: float, 
         position.append(np.interp(cd.t_s, tr.t, x_s))
     one = len(draws) == 1
     x_grid = position[0] if one else np.mean(position, axis=0)
-    # 'trial': the first draw's states (what explain's residual description regresses on)
-    row = {'force_n': force[0] if one else np.mean(force, axis=0), 'position_m': x_grid,
-           'trial': draws[0]}
-    if 'velocity_m_s' in signals:
-        row['velocity_m_s'] = velocity(x_grid, dt)
-    return row
+    return Prediction(force_n=force[0] if one else np.mean(force, axis=0), position_m=x_grid,
+                      trial=draws[0],
+                      velocity_m_s=velocity(x_grid, dt) if 'velocity_m_s' in signals else None)

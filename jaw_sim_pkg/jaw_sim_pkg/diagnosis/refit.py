@@ -29,16 +29,19 @@ that does not converge) are counted in ``FitResult.n_failed`` and get residuals 
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 
 import numpy as np
 from scipy.optimize import least_squares
 
+from ..model.calibration_trial import simulate_calibration
 from ..model.conditions import ConditionError
 from ..model.parameters import INDEX, REGISTRY, defaults
-from .dataset import ConditionData
+from .dataset import ConditionData, velocity
 from .optimize import least_squares_lm
-from .predict import N_SUB, as_list, cocontraction_name, predict, predict_many
+from .predict import (PREDICT_N_SUB, Prediction, as_list, cocontraction_name, predict,
+                      predict_many, sensor_view)
 
 FIT_SIGNALS = ('force_n', 'position_m')
 DECIMATE = 5                # every 5th sample (0.5 ms at 10 kHz)
@@ -48,9 +51,9 @@ FIT_FROM_S = 0.0            # residuals from the release on
 # the Jacobian is Broyden-updated between its batched finite-difference refreshes, and a fit
 # stops at convergence (``optimize.Status``) or after this many steps
 DEFAULT_BUDGET = 40
-# Internal Radau steps per sample: the prediction's (``predict.N_SUB``); the coarse start
+# Internal Radau steps per sample: the prediction's (``predict.PREDICT_N_SUB``); the coarse start
 # (``staged_start``), which only has to land in the right basin, takes one.
-FIT_N_SUB = N_SUB
+FIT_N_SUB = PREDICT_N_SUB
 COARSE_N_SUB = 1
 FAILED_RESIDUAL = 1e3
 DIFF_STEP = 1e-3            # forward-difference step in [0, 1] coordinates (scipy's rel. step)
@@ -244,7 +247,7 @@ def residual_blocks(data, prediction) -> list[np.ndarray]:
     out = []
     for cd, pr in zip(data, prediction):
         m = fit_mask(cd)
-        out.append(np.concatenate([((cd.mean(s) - pr[s]) / noise_scale(cd, s))[m]
+        out.append(np.concatenate([((cd.mean(s) - pr.signal(s)) / noise_scale(cd, s))[m]
                                    for s in FIT_SIGNALS]))
     return out
 
@@ -495,9 +498,6 @@ CALIBRATED = ('device_offset_force', 'device_magnet_time_constant', 'device_vibr
 
 def predict_calibration(data, params, mechanisms=None, values=None, signals=None, n_sub=4):
     """Predict calibration trials (``ConditionData.fixture``) through the sensors."""
-    from ..model.calibration_trial import simulate_calibration
-    from .predict import sensor_view
-    from .dataset import velocity
     out = []
     for cd in data:
         dt = float(cd.t_s[1] - cd.t_s[0])
@@ -506,8 +506,8 @@ def predict_calibration(data, params, mechanisms=None, values=None, signals=None
                                                  n_sub=max(int(n_sub), 2))
         f_s, x_s = sensor_view(t, f_true, x_true, params, dt)
         x_grid = np.interp(cd.t_s, t, x_s)
-        out.append({'force_n': np.interp(cd.t_s, t, f_s), 'position_m': x_grid,
-                    'velocity_m_s': velocity(x_grid, dt), 'trial': None})
+        out.append(Prediction(force_n=np.interp(cd.t_s, t, f_s), position_m=x_grid, trial=None,
+                              velocity_m_s=velocity(x_grid, dt)))
     return out
 
 
@@ -658,7 +658,6 @@ def staged_start(prob: Problem, u0: np.ndarray, budget: int) -> np.ndarray:
 
 def grid_start(prob: Problem, u0: np.ndarray) -> np.ndarray:
     """Return the best point of ``GRID_START`` over the free parameters it names."""
-    import itertools
     axes = [(i, f, GRID_START[f.name]) for i, f in enumerate(prob.free) if f.name in GRID_START]
     if not axes:
         return u0

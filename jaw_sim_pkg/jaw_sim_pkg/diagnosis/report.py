@@ -17,10 +17,15 @@ import pathlib
 
 import numpy as np
 
+from ..mechanisms import LIBRARY
+from ..model.parameters import REGISTRY
+from . import figures as fig_mod
 from . import locate as loc_mod
-from .dataset import SIGNAL_WORDS
 from . import uncertainty
-from .explain import Diagnosis
+from .dataset import SIGNAL_WORDS
+from .explain import (MIN_DELTA_BIC, MIN_MARGIN_BIC, WINDOW_FACTOR, Diagnosis, Verdict,
+                      discrepancy)
+from .locate import MIN_WINDOW_S, Z_THRESHOLD
 from .predict import mechanism_values
 
 
@@ -35,7 +40,7 @@ def as_dict(d: Diagnosis) -> dict:
         wb, wf = loc_mod.window_rms(d.data, d.baseline.prediction, loc)
         wa, _ = loc_mod.window_rms(d.data, after_fit.prediction, loc)
         fit.update(window_rms_before=wb, window_rms_after=wa, window_noise_floor=wf)
-    if d.verdict == 'missing_physics':
+    if d.verdict == Verdict.MISSING_PHYSICS:
         m = d.chosen.mechanism
         names = ' + '.join(c.mechanism.name for c in d.accepted) or m.name
         explanation = (f'{m.summary} Refitting with {names} removes the misfit ('
@@ -44,7 +49,7 @@ def as_dict(d: Diagnosis) -> dict:
                        f'against a noise floor of {fit["window_noise_floor"]:.3g}.')
         pars = {k: {'value': v, 'sd': d.chosen.fit.uncertainty.get(k, float('nan'))}
                 for k, v in mechanism_values(d.chosen.fit.values).items()}
-    elif d.verdict == 'unexplained':
+    elif d.verdict == Verdict.UNEXPLAINED:
         accepted = [c for c in d.candidates if c.accepted]
         if accepted:
             rivals = ', '.join(f'{c.mechanism.name} (delta BIC {c.delta_bic:.0f})'
@@ -64,7 +69,7 @@ def as_dict(d: Diagnosis) -> dict:
                           'sd': _finite(d.baseline.uncertainty.get(f.name, np.nan))}
                  for f in d.baseline.free}
     return {
-        'verdict': d.verdict,
+        'verdict': d.verdict.value,
         'mechanism': d.chosen.mechanism.name if d.chosen else None,
         'explanation': explanation,
         'located': loc.as_dict() if loc else None,
@@ -124,7 +129,6 @@ def _effect(c, final=None) -> dict:
 
 def _discrepancy(d) -> dict:
     """RMS of the final model's residual per signal, in noise units (1 = at the noise)."""
-    from .explain import discrepancy
     final = d.final if d.final is not None else d.baseline
     return {SIGNAL_WORDS[k]: v for k, v in discrepancy(d.data, final).items()}
 
@@ -189,13 +193,11 @@ def markdown(rep: dict, figures: list | None = None, notes: dict | None = None) 
 
 def _meaning(rep: dict) -> str:
     """One paragraph: what the verdict says about the model, and how sure it is."""
-    from .explain import MIN_DELTA_BIC, MIN_MARGIN_BIC, WINDOW_FACTOR
-    from .locate import MIN_WINDOW_S, Z_THRESHOLD
     n = rep.get('trials')
     k = len(rep.get('conditions') or ())
     data = f'{n} trials in {k} conditions' if n else 'the recordings'
     names = _mechanism_names(rep)
-    if rep['verdict'] == 'missing_physics':
+    if rep['verdict'] == Verdict.MISSING_PHYSICS:
         c = next((c for c in rep.get('candidates', ()) if c['mechanism'] == names[0]), None)
         rivals = [x['delta_bic'] for x in rep.get('candidates', ())
                   if x['mechanism'] not in names]
@@ -214,7 +216,7 @@ def _meaning(rep: dict) -> str:
                 f'strong" evidence (Kass and Raftery 1995); how often the finder names the '
                 f'right mechanism at a given magnitude is measured by bench/finder_power.py '
                 f'(README, "Blind benchmark").')
-    if rep['verdict'] == 'unexplained':
+    if rep['verdict'] == Verdict.UNEXPLAINED:
         return (f'The paper\'s model, refitted to {data}, misses a systematic difference '
                 f'larger than their noise (located below), but no candidate mechanism of the '
                 f'library removes it unambiguously: either none brings the residual in the '
@@ -306,7 +308,6 @@ def _effect_cell(key, value) -> str:
 
 
 def _candidates(rep: dict) -> list:
-    from .explain import MIN_DELTA_BIC, WINDOW_FACTOR
     shared = rep.get('detected_by') == 'locator' and rep.get('located')
     unit, k = _UNITS.get(rep['located']['signal'], ('SI', 1.0)) if shared else ('', 1.0)
     head = (f'window residual after [{unit}] | noise floor [{unit}] | ' if shared else '')
@@ -403,8 +404,6 @@ def _parameter_table(pars: dict) -> list:
 
 def _describe(name: str) -> tuple:
     """Return (unit, registry value, description) of a parameter ('1': no unit)."""
-    from ..mechanisms import LIBRARY
-    from ..model.parameters import REGISTRY
     if name in REGISTRY:
         p = REGISTRY[name]
         return p.unit or '1', p.value, p.description
@@ -449,7 +448,6 @@ def _num(x, fmt: str = '.4g') -> str:
 
 def figures(d: Diagnosis, out_dir: pathlib.Path) -> list[pathlib.Path]:
     """Write overlay.png and residual_map.png (diagnosis/figures.py) and return their paths."""
-    from . import figures as fig_mod
     return fig_mod.write_all(d, pathlib.Path(out_dir))[0]
 
 
@@ -462,7 +460,6 @@ def write(d: Diagnosis, json_path=None, out_dir=None, with_figures=True) -> dict
         out_dir.mkdir(parents=True, exist_ok=True)
         pngs, notes = [], {}
         if with_figures:
-            from . import figures as fig_mod
             pngs, notes = fig_mod.write_all(d, out_dir)
         (out_dir / 'report.md').write_text(markdown(rep, [p.name for p in pngs], notes))
     return rep

@@ -185,8 +185,8 @@ def synthesize(mechanism, seed: int, magnitude=None, protocol: Protocol | None =
                 meta.append((f'S{s + 1}', r + 1))
     dt = 1.0 / protocol.sample_rate_hz
     t_max = 0.05
-    # the recordings are integrated twice as finely as the finder's model (predict.N_SUB), so
-    # the finder never profits from sharing the data's discretization
+    # the recordings are integrated twice as finely as the finder's model
+    # (predict.PREDICT_N_SUB), so the finder never profits from sharing the data's discretization
     # plug-in state hooks per trial: trial i is conds[i], with generators seeded from the seed
     hook, hook_q = batch_state_hook(mechs, values, conds, seed=seed)
     sims = simulate_batch(conds, np.array(params), static_s=SYNTH_HOLD_S, t_max_s=t_max,

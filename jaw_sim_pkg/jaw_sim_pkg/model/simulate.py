@@ -30,7 +30,8 @@ from .parameters import INDEX, defaults
 DT_S = 1e-4
 # internal Radau steps per 0.1 ms output row: the model's default (see above).  Every n_sub
 # and *_N_SUB in the package means this count; they differ by what they integrate (the rig:
-# rig.config.RIG_N_SUB, the synthesized recordings: diagnosis.synth.SYNTH_N_SUB)
+# rig.config.RIG_N_SUB, the synthesized recordings: diagnosis.synth.SYNTH_N_SUB, the
+# finder's predictions: diagnosis.predict.PREDICT_N_SUB)
 N_SUB = 1
 RELEASE_LEVEL = 2   # the first step after the release as 2**RELEASE_LEVEL sub-steps
 # the hold is integrated only in a kernel with a state hook (``model.state_hook`` compiles a
