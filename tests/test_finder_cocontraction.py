@@ -18,7 +18,7 @@ from jaw_sim_pkg.diagnosis.dataset import group
 from jaw_sim_pkg.diagnosis.predict import cocontraction_name
 from jaw_sim_pkg.diagnosis.synth import Protocol, synthesize, vary_subject
 from jaw_sim_pkg.mechanisms import LIBRARY
-from jaw_sim_pkg.model.parameters import INDEX, defaults
+from jaw_sim_pkg.model.parameters import INDEX, REGISTRY, defaults
 
 SMALL = Protocol(fstarts_n=(40.0, 100.0), mouth_openings_m=(0.0245, 0.0335),
                  travels_m=(0.0037,), subjects=1, repeats=2, noise=False,
@@ -93,3 +93,21 @@ def test_a_condition_offset_moves_only_its_condition(stiffness_set):
     p2[INDEX['opener_force']] += 0.3
     direct = refit.predict(data[:1], p2, None, {}, signals=refit.FIT_SIGNALS)
     np.testing.assert_allclose(direct[0].force_n, moved[0].force_n, rtol=0, atol=1e-9)
+
+
+def test_only_an_offset_condition_s_fopeners_is_kept_in_the_registry_range(stiffness_set):
+    # a mechanism may set Fopeners outside the registry's range (0.5-20 N); without an offset
+    # the prediction uses it as set, with one the sum is clipped to the range
+    data, _ = stiffness_set
+    low = REGISTRY['opener_force'].lower
+    p = defaults()
+    p[INDEX['opener_force']] = 0.5 * low
+    pr = refit.predict(data[:2], p, None, {cocontraction_name(data[0]): -0.1},
+                       signals=refit.FIT_SIGNALS)
+    at_low = p.copy()
+    at_low[INDEX['opener_force']] = low
+    clipped = refit.predict(data[:1], at_low, None, {}, signals=refit.FIT_SIGNALS)[0]
+    np.testing.assert_array_equal(pr[0].force_n, clipped.force_n)
+    low_1 = refit.predict(data[1:2], at_low, None, {}, signals=refit.FIT_SIGNALS)[0]
+    r_set, r_low = pr[1].trial.recruitment[1], low_1.trial.recruitment[1]
+    assert r_set == pytest.approx(0.5 * r_low, rel=1e-9), (r_set, r_low)

@@ -225,8 +225,12 @@ def predict_many(data: list[ConditionData], points, mechanism=None, signals=SIGN
         state_hook, q = batch_state_hook(mechs, values or {}, cs, seed=seed)
         hook_q.append(q)
     P = np.repeat(np.array(ps), len(data) * k, axis=0)
-    # a condition's Fopeners stays inside the registry's range whatever its offset
-    P[:, _F_OPENER] = np.clip(P[:, _F_OPENER] + np.concatenate(offsets), *_F_OPENER_RANGE)
+    # a condition's Fopeners stays inside the registry's range whatever its offset; where no
+    # offset is set it is the point's own (a mechanism may set it outside that range)
+    offset = np.concatenate(offsets)
+    P[:, _F_OPENER] = np.where(offset != 0.0,
+                               np.clip(P[:, _F_OPENER] + offset, *_F_OPENER_RANGE),
+                               P[:, _F_OPENER])
     trials = simulate_batch(conds, P, static_s=PRE_S + 2e-3 if k == 1 else SYNTH_HOLD_S,
                             t_max_s=t_max, after_impact_s=AFTER_IMPACT_S, n_sub=n_sub,
                             aux_hooks=hooks if any(h is not None for h in hooks) else None,
