@@ -334,6 +334,9 @@ class Problem:
                                 f.role in ('subject', 'calibration') else
                                 0.0 if f.role == 'condition' else np.nan
                                 for f in self.free])
+        # the free parameters with a prior row, in order (priors() and the Jacobian's rows)
+        self.with_prior = [i for i, (f, c) in enumerate(zip(self.free, self.centre))
+                           if f.prior_sd is not None and np.isfinite(c)]
         self.n_data = _n_res(data)
         self._condition_rows = self._rows_of_conditions(data)
         self.n_failed = 0
@@ -348,13 +351,9 @@ class Problem:
             size = int(fit_mask(cd).sum()) * len(FIT_SIGNALS)
             starts[cocontraction_name(cd)] = slice(i0, i0 + size)
             i0 += size
-        out, prior_row = {}, self.n_data
-        for i, (f, c) in enumerate(zip(self.free, self.centre)):
-            has_prior = f.prior_sd is not None and np.isfinite(c)
-            if f.role == 'condition' and f.name in starts:
-                out[i] = (starts[f.name], prior_row if has_prior else None)
-            prior_row += has_prior
-        return out
+        prior_row = {i: self.n_data + k for k, i in enumerate(self.with_prior)}
+        return {i: (starts[f.name], prior_row.get(i)) for i, f in enumerate(self.free)
+                if f.role == 'condition' and f.name in starts}
 
     def unpack(self, u):
         """(registry vector, mechanism values) at the [0, 1] coordinates ``u``."""
@@ -370,12 +369,9 @@ class Problem:
 
     def priors(self, u) -> np.ndarray:
         """Prior residuals of the free parameters that have one."""
-        out = []
-        for f, ui, c in zip(self.free, u, self.centre):
-            r = f.prior_residual(f.from_unit(float(ui)), c) if np.isfinite(c) else None
-            if r is not None:
-                out.append(r)
-        return np.array(out)
+        return np.array([self.free[i].prior_residual(self.free[i].from_unit(float(u[i])),
+                                                     self.centre[i])
+                         for i in self.with_prior])
 
     def residuals(self, u) -> np.ndarray:
         """Return the data residuals, then the prior residuals, at ``u`` (cached)."""
