@@ -33,6 +33,8 @@ class Status(enum.IntEnum):
 
 
 _OK, _NOT_CONVERGED = int(Status.OK), int(Status.NOT_CONVERGED)
+# a step whose Newton iterations fail is split in 2, 4, ... 2**SPLIT_LEVELS sub-steps
+SPLIT_LEVELS = 6
 
 
 class IntegrationError(RuntimeError):
@@ -318,7 +320,7 @@ def advance(t, y, h, p, aux, y_new, ws, first_level=0):
     known, such as the release, and a full step would only fail first).
     """
     ycur = ws.ycur
-    for level in range(first_level, 7):
+    for level in range(first_level, SPLIT_LEVELS + 1):
         k = 1 << level
         hk = h / k
         for j in range(y.shape[0]):
@@ -368,7 +370,7 @@ def step_block(t, y, dt, n_steps, n_sub, p, aux, out, where: str = ''):
         raise IntegrationError(
             f'integration failed to converge at t = {t_end:.7g} s{where} (output step '
             f'{done + 1} of {n_steps}, internal step h = {h:g} s, split down to '
-            f'{h / 64:g} s): {Status(status).name}')
+            f'{h / 2 ** SPLIT_LEVELS:g} s): {Status(status).name}')
     return t_end
 
 

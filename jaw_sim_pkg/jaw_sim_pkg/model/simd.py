@@ -34,7 +34,7 @@ from . import simd_rhs as R
 from ._jit import njit
 from .integrator import (_A11, _A12, _A21, _A22, _C1, _C2, _DIVERGENCE_RATE, _NEWTON_ATOL,
                          _NEWTON_MAXITER, _NEWTON_RTOL, _P11, _P12, _P21, _P22,
-                         _REFRESH_ITERATIONS, _SCALE, _STALE_RATE, _lu_solve,
+                         _REFRESH_ITERATIONS, _SCALE, _STALE_RATE, SPLIT_LEVELS, _lu_solve,
                          _newton_matrix, hermite_crossing)
 from .simulate import RELEASE_LEVEL, simulate_batch
 
@@ -45,7 +45,7 @@ vjit = numba.njit(cache=True, nogil=True, error_model='numpy', fastmath=_FASTMAT
 
 N = L.N_STATE
 N2 = 2 * N
-_LEVELS = 7         # advance: up to 2**6 sub-steps, as integrator.advance
+_LEVELS = SPLIT_LEVELS + 1   # advance: up to 2**SPLIT_LEVELS sub-steps, as integrator's
 
 
 @vjit

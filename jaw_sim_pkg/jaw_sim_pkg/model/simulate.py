@@ -24,7 +24,8 @@ from . import layout as L
 from ._jit import njit, njit_parallel
 from .conditions import Condition
 from .equilibrium import static_state
-from .integrator import advance, hermite_crossing, invalidate, record, workspace
+from .integrator import (SPLIT_LEVELS, IntegrationError, Status, advance, hermite_crossing,
+                         invalidate, record, workspace)
 from .parameters import INDEX, defaults
 
 DT_S = 1e-4
@@ -131,6 +132,21 @@ class SimulatedTrial:
     impact_velocity_m_s: float
     converged: bool
     recruitment: tuple          # (closer, opener) constant recruitment
+    step_s: float = float('nan')   # the integrator's internal step, dt_s / n_sub [s]
+
+    @property
+    def status(self) -> Status:
+        """Return how the integration ended (the kernels' ``integrator.Status``)."""
+        return Status.OK if self.converged else Status.NOT_CONVERGED
+
+    def check(self) -> SimulatedTrial:
+        """Return the trial, or raise IntegrationError naming when, with which step and where."""
+        if self.status != Status.OK:
+            raise IntegrationError(
+                f'integration failed to converge after t = {self.t[-1]:.7g} s in condition '
+                f'{self.condition.label} (internal step h = {self.step_s:g} s, split down to '
+                f'{self.step_s / 2 ** SPLIT_LEVELS:g} s): {self.status.name}')
+        return self
 
     def __getitem__(self, channel: str) -> np.ndarray:
         return self.data[:, L.CH[channel]]
@@ -231,7 +247,8 @@ def simulate_batch(conditions, params=None, *, static_s=0.005, after_impact_s=0.
         # pages take no memory
         trials.append(SimulatedTrial(c, OUT[b, :n], float(SUM[b, 1]), float(SUM[b, 2]),
                                      bool(SUM[b, 3] > 0.5),
-                                     (float(recruit[b, 0]), float(recruit[b, 1]))))
+                                     (float(recruit[b, 0]), float(recruit[b, 1])),
+                                     dt_s / n_sub))
     return trials
 
 
