@@ -12,6 +12,7 @@ import pytest
 
 import _cli as cli
 from jaw_sim_pkg.mechanisms import LIBRARY, PluginError, load_plugin
+from jaw_sim_pkg.mechanisms.base import registry_parameter
 from jaw_sim_pkg.model.parameters import REGISTRY
 
 HEAD = '''
@@ -106,6 +107,17 @@ def test_every_library_mechanism_takes_its_bounds_from_its_registry_slot():
             reg = REGISTRY[q.name]
             assert (q.lower, q.upper) == (reg.lower, reg.upper), (m.name, q.name)
             assert reg.lower <= q.physiological[0] <= q.physiological[1] <= reg.upper
+
+
+def test_registry_parameter_reads_unit_and_bounds_from_the_slot():
+    q = registry_parameter('reflex_latency', (0.008, 0.014), 'latency')
+    reg = REGISTRY['reflex_latency']
+    assert (q.unit, q.lower, q.upper) == (reg.unit, reg.lower, reg.upper)
+    assert registry_parameter('reflex_latency', (0.008, 0.014)).description == reg.description
+    for m in LIBRARY.values():
+        assert all(q.unit == REGISTRY[q.name].unit for q in m.parameters), m.name
+    with pytest.raises(PluginError, match="'reflex_lag' is no registry slot"):
+        registry_parameter('reflex_lag', (0.0, 1.0))
 
 
 def test_fixed_is_read_only_and_not_shared():

@@ -228,9 +228,20 @@ def check_class(cls) -> None:
     check_hook_class(cls, who)
 
 
-def registry_parameter(name: str, physiological: tuple, description: str = ''):
-    """Return a mechanism parameter that is a registry slot (unit, bounds from the registry)."""
-    reg = REGISTRY[name]
+def registry_parameter(name: str, physiological: tuple,
+                       description: str = '') -> MechanismParameter:
+    """
+    Return a mechanism parameter that is the registry slot ``name``.
+
+    Its unit and fitting bounds are the slot's (``model.parameters.REGISTRY``, never typed
+    again); ``physiological`` (low, high) is the range synthesis draws from, inside them, and
+    ``description`` defaults to the slot's.  The library's mechanisms declare their parameters
+    this way (with ``sets_registry = True``); a plug-in may too.
+    """
+    reg = REGISTRY.get(name)
+    if reg is None:
+        raise PluginError(f'registry_parameter: {name!r} is no registry slot (see '
+                          'jaw_sim_pkg/model/parameters.py)')
     return MechanismParameter(name, reg.unit, reg.lower, reg.upper, physiological,
                               description or reg.description)
 
