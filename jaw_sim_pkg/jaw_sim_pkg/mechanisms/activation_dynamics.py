@@ -1,6 +1,6 @@
 """Activation dynamics: recruitment that is not constant after the release."""
 
-from .base import Mechanism, MechanismParameter
+from .base import Mechanism, registry_parameter
 
 
 class ActivationDynamics(Mechanism):
@@ -14,8 +14,5 @@ class ActivationDynamics(Mechanism):
                    'falls without a reflex latency, so force is lost from the first milliseconds.')
     literature = ('Otten (1987a) calcium dynamics; Hatze (1977); Zajac (1989), Crit. Rev. Biomed. '
                   'Eng. 17:359-411')
-    parameters = (
-        MechanismParameter('deactivation_depth', '1', 0.0, 0.6, (0.1, 0.5), 'fractional drop'),
-        MechanismParameter('deactivation_time_constant', 's', 0.002, 0.04, (0.004, 0.02),
-                           'time constant'),
-    )
+    parameters = (registry_parameter('deactivation_depth', (0.1, 0.5), 'fractional drop'),
+                  registry_parameter('deactivation_time_constant', (0.004, 0.02), 'time constant'))

@@ -1,6 +1,6 @@
 """Another shape of the eccentric (lengthening) branch of the force-velocity relation."""
 
-from .base import Mechanism, MechanismParameter
+from .base import Mechanism, registry_parameter
 
 
 class EccentricShape(Mechanism):
@@ -17,8 +17,7 @@ class EccentricShape(Mechanism):
     literature = ('Katz (1939), J. Physiol. 96:45-64; Otten (1987a); Lombardi and Piazzesi '
                   '(1990), J. Physiol. 431:141-171')
     parameters = (
-        MechanismParameter('fv_eccentric_asymptote', 'Fisometric', 1.1, 1.8, (1.2, 1.7),
+        registry_parameter('fv_eccentric_asymptote', (1.2, 1.7),
                            'force asymptote of the eccentric branch'),
-        MechanismParameter('fv_eccentric_slope_ratio', '1', 1.0, 6.0, (1.5, 5.0),
-                           'eccentric slope at v = 0 over the concentric slope'),
-    )
+        registry_parameter('fv_eccentric_slope_ratio', (1.5, 5.0),
+                           'eccentric slope at v = 0 over the concentric slope'))

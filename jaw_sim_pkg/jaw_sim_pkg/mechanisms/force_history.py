@@ -1,6 +1,6 @@
 """History-dependent force: depression after shortening, enhancement after stretch."""
 
-from .base import Mechanism, MechanismParameter
+from .base import Mechanism, registry_parameter
 
 
 class ForceHistory(Mechanism):
@@ -15,8 +15,7 @@ class ForceHistory(Mechanism):
     literature = ('Abbott and Aubert (1952); Edman et al. (1978); Herzog (2004), J. Biomech. '
                   '37:779-786; Slager et al. (1997) Discussion ("not history dependent")')
     parameters = (
-        MechanismParameter('force_depression', '1/optimal fibre length', 0.0, 3.0, (0.5, 2.5),
+        registry_parameter('force_depression', (0.5, 2.5),
                            'fraction of active force lost per optimal length shortened'),
-        MechanismParameter('force_enhancement', '1/optimal fibre length', 0.0, 5.0, (0.5, 3.0),
-                           'fraction of active force gained per optimal length stretched'),
-    )
+        registry_parameter('force_enhancement', (0.5, 3.0),
+                           'fraction of active force gained per optimal length stretched'))

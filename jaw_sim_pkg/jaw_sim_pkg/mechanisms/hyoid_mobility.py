@@ -1,6 +1,6 @@
 """Hyoid-bone mobility: the openers' origin follows the jaw's closing."""
 
-from .base import Mechanism, MechanismParameter
+from .base import Mechanism, registry_parameter
 
 
 class HyoidMobility(Mechanism):
@@ -14,5 +14,5 @@ class HyoidMobility(Mechanism):
                    'their fibre velocities are lower.')
     literature = ('Thexton et al. (1981); Pancherz et al. (1986); discussed in Slager et al. '
                   '(1997), Discussion')
-    parameters = (MechanismParameter('hyoid_follow_fraction', '1', 0.0, 0.6, (0.1, 0.5),
+    parameters = (registry_parameter('hyoid_follow_fraction', (0.1, 0.5),
                                      'fraction of the closing the opener origin follows'),)

@@ -1,6 +1,6 @@
 """Gaussian spread of sarcomere length: a flattened force-length curve."""
 
-from .base import Mechanism, MechanismParameter
+from .base import Mechanism, registry_parameter
 
 
 class SarcomereSpread(Mechanism):
@@ -13,5 +13,5 @@ class SarcomereSpread(Mechanism):
                    'wider at the flanks, which changes the force gained or lost with length.')
     literature = ('Otten (1987b) sarcomere model; Walker and Schrodt (1974); Slager et al. '
                   '(1997) Appendix, Fig. A1')
-    parameters = (MechanismParameter('sarcomere_length_spread', '1', 0.0, 0.2, (0.05, 0.15),
+    parameters = (registry_parameter('sarcomere_length_spread', (0.05, 0.15),
                                      'relative SD of sarcomere length'),)

@@ -1,6 +1,6 @@
 """Strain-gauge and position-sensor dynamics: filtering and lag of the recordings."""
 
-from .base import Mechanism, MechanismParameter
+from .base import Mechanism, registry_parameter
 
 
 class SensorDynamics(Mechanism):
@@ -14,9 +14,7 @@ class SensorDynamics(Mechanism):
                    'fast force drops look slower and later than they are.')
     literature = ('Doebelin, Measurement Systems (2004), ch. 3; Nagashima et al. (1997) set-up '
                   'as described by Slager et al. (1997)')
-    parameters = (
-        MechanismParameter('strain_gauge_time_constant', 's', 0.0, 1.0e-3, (2e-4, 8e-4),
-                           'first-order lag of the force signal'),
-        MechanismParameter('position_sensor_delay', 's', 0.0, 1.0e-3, (1e-4, 5e-4),
-                           'delay of the position signal'),
-    )
+    parameters = (registry_parameter('strain_gauge_time_constant', (2e-4, 8e-4),
+                                     'first-order lag of the force signal'),
+                  registry_parameter('position_sensor_delay', (1e-4, 5e-4),
+                                     'delay of the position signal'))

@@ -1,6 +1,6 @@
 """Short-range stiffness of attached cross-bridges."""
 
-from .base import Mechanism, MechanismParameter
+from .base import Mechanism, registry_parameter
 
 
 class ShortRangeStiffness(Mechanism):
@@ -14,9 +14,6 @@ class ShortRangeStiffness(Mechanism):
                    'fibre length.')
     literature = ('Rack and Westbury (1974), J. Physiol. 240:331-350; Miles and Wilkinson (1982) '
                   'as cited by Slager et al. (1997)')
-    parameters = (
-        MechanismParameter('short_range_stiffness', 'R Fmax per optimal fibre length', 0.0, 200.0,
-                           (20.0, 120.0), 'stiffness per unit recruitment and Fmax'),
-        MechanismParameter('short_range_extent', 'optimal fibre lengths', 0.002, 0.05,
-                           (0.005, 0.02), 'elastic limit'),
-    )
+    parameters = (registry_parameter('short_range_stiffness', (20.0, 120.0),
+                                     'stiffness per unit recruitment and Fmax'),
+                  registry_parameter('short_range_extent', (0.005, 0.02), 'elastic limit'))

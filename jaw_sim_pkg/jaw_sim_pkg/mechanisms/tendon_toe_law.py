@@ -1,6 +1,6 @@
 """Another force-strain law of the tendinous sheets: a shorter toe than the paper's exponential."""
 
-from .base import Mechanism, MechanismParameter
+from .base import Mechanism, registry_parameter
 
 
 class TendonToeLaw(Mechanism):
@@ -16,5 +16,5 @@ class TendonToeLaw(Mechanism):
                    'still carries Fmax at the same strain.')
     literature = ('Zajac (1989), Crit. Rev. Biomed. Eng. 17:359-411; Maganaris and Paul (1999), '
                   'J. Physiol. 521:307-313; Otten (1988)')
-    parameters = (MechanismParameter('tendon_linear_fraction', '1', 0.0, 1.0, (0.2, 0.8),
+    parameters = (registry_parameter('tendon_linear_fraction', (0.2, 0.8),
                                      'share of the linear term in the force-strain law'),)

@@ -1,6 +1,6 @@
 """The closers' unloading reflex: a drop of activation after a latency."""
 
-from .base import Mechanism, MechanismParameter
+from .base import Mechanism, registry_parameter
 
 
 class UnloadingReflex(Mechanism):
@@ -13,8 +13,6 @@ class UnloadingReflex(Mechanism):
                    '10-20 ms, lowering their recruitment late in the movement.')
     literature = ('Hannam et al. (1968); Lamarre and Lund (1975); Miles and Wilkinson (1982); '
                   'Van Willigen et al. (1997)')
-    parameters = (
-        MechanismParameter('reflex_depth', '1', 0.0, 0.8, (0.2, 0.7), 'fractional drop'),
-        MechanismParameter('reflex_latency', 's', 0.006, 0.025, (0.008, 0.014), 'latency'),
-    )
+    parameters = (registry_parameter('reflex_depth', (0.2, 0.7), 'fractional drop'),
+                  registry_parameter('reflex_latency', (0.008, 0.014), 'latency'))
     fixed = {'reflex_time_constant': 0.003}

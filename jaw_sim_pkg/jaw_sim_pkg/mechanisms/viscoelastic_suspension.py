@@ -1,6 +1,6 @@
 """Viscoelastic tooth suspension (periodontal ligament)."""
 
-from .base import Mechanism, MechanismParameter
+from .base import Mechanism, registry_parameter
 
 
 class ViscoelasticSuspension(Mechanism):
@@ -14,5 +14,5 @@ class ViscoelasticSuspension(Mechanism):
                    'between mandible and lower bar after unloading dies out within a few cycles.')
     literature = ('Picton (1965); Parfitt (1960); Natali et al. (2004), J. Biomech. 37:1171 '
                   '(PDL viscoelasticity)')
-    parameters = (MechanismParameter('tooth_suspension_damping', 'N s/m', 0.0, 400.0,
-                                     (40.0, 250.0), 'viscous damping of the suspension'),)
+    parameters = (registry_parameter('tooth_suspension_damping', (40.0, 250.0),
+                                     'viscous damping of the suspension'),)

@@ -1,6 +1,6 @@
 """Another dependence of the maximal shortening velocity on recruitment."""
 
-from .base import Mechanism, MechanismParameter
+from .base import Mechanism, registry_parameter
 
 
 class VmaxRecruitment(Mechanism):
@@ -15,5 +15,5 @@ class VmaxRecruitment(Mechanism):
                    'recruitment) is a model-form choice.')
     literature = ('Julian and Moss (1981); Otten (1987a); Chow and Darling (1999), J. Biomech. '
                   '32:11-18')
-    parameters = (MechanismParameter('vmax_recruitment_floor', '1', 0.05, 1.0, (0.1, 0.9),
+    parameters = (registry_parameter('vmax_recruitment_floor', (0.1, 0.9),
                                      'Vmax fraction at vanishing recruitment'),)
