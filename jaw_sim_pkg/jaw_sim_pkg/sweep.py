@@ -148,7 +148,7 @@ def ship_by_value(module) -> None:
     if module.__name__ == '__main__':
         return
     try:
-        import cloudpickle      # here: it comes with dask, which a serial sweep lacks
+        import cloudpickle      # local: it comes with dask, which a serial sweep lacks
     except ImportError:        # no dask here: only serial sweeps, nothing is pickled
         return
     cloudpickle.register_pickle_by_value(module)
@@ -158,7 +158,7 @@ def _pickled(task: Task) -> bytes:
     """Return the task's function and arguments, by cloudpickle (which honours ship_by_value)."""
     # distributed would try plain pickle first: by name, so a module shipped by value
     # would have to be importable on the workers after all
-    import cloudpickle          # here: it comes with dask (see ship_by_value)
+    import cloudpickle          # local: it comes with dask (see ship_by_value)
     return cloudpickle.dumps((task.fn, dict(task.kwargs)), protocol=pickle.HIGHEST_PROTOCOL)
 
 
@@ -250,7 +250,7 @@ class Engine:
     def __enter__(self) -> 'Engine':
         if self.scheduler in (SERIAL, LOCAL):
             return self            # the local cluster starts when a sweep has work for it
-        import distributed         # here: dask is heavy (~1 s), and serial sweeps need none
+        import distributed         # local: dask is heavy (~1 s), and serial sweeps need none
         try:
             self.client = distributed.Client(self.scheduler, timeout=CONNECT_TIMEOUT_S)
         except (OSError, TimeoutError, ValueError) as e:
@@ -261,7 +261,7 @@ class Engine:
         return self
 
     def _start_local(self) -> None:
-        import distributed         # here: heavy, see __enter__
+        import distributed         # local: heavy, see __enter__
         # the cores shared out: numba's threads per worker, so n workers do not
         # oversubscribe the machine (results do not depend on the thread count)
         threads = max(1, (os.cpu_count() or 1) // self.workers)
@@ -321,7 +321,7 @@ class Engine:
         return {t.task_id: store.load(t.task_id) for t in tasks}
 
     def _run_dask(self, todo, finished) -> None:
-        import distributed         # here: heavy, see Engine.__enter__
+        import distributed         # local: heavy, see Engine.__enter__
         # keys unique to this run: two sweeps on one scheduler never share a task
         run_key = uuid.uuid4().hex[:12]
         futures = {self.client.submit(_execute_pickled, _pickled(t), t.task_id,

@@ -224,7 +224,7 @@ def check_class(cls) -> None:
     for k in cls.fixed:
         if k not in INDEX:
             raise PluginError(f'{who}: fixed names {k!r}, which is no registry slot')
-    from .hooks import check_hook_class     # here: hooks imports this module
+    from .hooks import check_hook_class     # local: hooks imports this module
     check_hook_class(cls, who)
 
 
@@ -264,7 +264,7 @@ def probe(mech: Mechanism, where: str = '') -> None:
                           f'{defaults().size} values')
     cond = Condition(100.0, 0.0335, 0.0037)
     check_tables(mech, values, cond, table_times(), who)
-    from .hooks import probe_hooks     # here: hooks imports this module
+    from .hooks import probe_hooks     # local: hooks imports this module
     probe_hooks(mech, values, cond, who)
 
 
@@ -331,7 +331,7 @@ def load_plugin(path, taken=()) -> Mechanism:
     if not isinstance(mech, Mechanism) or not mech.name or not mech.parameters:
         raise PluginError(f'mechanism file {path}: the mechanism needs a name and at least one '
                           'parameter')
-    from . import LIBRARY     # here: the package imports this module first
+    from . import LIBRARY     # local: the package imports this module first
     if mech.name in LIBRARY or mech.name in set(taken):
         raise PluginError(f'mechanism file {path}: the name {mech.name!r} is taken (by the '
                           f'{"library" if mech.name in LIBRARY else "plug-in given before"}); '

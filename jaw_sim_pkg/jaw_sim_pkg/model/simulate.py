@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import time
 
 import numba
 import numpy as np
@@ -185,7 +186,7 @@ def simulate_batch(conditions, params=None, *, static_s=0.005, after_impact_s=0.
     p = defaults() if params is None else np.asarray(params, dtype=np.float64)
     P = np.array(np.broadcast_to(p, (nb, p.shape[-1])), dtype=np.float64)
     if state_hook is not None:
-        from . import state_hook as hooked    # here: state_hook imports this module
+        from . import state_hook as hooked    # local: state_hook imports this module
         P = np.ascontiguousarray(P)     # one compiled layout for the hooked kernel
         Q = np.asarray(hook_q, dtype=np.float64).reshape(nb, -1)
         AUX = np.zeros((nb, hooked.aux_size(Q.shape[1])))
@@ -212,7 +213,7 @@ def simulate_batch(conditions, params=None, *, static_s=0.005, after_impact_s=0.
         kernel = 'scalar'
         run, run_batch = hooked.kernels(state_hook)
     if kernel == 'simd':
-        from .simd import run_batch     # here: simd imports this module
+        from .simd import run_batch     # local: simd imports this module
         run_batch(P, AUX, Y, dt_s, n_sub, n_static, after_impact_s, t_max_s, OUT, SUM)
     elif nb == 1:   # one trial: the parallel loop's thread start-up would cost more than it gives
         run(P[0], AUX[0], Y[0], dt_s, n_sub, n_static, after_impact_s, t_max_s, OUT[0], SUM[0])
@@ -248,7 +249,6 @@ def warm_kernels() -> float:
     compilation does not land inside the first test that simulates (each test has 120 s).
     Returns the wall seconds it took.
     """
-    import time
     t0 = time.perf_counter()
     for kernel in ('scalar', 'simd'):
         simulate_batch([Condition(40.0, 0.0245, 0.0037)], defaults()[None, :], static_s=0.005,

@@ -116,7 +116,7 @@ def main(argv=None) -> int:
           markdown(sets, sens), '', '## Inputs of the model (not claims)', '',
           inputs_markdown(vectors), '', '## Uncertainty', '', posterior_markdown(), '']
     if not a.no_figures:
-        from . import figures     # here: matplotlib, only when figures are drawn
+        from . import figures     # local: matplotlib, only when figures are drawn
         figures.draw_all(out, vectors[a.parameters], draws)
         md += ['## Figures', ''] + [f'![{n}]({n}.png)' for n in FIGURES] + ['']
     md += [f'## Parameters (`{a.parameters}`)', '', table_markdown(parameter_set(a.parameters)),

@@ -186,20 +186,18 @@ class RigSession:
     """The rig's ROS nodes, created per trial inside one rclpy context."""
 
     def __init__(self):
-        # ROS only here: the offline path (the default, and every worker of it) needs none
-        import rclpy
-        from rclpy.context import Context
+        import rclpy    # local: ROS, only --via rig (the offline path and its workers need none)
+        from rclpy.context import Context   # local: ROS (see rclpy)
         self.context = Context()
         rclpy.init(context=self.context)
 
     def record(self, config, params, path: str, metadata: dict,
                timeout_s: float = RIG_TIMEOUT_S) -> dict:
         """Run one trial on the rig's simulator and device nodes; messages per topic."""
-        # ROS only on this path (see __init__)
-        from rclpy.logging import LoggingSeverity
+        from rclpy.logging import LoggingSeverity      # local: ROS, only --via rig (see __init__)
 
-        from ..nodes.recorder_node import open_bag
-        from ..nodes.rig import RigNodes, make_executor
+        from ..nodes.recorder_node import open_bag     # local: ROS nodes, only --via rig
+        from ..nodes.rig import RigNodes, make_executor    # local: ROS nodes, only --via rig
         ctx = self.context
         executor = make_executor(ctx)     # the rig's own (events executor)
         writer = open_bag(config, params, path, chunk_span_ns=None, overwrite=True)
