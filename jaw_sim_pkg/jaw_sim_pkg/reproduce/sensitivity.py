@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..model import simulate_batch
-from ..model.parameters import NAMES, REGISTRY, defaults
+from ..model.parameters import INDEX, NAMES, REGISTRY, defaults
 from .claims import REF
 
 # The paper's dominant group, its words -> our parameter names, one for one: "the parameters
@@ -40,12 +40,12 @@ COUPLED = {'closer_optimal_fibre_length': 'closer_norm_fibre_length_ref',
 def sensitivities(params=None) -> dict:
     """Parameter name -> % change of Foutput for a +1 % change of that parameter."""
     p = defaults() if params is None else np.asarray(params, dtype=np.float64)
-    names = [n for n in NAMES if n not in SKIP and p[NAMES.index(n)] != 0.0]
+    names = [n for n in NAMES if n not in SKIP and p[INDEX[n]] != 0.0]
     P = np.repeat(p[None, :], len(names) + 1, axis=0)
     for i, n in enumerate(names):
-        P[i + 1, NAMES.index(n)] *= 1.01
+        P[i + 1, INDEX[n]] *= 1.01
         if n in COUPLED:
-            P[i + 1, NAMES.index(COUPLED[n])] /= 1.01
+            P[i + 1, INDEX[COUPLED[n]]] /= 1.01
     trials = simulate_batch([REF] * (len(names) + 1), P, t_max_s=0.05, after_impact_s=0.0)
     base = trials[0]
     mask = (base.t >= 0) & (base.t <= base.impact_time_s)
