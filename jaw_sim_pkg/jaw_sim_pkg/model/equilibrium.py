@@ -12,11 +12,14 @@ by inverting the fibres' static force (active force-length plus passive force).
 
 from __future__ import annotations
 
+import dataclasses
+import math
+
 import numpy as np
 
 from . import fibre, layout as L, tendinous_sheet, tooth_suspension
 from ._jit import njit
-from .conditions import Condition, ConditionError
+from .conditions import FSTART_RANGE_N, Condition, ConditionError
 from .parameters import INDEX
 
 
@@ -172,13 +175,60 @@ def static_state(p: np.ndarray, cond: Condition) -> tuple[np.ndarray, np.ndarray
 
 def closer_capacity_n(p: np.ndarray, mouth_opening_m: float) -> float:
     """Largest Fstart [N] the closers can hold at this opening (full recruitment)."""
+    f_max = FSTART_RANGE_N[1]
     lo, hi = 0.0, 2000.0
     for _ in range(60):   # bisection: capacity is where recruitment reaches 1
         mid = 0.5 * (lo + hi)
         try:
-            static_state(p, Condition(fstart_n=min(mid, 600.0), mouth_opening_m=mouth_opening_m))
-            ok = mid <= 600.0
+            static_state(p, Condition(fstart_n=min(mid, f_max), mouth_opening_m=mouth_opening_m))
+            ok = mid <= f_max
         except ConditionError:
             ok = False
         lo, hi = (mid, hi) if ok else (lo, mid)
+    return lo
+
+
+# --- which bite forces a subject can hold ---------------------------------------------------
+def holdable(p: np.ndarray, cond: Condition) -> bool:
+    """Tell whether ``cond``'s static bite exists (recruitment of both muscles in 0-1)."""
+    try:
+        static_state(p, cond)
+        return True
+    except ConditionError:
+        return False
+
+
+def lowest_holdable_force_n(p: np.ndarray, cond: Condition) -> float:
+    """
+    Smallest bite force [N] with the closers' recruitment >= 0 under ``cond``'s geometry.
+
+    At wide openings the stretched closers press the teeth on the bars by their passive force
+    alone; no static equilibrium exists below it (static_state says recruitment < 0).  The
+    subject's ramp starts there, at zero recruitment.  ``inf`` when no force is holdable.
+    """
+    lo_f = FSTART_RANGE_N[0]
+    if holdable(p, dataclasses.replace(cond, fstart_n=lo_f)):
+        return lo_f
+    lo, hi = lo_f, cond.fstart_n
+    if not holdable(p, cond):
+        # some force between the passive one and the capacity is holdable at most openings
+        hi = closer_capacity_n(p, cond.mouth_opening_m)
+        if not holdable(p, dataclasses.replace(cond, fstart_n=max(hi, lo_f))):
+            return math.inf
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if holdable(p, dataclasses.replace(cond, fstart_n=mid)) else (mid, hi)
+    return hi
+
+
+def highest_holdable_force_n(p: np.ndarray, cond: Condition) -> float:
+    """Largest bite force [N] the closers can give under ``cond`` (full recruitment)."""
+    if cond.opener_force_n is None:
+        return closer_capacity_n(p, cond.mouth_opening_m)
+    lo, hi = lowest_holdable_force_n(p, cond), FSTART_RANGE_N[1]
+    if holdable(p, dataclasses.replace(cond, fstart_n=hi)):
+        return hi
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if holdable(p, dataclasses.replace(cond, fstart_n=mid)) else (lo, mid)
     return lo

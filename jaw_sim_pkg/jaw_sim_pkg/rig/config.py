@@ -345,50 +345,6 @@ def _check_range(s: Spec, value) -> None:
                           f'{_range_text(s)}.')
 
 
-def _holdable(p, cond) -> bool:
-    try:
-        equilibrium.static_state(p, cond)
-        return True
-    except model.ConditionError:
-        return False
-
-
-def lowest_holdable_force_n(p, cond: model.Condition) -> float:
-    """
-    Smallest bite force [N] with the closers' recruitment >= 0 under ``cond``'s geometry.
-
-    At wide openings the stretched closers press the teeth on the bars by their passive force
-    alone; no static equilibrium exists below it (static_state says recruitment < 0).  The
-    subject's ramp starts there, at zero recruitment.
-    """
-    lo_f = model_conditions.FSTART_RANGE_N[0]
-    if _holdable(p, dataclasses.replace(cond, fstart_n=lo_f)):
-        return lo_f
-    lo, hi = lo_f, cond.fstart_n
-    if not _holdable(p, cond):
-        # some force between the passive one and the capacity is holdable at most openings
-        hi = equilibrium.closer_capacity_n(p, cond.mouth_opening_m)
-        if not _holdable(p, dataclasses.replace(cond, fstart_n=max(hi, lo_f))):
-            return math.inf
-    for _ in range(60):
-        mid = 0.5 * (lo + hi)
-        lo, hi = (lo, mid) if _holdable(p, dataclasses.replace(cond, fstart_n=mid)) else (mid, hi)
-    return hi
-
-
-def highest_holdable_force_n(p, cond: model.Condition) -> float:
-    """Largest bite force [N] the closers can give under ``cond`` (full recruitment)."""
-    if cond.opener_force_n is None:
-        return equilibrium.closer_capacity_n(p, cond.mouth_opening_m)
-    lo, hi = lowest_holdable_force_n(p, cond), model_conditions.FSTART_RANGE_N[1]
-    if _holdable(p, dataclasses.replace(cond, fstart_n=hi)):
-        return hi
-    for _ in range(60):
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if _holdable(p, dataclasses.replace(cond, fstart_n=mid)) else (lo, mid)
-    return lo
-
-
 def check_condition(cond: model.Condition, params=None) -> None:
     """Raise ConfigError (one sentence) when the subject cannot hold ``cond``'s bite."""
     p = model.defaults() if params is None else params
@@ -398,11 +354,11 @@ def check_condition(cond: model.Condition, params=None) -> None:
     except model.ConditionError as error:
         raise ConfigError(f'{error}.') from None
     f_lo, f_hi = model_conditions.FSTART_RANGE_N
-    if f_lo <= cond.fstart_n <= f_hi and _holdable(p, cond):
+    if f_lo <= cond.fstart_n <= f_hi and equilibrium.holdable(p, cond):
         return
-    lo = lowest_holdable_force_n(p, dataclasses.replace(cond, fstart_n=min(max(
+    lo = equilibrium.lowest_holdable_force_n(p, dataclasses.replace(cond, fstart_n=min(max(
         cond.fstart_n, f_lo), f_hi)))
-    hi = highest_holdable_force_n(p, cond)
+    hi = equilibrium.highest_holdable_force_n(p, cond)
     mo = cond.mouth_opening_m * 1e3
     if not math.isfinite(lo) or lo > hi:
         raise ConfigError(f'mouth_opening = {mo:g} mm allows no static bite with '

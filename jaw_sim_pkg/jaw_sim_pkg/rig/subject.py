@@ -23,9 +23,10 @@ import numpy as np
 from ..model import layout as L
 from ..model._jit import njit
 from ..model.conditions import FSTART_RANGE_N, Condition
-from ..model.equilibrium import contact_muscle_lengths, static_inputs, static_state
+from ..model.equilibrium import (contact_muscle_lengths, highest_holdable_force_n,
+                                 lowest_holdable_force_n, static_inputs, static_state)
 from ..model.parameters import INDEX
-from .config import DT_S, highest_holdable_force_n, lowest_holdable_force_n
+from .config import DT_S
 
 
 class Phase(enum.IntEnum):
