@@ -21,7 +21,12 @@ class ConditionError(ValueError):
 
 @dataclasses.dataclass(frozen=True)
 class Condition:
-    """One unloading trial (SI units)."""
+    """
+    One unloading trial (SI units).
+
+    The defaults are the paper's reference trial, and the rig's defaults too
+    (``rig.config.SPECS`` takes them from here).
+    """
 
     fstart_n: float = 100.0
     mouth_opening_m: float = 0.0335

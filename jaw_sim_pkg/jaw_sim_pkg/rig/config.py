@@ -38,7 +38,10 @@ class Spec:
 
     ``field`` is the RigConfig attribute it sets ('sensors.x': of its SensorConfig; default:
     the parameter's own name), ``to_si`` the factor from the CLI unit to SI.
-    ``RigConfig.from_values`` and ``cli_values`` are derived from these two.
+    ``RigConfig.from_values`` and ``cli_values`` are derived from these two, and the
+    RigConfig and SensorConfig field defaults from ``default``.  ``condition`` names the
+    ``model.Condition`` field a trial-condition parameter is; its ``default`` (None here) is
+    then the Condition's, so the model's default trial is written once, in the model.
     """
 
     name: str
@@ -50,6 +53,12 @@ class Spec:
     to_si: float = 1.0   # multiply a CLI value by this for SI
     description: str = ''
     field: str = ''      # RigConfig attribute ('' = name)
+    condition: str = ''  # model.Condition field ('' = a rig-only parameter)
+
+    def __post_init__(self):
+        if self.default is None and self.condition:     # the model's default trial
+            object.__setattr__(self, 'default',
+                               self.cli(getattr(_DEFAULT_CONDITION, self.condition)))
 
     @property
     def target(self) -> str:
@@ -65,6 +74,7 @@ class Spec:
         return value * (1.0 / self.to_si) if self.to_si != 1.0 else value
 
 
+_DEFAULT_CONDITION = model_conditions.Condition()
 _OPENER_TUNED_N = float(model.defaults()[INDEX['opener_force']])
 _F_LO, _F_HI = model_conditions.FSTART_RANGE_N
 _MO_LO, _MO_HI = model_conditions.MOUTH_OPENING_RANGE_M
@@ -72,19 +82,20 @@ _TD_LO, _TD_HI = model_conditions.TRAVEL_RANGE_M
 _FO_LO, _FO_HI = model_conditions.OPENER_FORCE_RANGE_N
 
 SPECS = (
-    Spec('initial_force', 100.0, 'float', 'N', _F_LO, _F_HI, 1.0,
+    Spec('initial_force', None, 'float', 'N', _F_LO, _F_HI, 1.0,
          'static bite force (Fstart) the subject builds up and holds before the release',
-         field='initial_force_n'),
-    Spec('mouth_opening', 33.5, 'float', 'mm', _MO_LO * 1e3, _MO_HI * 1e3, 1e-3,
+         field='initial_force_n', condition='fstart_n'),
+    Spec('mouth_opening', None, 'float', 'mm', _MO_LO * 1e3, _MO_HI * 1e3, 1e-3,
          'incisor opening during the static bite',
-         field='mouth_opening_m'),
-    Spec('travel_distance', 3.7, 'float', 'mm', _TD_LO * 1e3, _TD_HI * 1e3, 1e-3,
+         field='mouth_opening_m', condition='mouth_opening_m'),
+    Spec('travel_distance', None, 'float', 'mm', _TD_LO * 1e3, _TD_HI * 1e3, 1e-3,
          'free travel of the lower bar from release to its end stop',
-         field='travel_m'),
+         field='travel_m', condition='travel_m'),
     Spec('opener_force', _OPENER_TUNED_N, 'float', 'N', _FO_LO, _FO_HI, 1.0,
          'co-contraction force of the openers (default: the model\'s tuned Fopeners)',
-         field='opener_force_n'),
-    Spec('free_jaw', False, 'bool', '', description='the jaw moves without the lower bar'),
+         field='opener_force_n', condition='opener_force_n'),
+    Spec('free_jaw', None, 'bool', '', description='the jaw moves without the lower bar',
+         condition='free_jaw'),
     Spec('sample_rate_hz', 10000, 'float', 'Hz', 1.0, STEP_RATE_HZ, 1.0,
          'sensor sample rate; must be 10000/k Hz so samples fall on the 0.1 ms steps'),
     Spec('state_rate_hz', 1000, 'float', 'Hz', 1.0, STEP_RATE_HZ, 1.0,
@@ -152,49 +163,58 @@ SPECS = (
 SPEC = {s.name: s for s in SPECS}
 
 
+def _default(name: str):
+    """Return the SI default of rig parameter ``name`` (a field default below)."""
+    s = SPEC[name]
+    value = s.si(s.default)
+    if s.kind == 'float':
+        return float(value)
+    return tuple(value) if s.kind == 'str_list' else value
+
+
 @dataclasses.dataclass(frozen=True)
 class SensorConfig:
     """Sensor models (SI); ``enabled`` False makes every sensor exact."""
 
-    enabled: bool = False
-    gauge_noise_n: float = 0.2
-    gauge_bandwidth_hz: float = 2000.0
-    gauge_gain: float = 1.0
-    gauge_offset_n: float = 0.0
-    position_noise_m: float = 2e-6
-    position_resolution_m: float = 1e-6
+    enabled: bool = _default('noise')
+    gauge_noise_n: float = _default('gauge_noise')
+    gauge_bandwidth_hz: float = _default('gauge_bandwidth')
+    gauge_gain: float = _default('gauge_gain')
+    gauge_offset_n: float = _default('gauge_offset')
+    position_noise_m: float = _default('position_noise')
+    position_resolution_m: float = _default('position_resolution')
 
 
 @dataclasses.dataclass(frozen=True)
 class RigConfig:
     """Validated rig configuration, SI units (build it with ``from_values``)."""
 
-    initial_force_n: float = 100.0
-    mouth_opening_m: float = 0.0335
-    travel_m: float = 0.0037
+    initial_force_n: float = _default('initial_force')
+    mouth_opening_m: float = _default('mouth_opening')
+    travel_m: float = _default('travel_distance')
     opener_force_n: float | None = None     # None: the model's tuned Fopeners
-    free_jaw: bool = False
-    sample_rate_hz: float = 10000.0
-    state_rate_hz: float = 1000.0
-    display_rate_hz: float = 1000.0
-    noise: bool = False
-    seed: int = 0
-    auto_trigger: bool = False
-    trials: int = 1
-    autostart: bool = True
-    realtime: bool = True
-    bag_path: str = ''
-    overwrite: bool = False
-    topics: tuple = fmt.DEFAULT_TOPICS
-    block_steps: int = 10
-    released_block_steps: int = 1
-    ramp_rate_n_s: float = 500.0
-    tremor_n: float = 0.0
-    after_impact_s: float = 0.010
-    max_release_s: float = 0.200
+    free_jaw: bool = _default('free_jaw')
+    sample_rate_hz: float = _default('sample_rate_hz')
+    state_rate_hz: float = _default('state_rate_hz')
+    display_rate_hz: float = _default('display_rate_hz')
+    noise: bool = _default('noise')
+    seed: int = _default('seed')
+    auto_trigger: bool = _default('auto_trigger')
+    trials: int = _default('trials')
+    autostart: bool = _default('autostart')
+    realtime: bool = _default('realtime')
+    bag_path: str = _default('bag_path')
+    overwrite: bool = _default('overwrite')
+    topics: tuple = _default('topics')
+    block_steps: int = _default('block_steps')
+    released_block_steps: int = _default('released_block_steps')
+    ramp_rate_n_s: float = _default('ramp_rate')
+    tremor_n: float = _default('tremor')
+    after_impact_s: float = _default('after_impact')
+    max_release_s: float = _default('max_release')
     sensors: SensorConfig = SensorConfig()
-    live_view: bool = False
-    live_view_port: int = 8765
+    live_view: bool = _default('live_view')
+    live_view_port: int = _default('live_view_port')
 
     @property
     def decimation(self) -> int:
@@ -213,17 +233,22 @@ class RigConfig:
 
     def condition(self) -> model.Condition:
         """Return the model's trial condition for this configuration."""
-        return model.Condition(fstart_n=self.initial_force_n, mouth_opening_m=self.mouth_opening_m,
-                               travel_m=self.travel_m, opener_force_n=self.opener_force_n,
-                               free_jaw=self.free_jaw)
+        return model.Condition(**{s.condition: getattr(self, s.target) for s in SPECS
+                                  if s.condition})
 
     def with_condition(self, cond: model.Condition) -> 'RigConfig':
         """Return this configuration with another trial condition, validated as at the CLI."""
         values = self.cli_values()
-        values.update(initial_force=cond.fstart_n, mouth_opening=cond.mouth_opening_m * 1e3,
-                      travel_distance=cond.travel_m * 1e3, free_jaw=bool(cond.free_jaw))
-        values['opener_force'] = (_OPENER_TUNED_N if cond.opener_force_n is None
-                                  else cond.opener_force_n)
+        for spec in SPECS:
+            if spec.condition:
+                value = getattr(cond, spec.condition)
+                if value is None:           # opener_force: the model's tuned Fopeners
+                    value = spec.default
+                elif spec.kind == 'bool':
+                    value = bool(value)
+                else:
+                    value = spec.cli(value)
+                values[spec.name] = value
         return RigConfig.from_values(values)
 
     def cli_values(self) -> dict:
