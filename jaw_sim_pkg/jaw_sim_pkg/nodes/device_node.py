@@ -11,9 +11,9 @@ exception.
 
 Isolation: the device answers only blocks of its run (``run_id``; a standalone device
 adopts the run of the first block 0 it sees); blocks of another run are dropped and
-counted in ``foreign_dropped``.  A release carries the wall-clock time the experimenter
-asked for it; one asked before the current trial began was meant for an earlier trial and
-is refused.
+counted (``runs``, a ``messages.RunFilter``).  A release carries the wall-clock time the
+experimenter asked for it; one asked before the current trial began was meant for an
+earlier trial and is refused.
 """
 
 from __future__ import annotations
@@ -45,8 +45,8 @@ class DeviceNode(Node):
         super().__init__(name, **kwargs)
         self.config = config if config is not None else mm.config_from_node(self, params)
         self.endpoint = DeviceEndpoint(self.config, params)
-        self.run_id = run_id          # None: adopt the run of the first block 0
-        self.foreign_dropped = 0
+        # run_id None: adopt the run of the first block 0
+        self.runs = mm.RunFilter(self.get_logger(), 'lockstep blocks', run_id)
         self.pub_block = RigPublisher(self, fmt.SENSOR_BLOCK, sink)
         self.pub_gauge = RigPublisher(self, fmt.STRAIN_GAUGE, sink)
         self.pub_position = RigPublisher(self, fmt.POSITION, sink)
@@ -76,15 +76,8 @@ class DeviceNode(Node):
     # --- lockstep ------------------------------------------------------------------------------
     def _on_block(self, msg: BarStateBlock) -> None:
         """Take one simulator block from DDS (a standalone device)."""
-        if self.run_id is None and msg.block_index == 0:
-            self.run_id = msg.run_id
-        if msg.run_id != self.run_id:
-            self.foreign_dropped += 1
-            if self.foreign_dropped == 1:
-                self.get_logger().warn(f'dropping lockstep blocks of another rig run '
-                                       f'({msg.run_id:x}; this run is {self.run_id or 0:x})')
-            return
-        self.take_block(msgs.bar_block_from_msg(msg))
+        if self.runs.accepts(msg.run_id, adopt=msg.block_index == 0):
+            self.take_block(msgs.bar_block_from_msg(msg))
 
     def take_block(self, block) -> None:
         """Take one ``BarBlock`` of this run (``direct``: handed over in-process) and answer."""
@@ -102,7 +95,7 @@ class DeviceNode(Node):
             first = reply.rollback_sample + 1
         else:
             first = block.first_sample + block.steps
-        self.pub_reply.publish_values(msgs.reply_values(reply, first, self.run_id))
+        self.pub_reply.publish_values(msgs.reply_values(reply, first, self.runs.run_id))
         if self.direct:
             self.outbox.append(reply)
         if reply.command == Command.STOP:

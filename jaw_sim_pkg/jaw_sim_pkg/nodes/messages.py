@@ -1,5 +1,5 @@
 """
-Shared by the rig's nodes: QoS, rig parameters from the command line, and entry points.
+Shared by the rig's nodes: QoS, run filter, rig parameters from the CLI, entry points.
 
 The messages themselves (lockstep records <-> jaw_interfaces messages, and their CDR
 values) are defined once in ``recording.messages``; topic names and frame ids in
@@ -34,6 +34,33 @@ LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
 def qos_of(channel: fmt.Channel) -> QoSProfile:
     """Return the QoS every node uses for ``channel``."""
     return LATCHED if channel.latched else RELIABLE_ALL
+
+
+class RunFilter:
+    """
+    Pass the lockstep messages of this rig run; drop another run's, count them, warn once.
+
+    Every lockstep message carries its rig's random ``run_id``, so a second rig on the same
+    topics can never step this one.  ``run_id`` None (a standalone device): the run of the
+    first message ``accepts`` is told to ``adopt`` (block 0) becomes this run.
+    """
+
+    def __init__(self, logger, what: str, run_id: int | None = None):
+        self.run_id = run_id
+        self.dropped = 0            # messages of other runs
+        self._log, self._what = logger, what
+
+    def accepts(self, run_id: int, adopt: bool = False) -> bool:
+        """Tell whether a message of run ``run_id`` belongs to this run (else count it)."""
+        if self.run_id is None and adopt:
+            self.run_id = run_id
+        if run_id == self.run_id:
+            return True
+        self.dropped += 1
+        if self.dropped == 1:
+            self._log.warn(f'dropping {self._what} of another rig run ({run_id:x}; this run '
+                           f'is {self.run_id or 0:x})')
+        return False
 
 
 # --- parameters ----------------------------------------------------------------------------

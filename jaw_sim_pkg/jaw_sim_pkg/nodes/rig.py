@@ -276,7 +276,7 @@ def _run(argv, stop) -> int:
     if writer is not None:
         print(f'[rig] bag closed: {writer.path} ({n} messages; {sent} published on the '
               f'recorded topics){stopped}', file=sys.stderr)
-    dropped = rig.simulator.foreign_dropped + rig.device.foreign_dropped
+    dropped = rig.simulator.runs.dropped + rig.device.runs.dropped
     if dropped:
         print(f'[rig] dropped {dropped} lockstep messages of other rig runs', file=sys.stderr)
     if why not in ('done', 'SIGINT', 'SIGTERM'):     # an earlier rig showed up

@@ -14,7 +14,8 @@ instead of a DDS round trip per block, which was the rig's largest cost; they ar
 published (and recorded) for observers.  Every high-rate message is published by value
 (``RigPublisher.publish_values``): CDR bytes packed from the numbers, no message object.
 Every lockstep message carries the rig's random ``run_id``; a reply of another run (a
-second rig on the same topics) is dropped and counted in ``foreign_dropped``, never applied.
+second rig on the same topics) is dropped and counted (``runs``, a ``messages.RunFilter``),
+never applied.
 """
 
 from __future__ import annotations
@@ -89,7 +90,8 @@ class SimulatorNode(Node):
         super().__init__(name, **kwargs)
         self.config = config if config is not None else mm.config_from_node(self, params)
         self.endpoint = SimulatorEndpoint(self.config, params)
-        self.run_id = run_id if run_id else random.getrandbits(63) | 1
+        self.runs = mm.RunFilter(self.get_logger(), 'lockstep replies',
+                                 run_id if run_id else random.getrandbits(63) | 1)
         self._ready = ready          # extra start condition
         self.pub_clock = RigPublisher(self, fmt.CLOCK, sink)
         self.pub_state = RigPublisher(self, fmt.JAW_STATE, sink)
@@ -101,7 +103,6 @@ class SimulatorNode(Node):
                                      self._on_reply, mm.RELIABLE_ALL)
         self.started = False
         self.finished = False
-        self.foreign_dropped = 0      # replies of another rig run (another run_id)
         self.done = Future()          # set after the last trial
         self._next_block = None
         self._pace_timer = None
@@ -137,13 +138,8 @@ class SimulatorNode(Node):
 
     def _on_reply(self, msg: ResistanceBlock) -> None:
         """Take the device's reply from DDS (a standalone simulator)."""
-        if msg.run_id != self.run_id:
-            self.foreign_dropped += 1
-            if self.foreign_dropped == 1:
-                self.get_logger().warn(f'dropping lockstep replies of another rig run '
-                                       f'({msg.run_id:x}; this run is {self.run_id:x})')
-            return
-        self.take_reply(msgs.reply_from_msg(msg))
+        if self.runs.accepts(msg.run_id):
+            self.take_reply(msgs.reply_from_msg(msg))
 
     def take_reply(self, reply) -> None:
         """Take the device's ``ResistanceReply`` of this run (``direct``: handed over)."""
@@ -174,7 +170,7 @@ class SimulatorNode(Node):
             self._send(block)
 
     def _send(self, block) -> None:
-        self.pub_block.publish_values(msgs.bar_block_values(block, self.run_id))
+        self.pub_block.publish_values(msgs.bar_block_values(block, self.runs.run_id))
         if self.direct:
             self.outbox.append(block)
 
