@@ -86,6 +86,44 @@ class _Listener:
             self._view.channels[fmt.TRIAL_CONDITION.topic].log(data, log_time=t)
 
 
+class _Forwarder:
+    """
+    One topic's stream to Foxglove: thinned to the display rate, and counted (``count``).
+
+    The subscription's callback is ``forward``; each message arrives as its CDR bytes.
+    """
+
+    def __init__(self, view: 'LiveViewNode', topic: str):
+        self.view = view
+        self.topic = topic
+        self.channel = view.channels[topic]
+        self.thinned = _THINNED[topic]
+        self.stamped = topic != fmt.TRIAL_CONDITION.topic
+        self.count = 0              # messages forwarded
+        self._last_period = -1
+
+    def forward(self, data: bytes) -> None:
+        """Log ``data`` on the Foxglove channel unless its display period has one already."""
+        view = self.view
+        if view.server is None:
+            return
+        if self.stamped:
+            t = msgs.cdr_stamp_ns(data)
+            if self.thinned:
+                period = t // DISPLAY_PERIOD_NS
+                if period == self._last_period:
+                    return
+                self._last_period = period
+            view.sim_time_ns = max(view.sim_time_ns, t)
+        else:           # the condition has no stamp: the latest simulated time seen
+            t = view.sim_time_ns
+            view.last_condition = (data, t)
+        self.channel.log(data, log_time=t)
+        self.count += 1
+        if self.topic == fmt.JAW_STATE.topic:
+            view.server.broadcast_time(t)
+
+
 class LiveViewNode(Node):
     """Forward the rig's topics, thinned to the display rate, to a Foxglove WebSocket server."""
 
@@ -94,9 +132,8 @@ class LiveViewNode(Node):
         self.context_fg = foxglove.Context()
         self.channels = {t: foxglove.Channel(t, schema=schema_of(t), message_encoding='cdr',
                                              context=self.context_fg) for t in LIVE_TOPICS}
-        self.forwarded = {t: 0 for t in LIVE_TOPICS}
         self.last_condition = None
-        self._sim_time_ns = 0
+        self.sim_time_ns = 0            # the latest stamp forwarded [ns]
         try:
             self.server = foxglove.start_server(
                 name='jaw_rig', host=LIVE_VIEW_HOST, port=port, context=self.context_fg,
@@ -107,38 +144,19 @@ class LiveViewNode(Node):
                                  f'{LIVE_VIEW_HOST}:{port} ({error}); choose another port, '
                                  'or 0 for any free one.') from None
         self.port = self.server.port
-        for topic in LIVE_TOPICS:
-            self._subscribe(topic, _THINNED[topic])
+        self._forwarders = [_Forwarder(self, topic) for topic in LIVE_TOPICS]
+        for fw in self._forwarders:
+            qos = _CONDITION_QOS if fw.topic == fmt.TRIAL_CONDITION.topic else _VIEW_QOS
+            self.create_subscription(msgs.TOPIC_TYPES[fw.topic], fw.topic, fw.forward, qos,
+                                     raw=True)
         self.get_logger().info(
             f'live view: Foxglove WebSocket on ws://{LIVE_VIEW_HOST}:{self.port} '
             f'({", ".join(LIVE_TOPICS)}; at most {DISPLAY_RATE_HZ:g} Hz each)')
 
-    def _subscribe(self, topic: str, thinned: bool) -> None:
-        channel = self.channels[topic]
-        stamped = topic != fmt.TRIAL_CONDITION.topic
-        last_period = [-1]
-
-        def forward(data: bytes) -> None:
-            if self.server is None:
-                return
-            if stamped:
-                t = msgs.cdr_stamp_ns(data)
-                if thinned:
-                    period = t // DISPLAY_PERIOD_NS
-                    if period == last_period[0]:
-                        return
-                    last_period[0] = period
-                self._sim_time_ns = max(self._sim_time_ns, t)
-            else:           # the condition has no stamp: the latest simulated time seen
-                t = self._sim_time_ns
-                self.last_condition = (data, t)
-            channel.log(data, log_time=t)
-            self.forwarded[topic] += 1
-            if topic == fmt.JAW_STATE.topic:
-                self.server.broadcast_time(t)
-
-        qos = _CONDITION_QOS if topic == fmt.TRIAL_CONDITION.topic else _VIEW_QOS
-        self.create_subscription(msgs.TOPIC_TYPES[topic], topic, forward, qos, raw=True)
+    @property
+    def forwarded(self) -> dict:
+        """Messages forwarded to Foxglove per topic (re-sent conditions not counted)."""
+        return {fw.topic: fw.count for fw in self._forwarders}
 
     def close(self) -> None:
         """Stop the WebSocket server (safe to call twice)."""

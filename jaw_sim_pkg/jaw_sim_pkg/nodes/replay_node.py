@@ -163,18 +163,18 @@ def _play(opts, sc, topics, types, plan, ros_args) -> int:
         ros = rclpy.init(args=['replay'] + ros_args)
     except Exception as error:  # noqa: BLE001  a malformed --ros-args line
         return _fail(f'the command line is not valid ROS arguments ({error})'.replace('\n', ' '))
-    played = dropped = 0
     with ros:                   # ros2/examples: the context ends with the block
         node = rclpy.create_node('replay')
         rounds = 0
         lag = _Lag()
+        pubs = {}
         try:
-            pubs = {t: node.create_publisher(types[t], t.lstrip('/'),
-                                             qos_of(sc.channels[t].metadata))
+            pubs = {t: _TopicPlayer(node.create_publisher(types[t], t.lstrip('/'),
+                                                          qos_of(sc.channels[t].metadata)))
                     for t in topics}
             deadline = time.monotonic() + opts.wait_for_subscribers
             while (opts.wait_for_subscribers > 0 and time.monotonic() < deadline
-                   and not all(p.get_subscription_count() > 0 for p in pubs.values())):
+                   and not all(p.pub.get_subscription_count() > 0 for p in pubs.values())):
                 time.sleep(0.01)
             if opts.delay > 0:
                 time.sleep(opts.delay)
@@ -187,18 +187,17 @@ def _play(opts, sc, topics, types, plan, ros_args) -> int:
                         time.sleep(wait)
                     elif -wait > lag.worst_s:
                         lag.behind(-wait, t_rel)
-                    if _publish(pubs[m.topic], m.data, rclpy.ok):
-                        played += 1
-                    else:
-                        dropped += 1
+                    pubs[m.topic].play(m.data, rclpy.ok)
                 if not opts.loop:
                     break
             for p in pubs.values():
-                p.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S))
+                p.pub.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S))
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
         finally:
             node.destroy_node()
+    played = sum(p.count for p in pubs.values())
+    dropped = sum(p.dropped for p in pubs.values())
     if not opts.quiet or dropped:
         lost = f', {dropped} DROPPED (a subscriber too slow)' if dropped else ''
         print(f'replay: {played} messages on {len(topics)} topics from {opts.bag} '
@@ -220,6 +219,22 @@ class _Lag:
             self._told = True
             print(f'replay: warning: falling behind the recorded pace: {lag_s * 1e3:.0f} ms '
                   f'late at {t_rel:.3f} s of the bag (try a lower --rate)', file=sys.stderr)
+
+
+class _TopicPlayer:
+    """The publisher of one played topic, counting what it played and what it dropped."""
+
+    def __init__(self, pub):
+        self.pub = pub
+        self.count = 0          # messages played
+        self.dropped = 0        # messages a too slow subscriber kept from going out
+
+    def play(self, data: bytes, ok) -> None:
+        """Publish serialized ``data`` (see ``_publish``) and count it."""
+        if _publish(self.pub, data, ok):
+            self.count += 1
+        else:
+            self.dropped += 1
 
 
 def _publish(pub, data: bytes, ok) -> bool:
