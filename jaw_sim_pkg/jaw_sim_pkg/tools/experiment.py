@@ -32,7 +32,6 @@ protocol; one line on stderr, no traceback.
 from __future__ import annotations
 
 import argparse
-import atexit
 import csv
 import dataclasses
 import hashlib
@@ -182,25 +181,24 @@ def record_offline(config, params, path: str, metadata: dict) -> dict:
                              {'jaw_experiment': metadata})
 
 
-class RigSession:
-    """The rig's ROS nodes, created per trial inside one rclpy context."""
-
-    def __init__(self):
-        # ROS only here: the offline path (the default, and every worker of it) needs none
-        import rclpy
-        from rclpy.context import Context
-        self.context = Context()
-        rclpy.init(context=self.context)
-
-    def record(self, config, params, path: str, metadata: dict,
+def record_rig(config, params, path: str, metadata: dict,
                timeout_s: float = RIG_TIMEOUT_S) -> dict:
-        """Run one trial on the rig's simulator and device nodes; messages per topic."""
-        # ROS only on this path (see __init__)
-        from rclpy.logging import LoggingSeverity
+    """
+    Run one trial on the rig's simulator and device nodes; messages per topic.
 
-        from ..nodes.recorder_node import open_bag
-        from ..nodes.rig import RigNodes, make_executor
-        ctx = self.context
+    Each trial has an rclpy context of its own, ended with the ``with`` block as in
+    ros2/examples (a context costs some 30 ms after the process's first, against seconds
+    per trial), so no context outlives the trial that needed it.
+    """
+    # ROS only on this path: the offline path (the default, and every worker of it) needs none
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.logging import LoggingSeverity
+
+    from ..nodes.recorder_node import open_bag
+    from ..nodes.rig import RigNodes, make_executor
+    with rclpy.init(context=Context()) as ros:
+        ctx = ros.context
         executor = make_executor(ctx)     # the rig's own (events executor)
         writer = open_bag(config, params, path, chunk_span_ns=None, overwrite=True)
         rig = RigNodes(config, params, writer, context=ctx)
@@ -218,10 +216,6 @@ class RigSession:
                 executor.remove_node(node)
             rig.close()
             executor.shutdown()
-
-    def close(self):
-        """Shut the context down."""
-        self.context.try_shutdown()
 
 
 # --- index and resume ------------------------------------------------------------------------
@@ -338,32 +332,13 @@ def record_trial(p: TrialPlan, protocol_seed: int, rig_values: dict, via: str,
         part = str(pathlib.Path(tmp) / p.name)
         try:
             if via == 'rig':
-                counts = _rig_session().record(cfg, params, part, md)
+                counts = record_rig(cfg, params, part, md)
             else:
                 counts = record_offline(cfg, params, part, md)
         except (RuntimeError, OSError, ValueError) as error:
             # one trial's failure must not cost the others; the rerun retries it
             return {'failed': f'failed ({type(error).__name__}: {error})'}
         return {'bag': pathlib.Path(part).read_bytes(), 'counts': counts, 'via': via}
-
-
-_SESSION = None
-
-
-def _rig_session() -> RigSession:
-    """Return this process's RigSession (one rclpy context for all the trials it records)."""
-    global _SESSION
-    if _SESSION is None:
-        _SESSION = RigSession()
-        atexit.register(_close_rig_session)
-    return _SESSION
-
-
-def _close_rig_session() -> None:
-    global _SESSION
-    if _SESSION is not None:
-        _SESSION.close()
-        _SESSION = None
 
 
 class BagStore:
@@ -460,7 +435,6 @@ def _record(args, conditions, engine) -> int:
         engine.run(tasks, store, progress=progress)
     finally:
         bar.close()
-        _close_rig_session()
     done = sum(1 for p in trials if p.name in rows)
     print(f'experiment: {done} of {len(trials)} trials recorded in {out} (index.csv)'
           + (f'; {store.failed} failed' if store.failed else ''), file=sys.stderr)
