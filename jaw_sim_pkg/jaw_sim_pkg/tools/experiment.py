@@ -153,9 +153,8 @@ def rig_config(p: TrialPlan, params, rig_values: dict, bag_path: str):
     """Return the rig configuration of one trial (raises rig.config.ConfigError)."""
     values = {'noise': True, 'auto_trigger': True, 'realtime': False, 'trials': 1,
               'autostart': True, **rig_values,
-              'initial_force': p.condition.fstart_n,
-              'mouth_opening': p.condition.mouth_opening_m * 1e3,
-              'travel_distance': p.condition.travel_m * 1e3,
+              **{n: SPEC[n].cli(getattr(p.condition, SPEC[n].condition))
+                 for n in ('initial_force', 'mouth_opening', 'travel_distance')},
               'seed': p.seed, 'bag_path': bag_path, 'topics': list(_topics())}
     return RigConfig.from_values(values, params)
 
