@@ -73,6 +73,29 @@ def _free_mask(x, g):
     return ~(at_lo | at_hi)
 
 
+@dataclasses.dataclass
+class _State:
+    """The solver between steps: the point, its residuals, the Jacobian and the damping."""
+
+    x: np.ndarray
+    r: np.ndarray
+    cost: float
+    J: np.ndarray | None = None
+    fresh: bool = False        # J is a finite-difference Jacobian at x (not a Broyden update)
+    nfev: int = 1
+    njev: int = 0
+    lam: float = 1e-3          # Marquardt damping
+    nu: float = 2.0            # its growth factor on a failed step (Nielsen)
+    radius: float = 0.2        # trust radius, max-norm in the unit box
+    d_seen: np.ndarray | None = None   # the largest diagonal of J^T J seen, per coordinate
+    refreshed: int = 0         # finite-difference Jacobians after the first
+
+    def refresh(self, jac) -> None:
+        """Recompute the Jacobian by finite differences at ``x``."""
+        self.J, self.fresh = jac(self.x), True
+        self.nfev, self.njev = self.nfev + self.x.size, self.njev + 1
+
+
 def least_squares_lm(fun, jac, x0, max_steps: int, *, jac0=None, ftol=FTOL, gtol=GTOL,
                      xtol=XTOL, lam0=1e-3, radius0=0.2,
                      final_jacobian=True, max_refresh=None) -> Result:
@@ -90,102 +113,118 @@ def least_squares_lm(fun, jac, x0, max_steps: int, *, jac0=None, ftol=FTOL, gtol
     """
     x = np.clip(np.asarray(x0, dtype=np.float64), 0.0, 1.0)
     r = fun(x)
-    cost = float(r @ r)
-    nfev, njev = 1, 0
+    s = _State(x, r, float(r @ r), lam=lam0, radius=radius0)
     if jac0 is not None and jac0.shape == (r.size, x.size) and np.all(np.isfinite(jac0)):
-        J, fresh = np.array(jac0, dtype=np.float64), False
+        s.J = np.array(jac0, dtype=np.float64)
     else:
-        J, fresh = jac(x), True
-        nfev, njev = nfev + x.size, 1
-    lam = lam0
-    nu = 2.0
-    radius = radius0
-    d_seen = None
-    refreshed = 0
+        s.refresh(jac)
+    may_refresh = (lambda: max_refresh is None or s.refreshed < max_refresh)
     status = Status.MAX_STEPS
     steps = 0
     while steps < max_steps:
-        g = J.T @ r
-        free = _free_mask(x, g)
-        jtj = J.T @ J
-        # Marquardt's scaling by the largest diagonal seen (More 1978): a direction that
-        # was once stiff stays damped as such when the valley turns
-        d_seen = np.maximum(d_seen, np.diag(jtj)) if d_seen is not None else np.diag(jtj).copy()
-        d = d_seen.copy()
-        d[d <= 0.0] = max(float(d.max(initial=0.0)), 1.0) * 1e-12
-        sg = np.abs(g) / np.sqrt(d * max(cost, 1e-300))
-        if fresh and float(np.max(sg[free], initial=0.0)) < gtol:
-            status = Status.GTOL
+        g, free, jtj, d = _scaled_gradient(s)
+        stop = _converged(s, g, free, d, ftol, gtol)
+        if stop is not None:
+            status = stop
             break
-        if not free.any():
-            status = Status.GTOL
-            break
-        if fresh:
-            # what the linear model could still gain with an undamped step: nothing worth a
-            # step is convergence (a damped step's small decrease is not: the damping made it)
-            jf = J[:, free]
-            gn = np.linalg.lstsq(jf, -r, rcond=None)[0]
-            gain = cost - float(np.sum((r + jf @ gn) ** 2))
-            if gain < ftol * cost:
-                status = Status.FTOL
-                break
-        a = jtj[np.ix_(free, free)] + lam * np.diag(d[free])
-        try:
-            step_f = -np.linalg.solve(a, g[free])
-        except np.linalg.LinAlgError:
-            step_f = -np.linalg.lstsq(a, g[free], rcond=None)[0]
-        step = np.zeros_like(x)
-        step[free] = step_f
-        # a trust radius in the unit box caps the damped step: far from the optimum (an impact
-        # spike misaligned in time) a Gauss-Newton step can leave the region the model can
-        # integrate at all, and such failed steps would spend the budget
-        longest = float(np.max(np.abs(step)))
-        if longest > radius:
-            step *= radius / longest
-        x_new = np.clip(x + step, 0.0, 1.0)
-        step = x_new - x
-        if float(np.linalg.norm(step)) <= xtol * (xtol + float(np.linalg.norm(x))):
-            if fresh:
+        x_new = _damped_step(s, g, free, jtj, d)
+        step = x_new - s.x
+        if float(np.linalg.norm(step)) <= xtol * (xtol + float(np.linalg.norm(s.x))):
+            if s.fresh or not may_refresh():
                 status = Status.XTOL
                 break
-            if max_refresh is not None and refreshed >= max_refresh:
-                status = Status.XTOL
-                break
-            J, fresh = jac(x), True
-            nfev, njev, refreshed = nfev + x.size, njev + 1, refreshed + 1
+            s.refresh(jac)
+            s.refreshed += 1
             continue
         r_new = fun(x_new)
-        nfev += 1
+        s.nfev += 1
         steps += 1
         cost_new = float(r_new @ r_new)
-        predicted = cost - float(np.sum((r + J @ step) ** 2))
-        was_fresh = fresh
-        if np.isfinite(cost_new) and cost_new < cost:
-            # Broyden's rank-one update along the accepted step (a rejected one on a fresh
-            # Jacobian only raises the damping; on an updated one the Jacobian is refreshed)
-            J = J + np.outer(r_new - r - J @ step, step) / float(step @ step)
-            fresh = False
-            rho = (cost - cost_new) / predicted if predicted > 0 else 0.0
-            lam *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
-            nu = 2.0
-            if rho > 0.75:
-                radius = min(RADIUS_MAX, max(radius, 3.0 * float(np.max(np.abs(step)))))
-            elif rho < 0.25:
-                radius = max(RADIUS_MIN, 0.5 * radius)
-            x, r, cost = x_new, r_new, cost_new
-        else:
-            if not was_fresh and (max_refresh is None or refreshed < max_refresh):
-                # an updated Jacobian misled the step: refresh it before damping harder
-                J, fresh = jac(x), True
-                nfev, njev, refreshed = nfev + x.size, njev + 1, refreshed + 1
-                continue
-            lam *= nu
-            nu *= 2.0
-            radius = max(RADIUS_MIN, 0.25 * float(np.max(np.abs(step))))
-            if lam > LAMBDA_MAX:
-                status = Status.STALLED
-                break
-    if not fresh and final_jacobian:
-        J = jac(x)
-        nfev, njev = nfev + x.size, njev + 1
-    return Result(x, r, J, cost, nfev, njev, steps, status, fresh or final_jacobian)
+        if np.isfinite(cost_new) and cost_new < s.cost:
+            _accept(s, x_new, r_new, cost_new, step)
+        elif not s.fresh and may_refresh():
+            # an updated Jacobian misled the step: refresh it before damping harder
+            s.refresh(jac)
+            s.refreshed += 1
+        elif _reject(s, step):
+            status = Status.STALLED
+            break
+    if not s.fresh and final_jacobian:
+        s.refresh(jac)
+    return Result(s.x, s.r, s.J, s.cost, s.nfev, s.njev, steps, status,
+                  s.fresh or final_jacobian)
+
+
+def _scaled_gradient(s: _State):
+    """Return the gradient, the free coordinates, J^T J and Marquardt's diagonal scaling."""
+    g = s.J.T @ s.r
+    free = _free_mask(s.x, g)
+    jtj = s.J.T @ s.J
+    # Marquardt's scaling by the largest diagonal seen (More 1978): a direction that was once
+    # stiff stays damped as such when the valley turns
+    s.d_seen = np.maximum(s.d_seen, np.diag(jtj)) if s.d_seen is not None else \
+        np.diag(jtj).copy()
+    d = s.d_seen.copy()
+    d[d <= 0.0] = max(float(d.max(initial=0.0)), 1.0) * 1e-12
+    return g, free, jtj, d
+
+
+def _converged(s: _State, g, free, d, ftol: float, gtol: float) -> Status | None:
+    """Return the convergence criterion met at ``s.x`` (on a fresh Jacobian), or None."""
+    sg = np.abs(g) / np.sqrt(d * max(s.cost, 1e-300))
+    if s.fresh and float(np.max(sg[free], initial=0.0)) < gtol:
+        return Status.GTOL
+    if not free.any():
+        return Status.GTOL
+    if s.fresh:
+        # what the linear model could still gain with an undamped step: nothing worth a step
+        # is convergence (a damped step's small decrease is not: the damping made it)
+        jf = s.J[:, free]
+        gn = np.linalg.lstsq(jf, -s.r, rcond=None)[0]
+        gain = s.cost - float(np.sum((s.r + jf @ gn) ** 2))
+        if gain < ftol * s.cost:
+            return Status.FTOL
+    return None
+
+
+def _damped_step(s: _State, g, free, jtj, d) -> np.ndarray:
+    """Return the point of the damped step on the free coordinates, in the trust radius."""
+    a = jtj[np.ix_(free, free)] + s.lam * np.diag(d[free])
+    try:
+        step_f = -np.linalg.solve(a, g[free])
+    except np.linalg.LinAlgError:
+        step_f = -np.linalg.lstsq(a, g[free], rcond=None)[0]
+    step = np.zeros_like(s.x)
+    step[free] = step_f
+    # a trust radius in the unit box caps the damped step: far from the optimum (an impact
+    # spike misaligned in time) a Gauss-Newton step can leave the region the model can
+    # integrate at all, and such failed steps would spend the budget
+    longest = float(np.max(np.abs(step)))
+    if longest > s.radius:
+        step *= s.radius / longest
+    return np.clip(s.x + step, 0.0, 1.0)
+
+
+def _accept(s: _State, x_new, r_new, cost_new: float, step) -> None:
+    """Move to a step that lowered the chi-square; update the Jacobian, damping and radius."""
+    predicted = s.cost - float(np.sum((s.r + s.J @ step) ** 2))
+    # Broyden's rank-one update along the accepted step (a rejected one on a fresh Jacobian
+    # only raises the damping; on an updated one the Jacobian is refreshed)
+    s.J = s.J + np.outer(r_new - s.r - s.J @ step, step) / float(step @ step)
+    s.fresh = False
+    rho = (s.cost - cost_new) / predicted if predicted > 0 else 0.0
+    s.lam *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
+    s.nu = 2.0
+    if rho > 0.75:
+        s.radius = min(RADIUS_MAX, max(s.radius, 3.0 * float(np.max(np.abs(step)))))
+    elif rho < 0.25:
+        s.radius = max(RADIUS_MIN, 0.5 * s.radius)
+    s.x, s.r, s.cost = x_new, r_new, cost_new
+
+
+def _reject(s: _State, step) -> bool:
+    """Raise the damping after a failed step; True when it passes ``LAMBDA_MAX`` (stalled)."""
+    s.lam *= s.nu
+    s.nu *= 2.0
+    s.radius = max(RADIUS_MIN, 0.25 * float(np.max(np.abs(step))))
+    return s.lam > LAMBDA_MAX
