@@ -30,41 +30,10 @@ from .predict import mechanism_values
 
 
 def as_dict(d: Diagnosis) -> dict:
+    """Return the report of a diagnosis as JSON-ready data (SI units; keys in the docstring)."""
     loc = d.location
-    signal = loc.signal if loc else 'force_n'
-    after_fit = d.final if (d.chosen and d.final is not None) else d.baseline
-    rb, floor = loc_mod.overall_rms(d.data, d.baseline.prediction, signal)
-    ra, _ = loc_mod.overall_rms(d.data, after_fit.prediction, signal)
-    fit = {'signal': SIGNAL_WORDS[signal], 'rms_before': rb, 'rms_after': ra, 'noise_floor': floor}
-    if loc:
-        wb, wf = loc_mod.window_rms(d.data, d.baseline.prediction, loc)
-        wa, _ = loc_mod.window_rms(d.data, after_fit.prediction, loc)
-        fit.update(window_rms_before=wb, window_rms_after=wa, window_noise_floor=wf)
-    if d.verdict == Verdict.MISSING_PHYSICS:
-        m = d.chosen.mechanism
-        names = ' + '.join(c.mechanism.name for c in d.accepted) or m.name
-        explanation = (f'{m.summary} Refitting with {names} removes the misfit ('
-                       f'{loc.signature}): the residual in the window falls from '
-                       f'{fit["window_rms_before"]:.3g} to {fit["window_rms_after"]:.3g} '
-                       f'against a noise floor of {fit["window_noise_floor"]:.3g}.')
-        pars = {k: {'value': v, 'sd': d.chosen.fit.uncertainty.get(k, float('nan'))}
-                for k, v in mechanism_values(d.chosen.fit.values).items()}
-    elif d.verdict == Verdict.UNEXPLAINED:
-        accepted = [c for c in d.candidates if c.accepted]
-        if accepted:
-            rivals = ', '.join(f'{c.mechanism.name} (delta BIC {c.delta_bic:.0f})'
-                               for c in d.candidates[:2])
-            why = (f'candidates explain it about equally well ({rivals}), so none is '
-                   f'named')
-        else:
-            why = 'no candidate mechanism removes it'
-        explanation = (f'A misfit beyond noise remains ({loc.signature}) and {why}. '
-                       f'Data-driven description: {d.description}')
-        pars = {}
-    else:
-        explanation = ('The baseline model, refitted, matches the recordings within the noise '
-                       'estimated from the trial-to-trial spread; no misfit is located.')
-        pars = {}
+    fit = _fit_summary(d)
+    explanation, pars = _explanation(d, fit)
     base_pars = {f.name: {'value': d.baseline.value_of(f.name),
                           'sd': _finite(d.baseline.uncertainty.get(f.name, np.nan))}
                  for f in d.baseline.free}
@@ -77,14 +46,7 @@ def as_dict(d: Diagnosis) -> dict:
         'fit': fit,
         'parameters': pars,
         'baseline_parameters': base_pars,
-        'candidates': [{'mechanism': c.mechanism.name, 'kind': c.mechanism.kind,
-                        'accepted': bool(c.accepted), 'delta_bic': c.delta_bic,
-                        'window_rms_after': _finite(c.window_rms),
-                        'window_noise_floor': _finite(c.window_floor),
-                        'cv_gain': _finite(c.cv_gain), 'refitted': c.refitted,
-                        'values': mechanism_values(c.fit.values if c.fit is not None
-                                                   else {})}
-                       for c in d.candidates],
+        'candidates': [_candidate(c) for c in d.candidates],
         'conditions': [cd.condition.label for cd in d.data],
         'trials': int(sum(cd.n for cd in d.data)),
         'mechanisms': [_effect(c, d.final) for c in d.accepted],
@@ -93,13 +55,7 @@ def as_dict(d: Diagnosis) -> dict:
         'remaining': d.remaining.as_dict() if d.remaining is not None else None,
         'discrepancy': _discrepancy(d),
         'calibration': _calibration(d),
-        'rounds': [[{'mechanism': c.mechanism.name, 'kind': c.mechanism.kind,
-                     'delta_bic': _finite(c.delta_bic), 'screened_delta_bic':
-                     _finite(c.screened_delta_bic), 'cv_gain': _finite(c.cv_gain),
-                     'refitted': c.refitted, 'accepted': bool(c.accepted),
-                     'optimizer': c.fit.status if c.fit is not None else None,
-                     'at_bound': list(c.at_bound)} for c in r]
-                   for r in d.rounds],
+        'rounds': [[_round_entry(c) for c in r] for r in d.rounds],
         # why each fit's optimizer stopped (``diagnosis.optimize.Status``): a budget spent
         # (MAX_STEPS) is not convergence, and its chi-square is an upper bound of the optimum's
         'optimizer': {'baseline': d.baseline.status,
@@ -108,6 +64,69 @@ def as_dict(d: Diagnosis) -> dict:
             c.fit.n_failed for r in d.rounds for c in r if c.fit is not None)),
         'uncertainty_method': uncertainty.method(),
     }
+
+
+def _fit_summary(d: Diagnosis) -> dict:
+    """RMS residuals (noise units) before and after, overall and in the located window."""
+    loc = d.location
+    signal = loc.signal if loc else 'force_n'
+    after_fit = d.final if (d.chosen and d.final is not None) else d.baseline
+    rb, floor = loc_mod.overall_rms(d.data, d.baseline.prediction, signal)
+    ra, _ = loc_mod.overall_rms(d.data, after_fit.prediction, signal)
+    fit = {'signal': SIGNAL_WORDS[signal], 'rms_before': rb, 'rms_after': ra, 'noise_floor': floor}
+    if loc:
+        wb, wf = loc_mod.window_rms(d.data, d.baseline.prediction, loc)
+        wa, _ = loc_mod.window_rms(d.data, after_fit.prediction, loc)
+        fit.update(window_rms_before=wb, window_rms_after=wa, window_noise_floor=wf)
+    return fit
+
+
+def _explanation(d: Diagnosis, fit: dict) -> tuple[str, dict]:
+    """Return the verdict's explanation and the named mechanism's fitted parameters."""
+    loc = d.location
+    if d.verdict == Verdict.MISSING_PHYSICS:
+        m = d.chosen.mechanism
+        names = ' + '.join(c.mechanism.name for c in d.accepted) or m.name
+        explanation = (f'{m.summary} Refitting with {names} removes the misfit ('
+                       f'{loc.signature}): the residual in the window falls from '
+                       f'{fit["window_rms_before"]:.3g} to {fit["window_rms_after"]:.3g} '
+                       f'against a noise floor of {fit["window_noise_floor"]:.3g}.')
+        pars = {k: {'value': v, 'sd': d.chosen.fit.uncertainty.get(k, float('nan'))}
+                for k, v in mechanism_values(d.chosen.fit.values).items()}
+        return explanation, pars
+    if d.verdict == Verdict.UNEXPLAINED:
+        accepted = [c for c in d.candidates if c.accepted]
+        if accepted:
+            rivals = ', '.join(f'{c.mechanism.name} (delta BIC {c.delta_bic:.0f})'
+                               for c in d.candidates[:2])
+            why = (f'candidates explain it about equally well ({rivals}), so none is '
+                   f'named')
+        else:
+            why = 'no candidate mechanism removes it'
+        return (f'A misfit beyond noise remains ({loc.signature}) and {why}. '
+                f'Data-driven description: {d.description}'), {}
+    return ('The baseline model, refitted, matches the recordings within the noise '
+            'estimated from the trial-to-trial spread; no misfit is located.'), {}
+
+
+def _candidate(c) -> dict:
+    """One first-round candidate of the report's ``candidates`` list."""
+    return {'mechanism': c.mechanism.name, 'kind': c.mechanism.kind,
+            'accepted': bool(c.accepted), 'delta_bic': c.delta_bic,
+            'window_rms_after': _finite(c.window_rms),
+            'window_noise_floor': _finite(c.window_floor),
+            'cv_gain': _finite(c.cv_gain), 'refitted': c.refitted,
+            'values': mechanism_values(c.fit.values if c.fit is not None else {})}
+
+
+def _round_entry(c) -> dict:
+    """One candidate of one selection round (the report's ``rounds``)."""
+    return {'mechanism': c.mechanism.name, 'kind': c.mechanism.kind,
+            'delta_bic': _finite(c.delta_bic), 'screened_delta_bic':
+            _finite(c.screened_delta_bic), 'cv_gain': _finite(c.cv_gain),
+            'refitted': c.refitted, 'accepted': bool(c.accepted),
+            'optimizer': c.fit.status if c.fit is not None else None,
+            'at_bound': list(c.at_bound)}
 
 
 def _effect(c, final=None) -> dict:
