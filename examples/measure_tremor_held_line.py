@@ -77,7 +77,7 @@ def misfits(mech, vals):
         for s in refit.FIT_SIGNALS:
             floor = np.interp(b.t_s, a.t_s, refit.noise_scale(a, s))[m]
             for name, pr in (('held line', p1), ('muscles\' bite', p2)):
-                d = (b.mean(s) - pr[s])[m] / floor
+                d = (b.mean(s) - pr.signal(s))[m] / floor
                 chi2[name] += float(d @ d)
                 i = int(np.argmax(np.abs(d)))
                 print(f'   {s:10s} released from the {name:13s}: max {d[i]:+7.2f} floors at '
