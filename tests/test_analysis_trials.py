@@ -144,7 +144,7 @@ def test_read_trials_matches_load(bagset, loaded):
         assert r.condition.fstart_n == tr.condition.fstart_n
         assert np.array_equal(r.force_n, tr.force_n)
         assert np.allclose(r.t_s, tr.t_s, atol=1e-12)
-        rec = tr.record()
+        rec = tr        # one class: a loaded trial is the finder's TrialRecord
         assert rec.subject == 'S01' and rec.repeat == tr.repeat
 
 

@@ -112,3 +112,65 @@ def test_trials_of_a_bag_own_their_samples(tmp_path):
         assert first == (done[i - 1] + 1 if i else 0)          # after the previous trial
         assert rel[i] + round(rec.t_s[-1] / 1e-4) == done[i]   # up to its own TRIAL_DONE
         assert np.array_equal(rec.t_s, tab.t_s) and np.array_equal(rec.force_n, tab.force_n)
+
+
+def _experiment_bag(path, opener):
+    """One bag as ``experiment --via offline`` writes it: subject S01, repeat 2."""
+    from jaw_sim_pkg.tools import experiment as E
+    cond = RigConfig.from_values({}).condition()
+    trial = E.TrialPlan(cond, 1, 2, 7)
+    p = E.trial_parameters(E.subject_parameters(5, 1), trial)
+    rig_values = {'ramp_rate': 5000, **({} if opener is None else {'opener_force': opener})}
+    E.record_offline(E.rig_config(trial, p, rig_values, str(path)), p, str(path),
+                     E.experiment_metadata(trial, p, 'offline', 5))
+
+
+NO_CONDITION_TOPIC = [t for t in offline_bag.MEASUREMENT_TOPICS
+                      if t != fmt.TRIAL_CONDITION.topic]
+
+
+@pytest.mark.parametrize('opener', [None, 6.5])
+@pytest.mark.parametrize('writer', ['rig', 'rig, metadata only', 'rig, two trials', 'synth',
+                                    'experiment'])
+def test_both_readers_decode_a_bag_alike(writer, opener, tmp_path):
+    """``analysis.trials.load`` and ``bags.read_trials`` give one condition, opener included."""
+    from jaw_sim_pkg.analysis import trials as T
+    path = tmp_path / 'bag.mcap'
+    values = {} if opener is None else {'opener_force': opener}
+    if writer == 'rig':
+        _rig_bag(path, **values)
+    elif writer == 'rig, metadata only':         # no /rig/trial_condition: jaw_rig only
+        _rig_bag(path, topics=NO_CONDITION_TOPIC, **values)
+    elif writer == 'rig, two trials':
+        _rig_bag(path, trials=2, **values)
+    elif writer == 'synth':
+        _rig_bag(tmp_path / 'rig.mcap', **values)
+        write_trial_bag(path, bags.read_trials(tmp_path / 'rig.mcap')[0])
+    else:
+        _experiment_bag(path, opener)
+    records, tables = bags.read_trials(path), T.load(path)
+    assert len(records) == len(tables) == (2 if writer == 'rig, two trials' else 1)
+    for rec, tab in zip(records, tables):
+        assert rec.condition.opener_force_n == tab.condition.opener_force_n == opener
+        assert rec.condition == tab.condition
+        assert (rec.subject, rec.repeat) == (tab.subject, tab.repeat)
+        assert np.array_equal(rec.t_s, tab.t_s) and np.array_equal(rec.force_n, tab.force_n)
+    if writer == 'experiment':
+        assert (tables[0].subject, tables[0].repeat) == ('S01', 2)
+
+
+def test_one_condition_lookup_prefers_the_message_then_the_trials_record():
+    """Without a message, trial i's own metadata record comes before the bag's jaw_rig."""
+    from jaw_sim_pkg.recording.trials import condition_of
+    rig = {'initial_force_n': '100.0', 'mouth_opening_m': '0.0335',
+           'travel_distance_m': '0.0037', 'opener_force_n': '5.1',
+           'opener_force_pinned': 'False', 'free_jaw': 'False'}
+    meta = {fmt.METADATA_RIG: rig,
+            fmt.METADATA_TRIAL_CONDITION.format(2): {**rig, 'initial_force_n': '40.0',
+                                                     'opener_force_n': '6.5',
+                                                     'opener_force_pinned': 'True'}}
+    assert condition_of(meta, None, 1).opener_force_n is None
+    second = condition_of(meta, None, 2)
+    assert (second.fstart_n, second.opener_force_n) == (40.0, 6.5)
+    with pytest.raises(bags.BagError, match='no trial condition'):
+        condition_of({}, None, 1)

@@ -3,10 +3,10 @@ Read rig bags (MCAP, rosbag2 layout) into trials aligned to the release, without
 
 The bag code itself lives in ``recording`` (``mcap_scan`` walks a file, ``decode`` decodes
 with the bag's own schemas); this module keeps the names analysis and the mismatch finder
-use, and splits a bag into trials: each starts at a RELEASED event and takes the condition
-last published on /rig/trial_condition (or, without one, the bag's ``jaw_rig`` metadata).
-A trial's samples start after the previous trial's release, so the pre-release hold and
-ramp are kept (t < 0).
+use.  ``read_trials`` gives the mismatch finder the trials of bags as
+``recording.trials.records`` splits them (the one splitter and condition lookup, which
+``analysis.trials.load`` uses too): each starts at a RELEASED event, its samples after the
+previous trial's end, so the pre-release hold and ramp are kept (t < 0).
 
 A folder of bags is one data set only if its bags were recorded with one parameter set: a
 folder mixing parameter hashes is refused (a BagError naming two files), and one mixing
@@ -21,8 +21,7 @@ from ..recording import format as fmt
 from ..recording.decode import canonical, decode, payloads  # noqa: F401  (re-exported)
 from ..recording.mcap_scan import (BagError, ChannelInfo, RawMessage, Scan,  # noqa: F401
                                    TruncatedBagWarning, bag_files, scan)
-from ..recording.samples import sensor_samples
-from ..recording.trials import split as split_trials
+from ..recording.trials import TrialRecord, records
 
 TOPIC_FORCE = fmt.STRAIN_GAUGE.topic
 TOPIC_POSITION = fmt.POSITION.topic
@@ -54,16 +53,6 @@ def read_raw(path, topics=None) -> dict:
     if sc.truncated:
         out['error'] = sc.lost
     return out
-
-
-def _condition_from(meta: dict, msg=None):
-    if msg is not None:
-        return fmt.condition_from_fields(msg)
-    try:
-        return fmt.condition_from_fields(meta.get(fmt.METADATA_RIG, {}))
-    except (KeyError, TypeError, ValueError):
-        raise BagError('no trial condition: neither a /rig/trial_condition message nor '
-                       'jaw_rig metadata with the condition') from None
 
 
 def missing_topics(path, raw: dict, needed=NEEDED) -> None:
@@ -103,40 +92,15 @@ def check_one_data_set(origins) -> None:
                       f'{f2} from {v2!r}; read together', MixedBagsWarning, stacklevel=3)
 
 
-def read_trials(path):
-    """Trials of one bag or a folder of bags (list of diagnosis.dataset.TrialRecord)."""
-    # diagnosis builds on analysis, not back
-    from ..diagnosis.dataset import TrialRecord, calibration_from_metadata, fixture_from_metadata
+def read_trials(path) -> list[TrialRecord]:
+    """Trials of one bag or a folder of bags (``recording.trials.records`` of each)."""
     trials, origins = [], []
     for f in bag_files(path):
         raw = read_raw(f, topics=NEEDED + (TOPIC_CONDITION, TOPIC_SENSOR_BLOCK))
         missing_topics(f, raw)
         meta = raw['metadata']
         origins.append((f, meta.get(fmt.METADATA_RIG, {}), fmt.METADATA_EXPERIMENT in meta))
-        s = sensor_samples(raw['topics'])      # full rate: the blocks, else per sample
-        conds = [(t, m) for t, m in raw['topics'].get(TOPIC_CONDITION, [])]  # log time
-        events = [m for _, m in raw['topics'][TOPIC_EVENTS]]
-        windows = split_trials(((m.event, m.trial_index, m.sample_index) for m in events),
-                               int(s.step.max()) if len(s) else 0)
-        if not windows:
-            raise BagError(f'{f}: no RELEASED event on {TOPIC_EVENTS}: no unloading to analyse')
-        subject = meta.get(fmt.METADATA_EXPERIMENT, meta.get(fmt.METADATA_RIG, {})).get(
-            'subject', '')
-        for w in windows:
-            t_rel = w.n_release * fmt.NS_PER_SAMPLE * 1e-9
-            c_msg = next((m for t, m in reversed(conds) if t <= t_rel + 1e-12), None)
-            try:
-                cond = _condition_from(meta, c_msg)
-            except BagError as error:
-                raise BagError(f'{f}: {error}') from None
-            mine = (s.step > w.n_from) & (s.step <= w.n_to)
-            if mine.sum() < 10:
-                continue
-            t_f = (s.step[mine] - w.n_release) * fmt.NS_PER_SAMPLE * 1e-9   # as trials.load
-            trials.append(TrialRecord(cond, t_f, s.force_n[mine], s.position_m[mine],
-                                      subject=subject, repeat=w.order, source=str(f),
-                                      calibration=calibration_from_metadata(meta),
-                                      fixture=fixture_from_metadata(meta)))
+        trials.extend(records(f, raw['topics'], meta, raw['truncated']))
     check_one_data_set(origins)
     if not trials:
         raise BagError(f'{path}: no complete trial found')

@@ -1,7 +1,8 @@
 """
 Trials of rig bags as tidy pandas tables and as arrays aligned to the release.
 
-``load(path)`` reads one bag or a folder of bags into ``RecordedTrial`` objects; every trial
+``load(path)`` reads one bag or a folder of bags into ``recording.trials.TrialRecord``
+objects (``RecordedTrial`` here), split as ``bags.read_trials`` splits them; every trial
 carries its condition (Fstart, mouth opening, travel distance), its virtual subject and
 repeat (from the ``jaw_experiment`` metadata the ``experiment`` executable writes), its
 sensor samples (strain-gauge force, lower-bar position and, when recorded, the device's
@@ -12,7 +13,6 @@ trials into one table or one array for a whole folder.  Nothing here needs ROS.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import pathlib
 import warnings
@@ -22,8 +22,8 @@ import pandas as pd
 
 from ..model import Condition
 from ..recording import format as fmt
-from ..recording.samples import sensor_samples
-from ..recording.trials import split as split_trials
+from ..recording.samples import SensorSamples, sensor_samples
+from ..recording.trials import TrialRecord, TrialWindow, records
 from . import bags as B
 from . import measures as M
 
@@ -38,80 +38,21 @@ CONDITION_COLUMNS = ('label', 'fstart_n', 'mouth_opening_m', 'travel_m', 'opener
 KEY_COLUMNS = ('file', 'trial', 'subject', 'repeat')
 
 
-@dataclasses.dataclass
-class RecordedTrial:
-    """One unloading trial of a bag, t = 0 at the release (SI)."""
+RecordedTrial = TrialRecord     # the name notebooks/README.md gives a loaded trial
 
-    source: pathlib.Path
-    trial: int                 # trial_index of the rig (1 = first trial of the bag)
-    condition: Condition
-    subject: str
-    repeat: int
-    t_release_s: float         # simulated time of the release in the bag
-    sensors: pd.DataFrame      # t_s, sample, force_n, bridge_signal_mv_per_v, position_m,
-    #                            velocity_m_s (smoothed), Fresistance components if recorded
-    events: pd.DataFrame       # event, t_s, sample, value, detail, by_service
-    jaw: pd.DataFrame | None   # /jaw/state fields with t_s, or None when not recorded
-    metadata: dict             # the bag's jaw_experiment record (empty without one)
-    complete: bool             # the trial reached TRIAL_DONE in the bag
-    truncated: bool            # the bag was cut (recorder killed)
 
-    @property
-    def t_s(self) -> np.ndarray:
-        """Sample times from the release [s]."""
-        return self.sensors['t_s'].to_numpy()
-
-    @property
-    def force_n(self) -> np.ndarray:
-        """Strain-gauge bite force [N]."""
-        return self.sensors['force_n'].to_numpy()
-
-    @property
-    def position_m(self) -> np.ndarray:
-        """Lower-bar position sensor [m], positive = closing."""
-        return self.sensors['position_m'].to_numpy()
-
-    def event(self, name: str) -> dict | None:
-        """Return the first event ``name`` (e.g. 'IMPACT') of this trial as a dict, or None."""
-        rows = self.events[self.events['event'] == name]
-        return None if rows.empty else rows.iloc[0].to_dict()
-
-    def measures(self) -> dict:
-        """Return the derived measures with uncertainty (see ``measures.trial_measures``)."""
-        rel = self.event('RELEASED')
-        return M.trial_measures(self.t_s, self.force_n, self.position_m,
-                                self.condition.travel_m,
-                                None if rel is None else rel['value'])
-
-    def record(self):
-        """Return this trial as the mismatch finder's diagnosis.dataset.TrialRecord."""
-        from ..diagnosis.dataset import TrialRecord    # here: diagnosis imports analysis
-        return TrialRecord(self.condition, self.t_s, self.force_n, self.position_m,
-                           self.subject, self.repeat, str(self.source))
+def measures_of(tr: TrialRecord) -> dict:
+    """Return a trial's derived measures with uncertainty (see ``measures.trial_measures``)."""
+    rel = tr.event('RELEASED')
+    return M.trial_measures(tr.t_s, tr.force_n, tr.position_m, tr.condition.travel_m,
+                            None if rel is None else rel['value'])
 
 
 def _sample(msg) -> int:
     return (msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec) // NS_PER_SAMPLE
 
 
-def _condition(msg, meta: dict, trial: int) -> Condition:
-    """Return the trial's condition: its TrialCondition message, else the bag's metadata."""
-    if msg is not None:
-        return fmt.condition_from_fields(msg)
-    for name in (fmt.METADATA_TRIAL_CONDITION.format(trial), fmt.METADATA_RIG):
-        m = meta.get(name)
-        if m is None:
-            continue
-        try:
-            return fmt.condition_from_fields(m)
-        except (KeyError, TypeError, ValueError):
-            continue
-    raise B.BagError('no trial condition: neither a /rig/trial_condition message nor '
-                     'metadata with the condition')
-
-
-def _sensor_frame(raw: dict) -> pd.DataFrame:
-    s = sensor_samples(raw['topics'])      # full rate: the blocks, else per sample
+def _sensor_frame(s: SensorSamples) -> pd.DataFrame:
     df = pd.DataFrame({'sample': s.step, 'force_n': s.force_n,
                        'bridge_signal_mv_per_v': s.bridge_mv_v, 'position_m': s.position_m})
     if s.resistance is not None:
@@ -146,62 +87,39 @@ def _event_frame(raw: dict) -> pd.DataFrame:
         'by_service': [bool(m.by_service) for _, m in ev]})
 
 
-def load_bag(path, jaw_state: bool = True) -> list[RecordedTrial]:
-    """Every trial with a release in one bag (BagError when it has none)."""
+def _within(table: pd.DataFrame, w: TrialWindow) -> pd.DataFrame:
+    """Return the rows of ``table`` (a 'sample' column) in trial window ``w``, with t_s."""
+    out = table[w.holds(table['sample'].to_numpy())].copy()
+    out.insert(0, 't_s', w.times_s(out['sample'].to_numpy()))
+    return out.reset_index(drop=True)
+
+
+def load_bag(path, jaw_state: bool = True) -> list[TrialRecord]:
+    """Every trial with a release in one bag, with its tables (BagError when it has none)."""
     path = pathlib.Path(path)
     topics = TOPICS if jaw_state else tuple(t for t in TOPICS if t != B.TOPIC_JAW_STATE)
     raw = B.read_raw(path, topics=topics)
     B.missing_topics(path, raw)
-    sensors = _sensor_frame(raw)
-    jaw = _jaw_frame(raw) if jaw_state else None
-    events = _event_frame(raw)
-    conds = raw['topics'].get(B.TOPIC_CONDITION, [])
-    meta = raw['metadata']
-    exp = dict(meta.get(EXPERIMENT_METADATA, {}))
-    windows = split_trials(
-        zip([fmt.EVENT_NAMES.index(e) if e in fmt.EVENT_NAMES else -1 for e in events['event']],
-            events['trial'], events['sample']),
-        int(sensors['sample'].max()) if len(sensors) else 0)
-    if not windows:
-        raise B.BagError(f'{path}: no RELEASED event on {B.TOPIC_EVENTS}: no unloading to '
-                         'analyse')
-    trials = []
-    for w in windows:
-        k, order, n_rel, n_from, n_to, complete = (w.trial, w.order, w.n_release, w.n_from,
-                                                   w.n_to, w.complete)
-        t_rel = n_rel * NS_PER_SAMPLE * 1e-9
-        c_msg = next((m for t, m in reversed(conds) if t <= t_rel + 1e-12), None)
-        try:
-            cond = _condition(c_msg, meta, k)
-        except B.BagError as error:
-            raise B.BagError(f'{path}: {error}') from None
-        s = sensors[(sensors['sample'] > n_from) & (sensors['sample'] <= n_to)].copy()
-        if len(s) < 10:
-            continue
-        s.insert(0, 't_s', (s['sample'].to_numpy() - n_rel) * NS_PER_SAMPLE * 1e-9)
-        s['velocity_m_s'] = M.smooth_velocity(s['t_s'].to_numpy(), s['position_m'].to_numpy())
-        s = s.reset_index(drop=True)
-        ev = events[events['trial'] == k].copy()
-        ev.insert(1, 't_s', (ev['sample'].to_numpy() - n_rel) * NS_PER_SAMPLE * 1e-9)
-        j = None
-        if jaw is not None:
-            j = jaw[(jaw['sample'] > n_from) & (jaw['sample'] <= n_to)].copy()
-            j.insert(0, 't_s', (j['sample'].to_numpy() - n_rel) * NS_PER_SAMPLE * 1e-9)
-            j = j.reset_index(drop=True)
-        subject = exp.get('subject', meta.get('jaw_rig', {}).get('subject', ''))
-        try:
-            repeat = int(exp['repeat']) if len(windows) == 1 and 'repeat' in exp else order
-        except ValueError:
-            repeat = order
-        trials.append(RecordedTrial(path, k, cond, subject, repeat, t_rel, s,
-                                    ev.reset_index(drop=True), j, exp, complete,
-                                    raw['truncated']))
+    samples = sensor_samples(raw['topics'])      # full rate: the blocks, else per sample
+    trials = records(path, raw['topics'], raw['metadata'], raw['truncated'], samples)
     if not trials:
         raise B.BagError(f'{path}: no trial with samples around its release')
+    sensors = _sensor_frame(samples)
+    jaw = _jaw_frame(raw) if jaw_state else None
+    events = _event_frame(raw)
+    for tr in trials:
+        w = tr.window
+        tr.sensors = _within(sensors, w)
+        tr.sensors['velocity_m_s'] = M.smooth_velocity(tr.sensors['t_s'].to_numpy(),
+                                                       tr.sensors['position_m'].to_numpy())
+        ev = events[events['trial'] == w.trial].copy()
+        ev.insert(1, 't_s', w.times_s(ev['sample'].to_numpy()))
+        tr.events = ev.reset_index(drop=True)
+        tr.jaw = None if jaw is None else _within(jaw, w)
     return trials
 
 
-def load(path, jaw_state: bool = True) -> list[RecordedTrial]:
+def load(path, jaw_state: bool = True) -> list[TrialRecord]:
     """Every trial of one bag or of every bag in a folder (in file order)."""
     out = []
     for f in B.bag_files(path):
@@ -216,8 +134,8 @@ def _condition_row(c: Condition) -> dict:
             'free_jaw': c.free_jaw}
 
 
-def _key_row(tr: RecordedTrial) -> dict:
-    return {'file': tr.source.name, 'trial': tr.trial, 'subject': tr.subject,
+def _key_row(tr: TrialRecord) -> dict:
+    return {'file': pathlib.Path(tr.source).name, 'trial': tr.trial, 'subject': tr.subject,
             'repeat': tr.repeat}
 
 
@@ -240,7 +158,7 @@ def trial_table(trials, measures: bool = True) -> pd.DataFrame:
         row['impact_velocity_rig_m_s'] = imp['value'] if imp else math.nan
         row['peak_force_after_release_n'] = done['value'] if done else math.nan
         if measures:
-            for name, est in tr.measures().items():
+            for name, est in measures_of(tr).items():
                 row[name] = est.value
                 if name not in M.NO_SD:
                     row[f'{name}_sd'] = est.sd

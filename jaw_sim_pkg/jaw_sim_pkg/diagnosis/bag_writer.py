@@ -24,10 +24,11 @@ from ..recording import format as fmt
 from ..recording import messages as msgs
 from ..recording.cdr import Encoder
 from ..recording.mcap_writer import McapBagWriter
-from ..recording.metadata import rig_metadata
+from ..recording.metadata import fixture_metadata, rig_metadata
+from ..recording.trials import TrialRecord
 from ..rig.config import ConfigError, RigConfig
 from ..rig.lockstep import Event
-from .dataset import METADATA_CALIBRATION, TrialRecord, fixture_metadata, velocity
+from .dataset import velocity
 
 RELEASE_SAMPLE_OFFSET = 1000      # the release at sample 1000 (0.1 s into the bag)
 TOPICS = (fmt.STRAIN_GAUGE.topic, fmt.POSITION.topic, fmt.EVENTS.topic,
@@ -93,7 +94,7 @@ def write_trial_bag(path, trial: TrialRecord, trial_index: int = 1,
     try:
         w.add_metadata(fmt.METADATA_RIG, rig_metadata(c, _cli_values(trial, dt, sensors)))
         if trial.fixture is not None:      # a calibration trial: the fixture, no subject
-            w.add_metadata(METADATA_CALIBRATION, fixture_metadata(trial.fixture))
+            w.add_metadata(fmt.METADATA_CALIBRATION, fixture_metadata(trial.fixture))
         sink = BagSink(w, TOPICS)
         first = int(samples[0])
         events = [(first, fmt.EventKind.LOADING, float(trial.force_n[0]),

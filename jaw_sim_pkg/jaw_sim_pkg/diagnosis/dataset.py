@@ -29,27 +29,16 @@ import numpy as np
 from scipy.signal import savgol_filter
 
 from ..model import Condition
+# one recorded trial is recording.trials.TrialRecord; the calibration records of a bag's
+# metadata are read in recording.metadata (the finder's names for both stay here)
+from ..recording.metadata import calibration_from_metadata, fixture_from_metadata  # noqa: F401
+from ..recording.trials import TrialRecord
 
 SMOOTH_WINDOW_S = 1.1e-3   # Savitzky-Golay window of the velocity estimate
 PRE_S = 3e-3               # static hold kept before the release
 POST_IMPACT_S = 3e-3       # kept after the impact
 HOLD_FIT_S = 5e-3          # pre-release force fitted by a line (the held bite) ...
 HOLD_GUARD_S = 1e-3        # ... up to this long before the release
-
-
-@dataclasses.dataclass
-class TrialRecord:
-    """One recorded trial (SI units), t = 0 at the release."""
-
-    condition: Condition
-    t_s: np.ndarray
-    force_n: np.ndarray
-    position_m: np.ndarray
-    subject: str = ''
-    repeat: int = 0
-    source: str = ''
-    calibration: dict = dataclasses.field(default_factory=dict)  # registry slot -> value
-    fixture: object = None     # model.calibration_trial.Fixture: a calibration trial, no subject
 
 
 def velocity(position_m: np.ndarray, dt_s: float) -> np.ndarray:
@@ -193,56 +182,3 @@ def phase_edges(cd: ConditionData, model_force=None) -> dict:
     t_decay_end = min(t_decay_end, cd.impact_s)
     return {'static hold': (cd.t_s[0], 0.0), 'force decay': (0.0, t_decay_end),
             'coast': (t_decay_end, cd.impact_s), 'impact': (cd.impact_s, cd.t_s[-1])}
-
-
-def calibration_from_metadata(metadata: dict) -> dict:
-    """
-    Registry slots a bag's recorder metadata fixes: the sensors the rig declared it used.
-
-    The rig writes its configuration (``jaw_rig.config_json``); with ``noise`` off its sensors
-    are exact, with it on the strain gauge is a first-order low-pass of ``gauge_bandwidth``
-    with ``gauge_gain`` and ``gauge_offset``, as a lab's amplifier settings and calibration
-    sheet would say.  A bag without that record (another rig) fixes nothing.
-    """
-    import json
-    rec = metadata.get('jaw_rig', {}) if isinstance(metadata, dict) else {}
-    try:
-        cfg = json.loads(rec.get('config_json', ''))
-    except (TypeError, ValueError):
-        return {}
-    if not isinstance(cfg, dict) or 'noise' not in cfg:
-        return {}
-    if not cfg['noise']:
-        return {'strain_gauge_time_constant': 0.0, 'strain_gauge_gain': 1.0,
-                'strain_gauge_offset': 0.0, 'position_sensor_delay': 0.0}
-    try:
-        bw = float(cfg['gauge_bandwidth'])
-        return {'strain_gauge_time_constant': 1.0 / (2.0 * np.pi * bw) if bw > 0 else 0.0,
-                'strain_gauge_gain': float(cfg.get('gauge_gain', 1.0)),
-                'strain_gauge_offset': float(cfg.get('gauge_offset', 0.0)),
-                'position_sensor_delay': 0.0}
-    except (KeyError, TypeError, ValueError):
-        return {}
-
-
-METADATA_CALIBRATION = 'jaw_calibration'   # a calibration trial's fixture (bag metadata)
-
-
-def fixture_metadata(fixture) -> dict:
-    """Return the bag metadata record of a calibration trial's fixture (strings, SI)."""
-    return {'preload_n': repr(float(fixture.preload_n)),
-            'stiffness_n_m': repr(float(fixture.stiffness_n_m)),
-            'mass_kg': repr(float(fixture.mass_kg)), 'travel_m': repr(float(fixture.travel_m))}
-
-
-def fixture_from_metadata(metadata: dict):
-    """Return the calibration fixture a bag records (``METADATA_CALIBRATION``), or None."""
-    from ..model.calibration_trial import Fixture
-    rec = metadata.get(METADATA_CALIBRATION) if isinstance(metadata, dict) else None
-    if not rec:
-        return None
-    try:
-        return Fixture(float(rec['preload_n']), float(rec['stiffness_n_m']),
-                       float(rec['mass_kg']), float(rec['travel_m']))
-    except (KeyError, TypeError, ValueError):
-        return None

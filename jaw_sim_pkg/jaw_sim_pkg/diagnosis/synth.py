@@ -20,8 +20,8 @@ from ..mechanisms import LIBRARY, Mechanism
 from ..model import Condition, simulate_batch
 from ..model.calibration_trial import DEFAULT_FIXTURES, simulate_calibration
 from ..model.parameters import INDEX, REGISTRY, defaults
+from ..recording.trials import TrialRecord
 from . import variants as variant_mod
-from .dataset import TrialRecord
 from ..mechanisms.hooks import apply_sensors, batch_state_hook, check_hooked_trials
 from .predict import SYNTH_HOLD_S, apply_all, mechanism_hooks, sensor_view
 

@@ -27,6 +27,7 @@ NS_PER_SAMPLE = 100_000        # 0.1 ms: rig sample n is stamped exactly n * 100
 METADATA_RIG = 'jaw_rig'       # the recorder's record: version, parameter hash, config_json
 METADATA_EXPERIMENT = 'jaw_experiment'   # the `experiment` executable's record per bag
 METADATA_TRIAL_CONDITION = 'trial_condition_{}'   # one per trial, 1-based
+METADATA_CALIBRATION = 'jaw_calibration'   # a calibration trial's fixture (no subject)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -1,4 +1,9 @@
-"""The bag's 'jaw_rig' metadata record, written alike by the recorder, experiment and synth."""
+"""
+The bag's metadata records, written and read here.
+
+'jaw_rig' is written alike by the recorder, experiment and synth; 'jaw_calibration' holds a
+calibration trial's fixture.
+"""
 
 from __future__ import annotations
 
@@ -6,7 +11,10 @@ import json
 import pathlib
 import subprocess
 
+import numpy as np
+
 from .. import __version__, model
+from ..model.calibration_trial import Fixture
 from ..model.parameters import parameter_hash
 from . import format as fmt
 
@@ -47,3 +55,51 @@ def rig_metadata(cond: model.Condition, cli_values: dict, params=None, run_id: i
     if run_id:
         out['run_id'] = f'{run_id:016x}'
     return out
+
+
+def calibration_from_metadata(metadata: dict) -> dict:
+    """
+    Registry slots a bag's recorder metadata fixes: the sensors the rig declared it used.
+
+    The rig writes its configuration (``jaw_rig.config_json``); with ``noise`` off its sensors
+    are exact, with it on the strain gauge is a first-order low-pass of ``gauge_bandwidth``
+    with ``gauge_gain`` and ``gauge_offset``, as a lab's amplifier settings and calibration
+    sheet would say.  A bag without that record (another rig) fixes nothing.
+    """
+    rec = metadata.get(fmt.METADATA_RIG, {}) if isinstance(metadata, dict) else {}
+    try:
+        cfg = json.loads(rec.get('config_json', ''))
+    except (TypeError, ValueError):
+        return {}
+    if not isinstance(cfg, dict) or 'noise' not in cfg:
+        return {}
+    if not cfg['noise']:
+        return {'strain_gauge_time_constant': 0.0, 'strain_gauge_gain': 1.0,
+                'strain_gauge_offset': 0.0, 'position_sensor_delay': 0.0}
+    try:
+        bw = float(cfg['gauge_bandwidth'])
+        return {'strain_gauge_time_constant': 1.0 / (2.0 * np.pi * bw) if bw > 0 else 0.0,
+                'strain_gauge_gain': float(cfg.get('gauge_gain', 1.0)),
+                'strain_gauge_offset': float(cfg.get('gauge_offset', 0.0)),
+                'position_sensor_delay': 0.0}
+    except (KeyError, TypeError, ValueError):
+        return {}
+
+
+def fixture_metadata(fixture: Fixture) -> dict:
+    """Return the bag metadata record of a calibration trial's fixture (strings, SI)."""
+    return {'preload_n': repr(float(fixture.preload_n)),
+            'stiffness_n_m': repr(float(fixture.stiffness_n_m)),
+            'mass_kg': repr(float(fixture.mass_kg)), 'travel_m': repr(float(fixture.travel_m))}
+
+
+def fixture_from_metadata(metadata: dict) -> Fixture | None:
+    """Return the calibration fixture a bag records (``METADATA_CALIBRATION``), or None."""
+    rec = metadata.get(fmt.METADATA_CALIBRATION) if isinstance(metadata, dict) else None
+    if not rec:
+        return None
+    try:
+        return Fixture(float(rec['preload_n']), float(rec['stiffness_n_m']),
+                       float(rec['mass_kg']), float(rec['travel_m']))
+    except (KeyError, TypeError, ValueError):
+        return None
