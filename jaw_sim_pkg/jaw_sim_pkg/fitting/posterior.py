@@ -7,7 +7,9 @@ log L = -cost / 2 with ``reconstruct.cost``; the prior is flat within the regist
 The ensemble (affine-invariant stretch moves, Goodman and Weare 2010) starts in a small ball
 around the Nelder-Mead point.  Written to model/data/paper_posterior.json: the budget
 (walkers, steps, burn-in, evaluations, wall time), acceptance, the 5/50/95 % quantiles of each
-parameter and a thinned set of draws from which ``reproduce`` computes prediction bands.
+parameter and a thinned set of draws from which ``reproduce`` computes prediction bands,
+and the evaluations that failed (``reconstruct.Failures``: simulations the model could not
+run, claims it could not compute).
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ import time
 import numpy as np
 
 from ..model.parameters import DATA_DIR, INDEX, fitted_names, parameter_set, set_values
-from .reconstruct import cost
+from .reconstruct import Failures, cost
 
 POSTERIOR_FILE = DATA_DIR / 'paper_posterior.json'
 
@@ -35,13 +37,14 @@ def sample(walkers=24, steps=120, burn=60, draws=40, seed=0, verbose=True) -> di
     reg = parameter_set('paper')        # the set's bounds (model.parameters.PAPER_BOUNDS)
     lo = np.array([reg[n].lower for n in names])
     hi = np.array([reg[n].upper for n in names])
+    failures = Failures()
 
     def log_prob(x):
         if np.any(x <= lo) or np.any(x >= hi):
             return -np.inf
         p = base.copy()
         p[idx] = x
-        return -0.5 * cost(p, 'paper')
+        return -0.5 * cost(p, 'paper', failures)
 
     rng = np.random.default_rng(seed)
     x0 = base[idx]
@@ -62,6 +65,7 @@ def sample(walkers=24, steps=120, burn=60, draws=40, seed=0, verbose=True) -> di
         'walkers': walkers, 'steps': steps, 'burn_in': burn, 'seed': seed,
         'evaluations': walkers * steps, 'wall_s': round(wall, 1),
         'acceptance': float(np.mean(sampler.acceptance_fraction)),
+        'failed_evaluations': failures.to_json(),
         'names': list(names),
         'quantiles': {n: {'q05': float(q[0, i]), 'q50': float(q[1, i]), 'q95': float(q[2, i]),
                           'at_fit': float(x0[i])} for i, n in enumerate(names)},
@@ -69,7 +73,7 @@ def sample(walkers=24, steps=120, burn=60, draws=40, seed=0, verbose=True) -> di
     }
     if verbose:
         print(f'{walkers} walkers x {steps} steps ({walkers * steps} evaluations), {wall:.0f} s, '
-              f'acceptance {doc["acceptance"]:.2f}')
+              f'acceptance {doc["acceptance"]:.2f}; {failures.text()}')
     return doc
 
 
