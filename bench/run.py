@@ -23,7 +23,8 @@ Baselines: (a) ``solve_ivp`` RK45 on ``python_rhs.PythonRhs`` (checked equal to 
 first); (b) OpenSim 4.6 with two Millard muscles (``opensim_jaw``), with Millard's default
 fibre damping and with none; (c) the flop limit (``flops``).  The table goes to stdout and to
 ``bench/out/results.md`` (with ``results.json``); bench/out/ is git-ignored.  Exit code 1
-when a correctness check fails (rhs transcription, solve_ivp agreement); missed speed
+when a correctness check fails (rhs transcription, convergence, the counting run equal to
+the model, solve_ivp agreement: one FAILED line with the numbers); missed speed
 targets are reported, not failed.
 """
 
@@ -153,6 +154,16 @@ def say(msg: str) -> None:
 T0 = time.perf_counter()
 
 
+class CheckFailed(Exception):
+    """A correctness check of the benchmark failed: its timings would not mean what they say."""
+
+
+def check(ok: bool, what: str) -> None:
+    """Raise CheckFailed saying ``what`` (with its numbers) unless ``ok`` (never removed by -O)."""
+    if not ok:
+        raise CheckFailed(what)
+
+
 # --- rows ---------------------------------------------------------------------------------------
 @dataclasses.dataclass
 class Row:
@@ -187,7 +198,8 @@ def one_trial_rows(args, p, osim_mod, rates):
                          model.Condition(100.0, 0.0335, 0.008, free_jaw=True))):
         say(f'row {label[:3]} ours')
         trial = model.simulate(cond, after_impact_s=0.0)
-        assert trial.converged, cond
+        check(trial.converged, f'row {label[:3]}: model.simulate did not converge for '
+                               f'{cond.label}')
         duration_s = float(trial.t[-1] - trial.t[0])
         threads(None)
         ours = timeit(lambda: model.simulate(cond, after_impact_s=0.0), args.repeats * 4)
@@ -199,7 +211,10 @@ def one_trial_rows(args, p, osim_mod, rates):
         ivp_default = ivp_baseline.simulate_ivp(cond, p, rtol=1e-3, atol=1e-6)  # scipy's
         ivp = timeit(lambda: ivp_baseline.simulate_ivp(cond, p), max(3, args.repeats))
         counts = flops.count_evaluations([cond], p)
-        assert counts.impact_velocities_m_s[0] == trial.impact_velocity_m_s
+        check(counts.impact_velocities_m_s[0] == trial.impact_velocity_m_s,
+              f'row {label[:3]}: the counting run gives impact velocity '
+              f'{counts.impact_velocities_m_s[0]!r} m/s, the model {trial.impact_velocity_m_s!r} '
+              f'm/s for {cond.label} (they must be bitwise equal)')
         limit = (flops.limit_s(counts, rates),
                  flops.limit_s(counts, rates, flops.TRANSCENDENTAL_FLOPS))
         osim = osim0 = None
@@ -241,7 +256,9 @@ def batch_rows(args, p, osim_mod, rates, grid):
     """Row 2: the 48-condition batch, and everything rows 3 and 5 extrapolate from."""
     say('row 2 ours')
     trials = model.simulate_batch(grid, after_impact_s=0.0)
-    assert all(t.converged for t in trials)
+    failed = [c.label for c, t in zip(grid, trials) if not t.converged]
+    check(not failed, f'row 2: simulate_batch did not converge for {len(failed)} of '
+                      f'{len(grid)} conditions ({", ".join(failed[:3])})')
     durations = [float(t.t[-1] - t.t[0]) for t in trials]
     threads(None)
     ours = timeit(lambda: model.simulate_batch(grid, after_impact_s=0.0), args.repeats)
@@ -272,9 +289,13 @@ def batch_rows(args, p, osim_mod, rates, grid):
     say(f'row 2 flop count (counting run on {len(args.count_subset)} conditions)')
     counts = flops.count_evaluations([grid[i] for i in args.count_subset], p)
     k_count = len(grid) / len(args.count_subset)
-    assert np.allclose(counts.impact_velocities_m_s,
-                       [trials[i].impact_velocity_m_s for i in args.count_subset],
-                       rtol=1e-12, atol=0.0)
+    ours_v = np.array([trials[i].impact_velocity_m_s for i in args.count_subset])
+    counted_v = np.asarray(counts.impact_velocities_m_s)
+    worst = int(np.argmax(np.abs(counted_v - ours_v) / np.abs(ours_v)))
+    check(np.allclose(counted_v, ours_v, rtol=1e-12, atol=0.0),
+          f'row 2: the counting run\'s impact velocity differs from the batch\'s by '
+          f'{abs(counted_v[worst] / ours_v[worst] - 1):.3g} (relative, allowed 1e-12) at '
+          f'{grid[args.count_subset[worst]].label}')
     limit = (flops.limit_s(counts, rates) * k_count,
              flops.limit_s(counts, rates, flops.TRANSCENDENTAL_FLOPS) * k_count)
 
@@ -719,7 +740,11 @@ def main(argv=None) -> int:
         say(f'FAILED: python_rhs differs from model.dynamics.rhs by {rhs_diff:.3g} (relative; '
             f'allowed {RHS_TOLERANCE:g}): the baselines would not integrate our equations')
         return 1
-    result = measure(args, env0, rhs_diff)
+    try:
+        result = measure(args, env0, rhs_diff)
+    except CheckFailed as error:
+        say(f'FAILED: {error}')
+        return 1
     report = render(result)
     OUT_DIR.mkdir(exist_ok=True)
     (OUT_DIR / 'results.md').write_text(report)
