@@ -38,8 +38,10 @@ import tempfile
 import time
 
 import numpy as np
+from scipy.stats import beta
 
 from jaw_sim_pkg import sweep
+from jaw_sim_pkg.analysis.bags import read_trials
 from jaw_sim_pkg.diagnosis import explain
 from jaw_sim_pkg.diagnosis.dataset import group
 from jaw_sim_pkg.diagnosis.refit import fit
@@ -105,7 +107,6 @@ def runs_of(family: str, seeds: int, items: int | None = None) -> list[dict]:
 
 def _experiment_data(seed: int, proto: Protocol):
     """An experiment set (the rig's lockstep offline, noise on) read back from its bags."""
-    from jaw_sim_pkg.analysis.bags import read_trials
     with tempfile.TemporaryDirectory() as tmp:
         cmd = ['experiment', '--out', tmp, '--subjects', str(proto.subjects), '--repeats',
                str(proto.repeats), '--seed', str(seed), '--quiet',
@@ -201,7 +202,6 @@ def set_id(spec: dict, protocol: str) -> str:
 
 def _upper95(k, n):
     """One-sided 95 % upper confidence bound of a rate k/n (Clopper-Pearson)."""
-    from scipy.stats import beta
     return 1.0 if k >= n else float(beta.ppf(0.95, k + 1, n - k))
 
 

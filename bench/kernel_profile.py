@@ -377,7 +377,7 @@ def before_after(commit: str, conditions, p, repeats) -> str:
 def flop_limits(c: Counts, n_trials: int) -> dict:
     """Seconds per trial at ``bench/flops.py``'s two limits, for these counts (1 core)."""
     sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
-    import flops
+    import flops  # local: a script beside this one, found once bench/ is on sys.path
     # every evaluation here is after the release (the hold is not integrated); the held rows
     # but the first are copies, not evaluations
     counts = flops.Counts(rhs_released=c.rhs_stage + c.rhs_jacobian,

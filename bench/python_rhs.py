@@ -22,6 +22,7 @@ import math
 
 import numpy as np
 
+from jaw_sim_pkg.model import Condition, defaults, dynamics, static_state
 from jaw_sim_pkg.model import layout as L
 from jaw_sim_pkg.model.parameters import INDEX, MECHANISM_PARAMETERS
 
@@ -186,8 +187,6 @@ def max_relative_difference(n_states: int = 400, seed: int = 0, params=None) -> 
     stop), the difference of each derivative component is taken relative to its magnitude
     (floored at 1 m/s or 1 m/s^2, far below the typical 0.3 m/s and 1e3 m/s^2).
     """
-    from jaw_sim_pkg.model import Condition, defaults, dynamics, static_state
-
     p = defaults() if params is None else np.asarray(params, dtype=np.float64)
     rng = np.random.default_rng(seed)
     worst = 0.0

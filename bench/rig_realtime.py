@@ -32,11 +32,17 @@ import math
 import os
 import pathlib
 import re
+import signal
 import subprocess
 import sys
 import tempfile
 import time
 
+import numpy as np
+from mcap.reader import make_reader
+from mcap_ros2.reader import read_ros2_messages
+
+from jaw_sim_pkg.recording import format as fmt
 from jaw_sim_pkg.rig import config as rc
 from jaw_sim_pkg.rig import lockstep as ls
 
@@ -56,7 +62,7 @@ def ros_env() -> dict:
     if not domain:
         if not _HELD:
             sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent.parent / 'tests'))
-            import ros_domain
+            import ros_domain  # local: tests/ is on sys.path only now, when no domain is set
             _HELD.append(ros_domain.take())
         domain = str(_HELD[0][0])
     return dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', ROS_DOMAIN_ID=domain)
@@ -115,8 +121,6 @@ def soak(duration_s: float, bag: str, simulated_s: float | None = None) -> dict:
     is stopped by SIGINT.  Otherwise it runs as many trials as cover ``simulated_s`` of
     simulated time and ends by itself (``duration_s`` is then only a time limit).
     """
-    import signal
-
     trials = 1_000_000 if simulated_s is None else math.ceil(simulated_s / trial_length_s())
     args = [sys.executable, '-m', 'jaw_sim_pkg.nodes.rig', '--ros-args']
     for p in SOAK_PARAMS + (f'trials:={trials}', f'bag_path:={bag}', 'overwrite:=true'):
@@ -143,11 +147,6 @@ def soak(duration_s: float, bag: str, simulated_s: float | None = None) -> dict:
 
 def check_bag(bag: str) -> dict:
     """Messages in the bag, sensor samples, gaps and duplicates, events, simulated time."""
-    import numpy as np
-    from mcap.reader import make_reader
-    from mcap_ros2.reader import read_ros2_messages
-
-    from jaw_sim_pkg.recording import format as fmt
     # the bag's own summary (statistics), then only the sensor blocks and events, decoded
     # one at a time: a 10-minute soak holds millions of messages
     with open(bag, 'rb') as f:

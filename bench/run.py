@@ -690,8 +690,7 @@ def _arguments(argv):
 def _opensim():
     """Return the OpenSim baseline module, or None when OpenSim is not installed."""
     try:
-        # here, not at the top: OpenSim is an optional, heavy baseline (bench/requirements.txt)
-        import opensim_jaw
+        import opensim_jaw  # local: OpenSim is an optional, heavy baseline (requirements.txt)
     except ImportError as error:
         say(f'OpenSim not available ({error}); run `make bench` to install it')
         return None

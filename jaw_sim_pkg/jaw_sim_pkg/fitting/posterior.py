@@ -29,7 +29,7 @@ POSTERIOR_FILE = DATA_DIR / 'paper_posterior.json'
 
 def sample(walkers=24, steps=120, burn=60, draws=40, seed=0, verbose=True) -> dict:
     """Run emcee on the ``paper`` set's fitted parameters; return the JSON document."""
-    import emcee     # here: only this sampling needs it (the posterior's readers do not)
+    import emcee  # local: optional, only sampling needs it (posterior's readers do not)
 
     names = fitted_names('paper')
     base = set_values('paper')

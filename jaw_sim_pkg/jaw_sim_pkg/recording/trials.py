@@ -29,7 +29,7 @@ from .metadata import calibration_from_metadata, fixture_from_metadata
 from .samples import SensorSamples, sensor_samples
 
 if TYPE_CHECKING:
-    import pandas as pd
+    import pandas as pd  # annotations only: a synthesized trial needs no pandas
 
 MIN_SAMPLES = 10       # a window with fewer sensor samples is no trial (cut at its release)
 
