@@ -2,8 +2,8 @@
 Trials of rig bags as tidy pandas tables and as arrays aligned to the release.
 
 ``load(path)`` reads one bag or a folder of bags into ``recording.trials.TrialRecord``
-objects (``RecordedTrial`` here), split as ``bags.read_trials`` splits them; every trial
-carries its condition (Fstart, mouth opening, travel distance), its virtual subject and
+objects, split as ``bags.read_trials`` splits them; every trial carries its condition
+(Fstart, mouth opening, travel distance), its virtual subject and
 repeat (from the ``jaw_experiment`` metadata the ``experiment`` executable writes), its
 sensor samples (strain-gauge force, lower-bar position and, when recorded, the device's
 Fresistance components) and, when recorded, the jaw's internal state (/jaw/state), all with
@@ -36,9 +36,6 @@ TOPICS = B.NEEDED + (B.TOPIC_SENSOR_BLOCK, B.TOPIC_CONDITION, B.TOPIC_RESISTANCE
 CONDITION_COLUMNS = ('label', 'fstart_n', 'mouth_opening_m', 'travel_m', 'opener_force_n',
                      'free_jaw')
 KEY_COLUMNS = ('file', 'trial', 'subject', 'repeat')
-
-
-RecordedTrial = TrialRecord     # the name notebooks/README.md gives a loaded trial
 
 
 def measures_of(tr: TrialRecord) -> dict:
