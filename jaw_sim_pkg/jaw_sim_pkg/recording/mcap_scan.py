@@ -115,6 +115,20 @@ def scan(path) -> Scan:
     message before the cut.
     """
     path = pathlib.Path(path)
+    walk = _Walker(path, _read(path))
+    try:
+        walk.run()
+    except _Damaged as damage:
+        raise BagError(f'{path}: corrupt bag: {damage}') from None
+    out = walk.finish()
+    if out.truncated:
+        warnings.warn(f'{path}: truncated bag (recorder killed?): read {len(out.messages)} '
+                      f'complete messages; lost: {out.lost}', TruncatedBagWarning, stacklevel=2)
+    return out
+
+
+def _read(path: pathlib.Path) -> bytes:
+    """Return the file's bytes, or raise BagError for a folder, an unreadable or a foreign file."""
     if path.is_dir():
         raise BagError(f'{path}: is a folder; give one .mcap file')
     try:
@@ -129,43 +143,32 @@ def scan(path) -> Scan:
     if size < 8:
         raise BagError(f'{path}: truncated inside the MCAP magic ({size} bytes): no message '
                        'was written')
-    ends_with_footer = size >= 16 and data[-8:] == MAGIC
-    schemas: dict[int, object] = {}
-    by_id: dict[int, ChannelInfo] = {}
-    out = Scan(path, {}, [], {})
-    stats_count = None
-    partial = None                       # (record name, pos, declared length, chunk span)
-    footer = False
-    data_end = False
-    pos = 8
+    return data
 
-    def add_schema(s):
-        schemas[s.id] = s
 
-    def add_channel(c):
-        s = schemas.get(c.schema_id)
-        if c.schema_id != 0 and s is None:
-            raise _Damaged(f'channel {c.topic} refers to schema {c.schema_id}, which the bag '
-                           'does not hold')
-        info = ChannelInfo(c.id, c.topic, s.name if s else '', c.message_encoding,
-                           s.encoding if s else '', bytes(s.data) if s else b'',
-                           dict(c.metadata))
-        by_id[c.id] = info
-        out.channels.setdefault(c.topic, info)
+class _Walker:
+    """One walk over a bag's records: each opcode has its handler (``_HANDLERS``)."""
 
-    def add_message(m):
-        info = by_id.get(m.channel_id)
-        if info is None:
-            raise _Damaged(f'a message refers to channel {m.channel_id}, which the bag does '
-                           'not hold')
-        out.messages.append(RawMessage(info.topic, m.log_time, m.publish_time, m.sequence,
-                                       bytes(m.data)))
+    def __init__(self, path: pathlib.Path, data: bytes):
+        self.path, self.data, self.size = path, data, len(data)
+        self.ends_with_footer = self.size >= 16 and data[-8:] == MAGIC
+        self.schemas: dict[int, object] = {}
+        self.by_id: dict[int, ChannelInfo] = {}
+        self.out = Scan(path, {}, [], {})
+        self.stats_count = None
+        self.partial = None                  # (record name, pos, declared length, chunk span)
+        self.footer = False
+        self.data_end = False
+        self.pos = 8
 
-    try:
-        while pos < size and not footer:
+    def run(self) -> None:
+        """Walk the records up to the footer or the cut (raises _Damaged)."""
+        data, size = self.data, self.size
+        while self.pos < size and not self.footer:
+            pos = self.pos
             if pos + 9 > size:
-                partial = ('record header', pos, None, None)
-                break
+                self.partial = ('record header', pos, None, None)
+                return
             opcode = data[pos]
             (length,) = _U64.unpack_from(data, pos + 1)
             end = pos + 9 + length
@@ -173,70 +176,115 @@ def scan(path) -> Scan:
             if opcode == 0:
                 raise _Damaged(f'invalid record opcode 0x00 at byte {pos}')
             if end > size:
-                if ends_with_footer:
-                    # the file was finished (footer and magic at its end): a length that
-                    # runs past the end is damage, not a cut
-                    raise _Damaged(f'{name} record at byte {pos} claims {length} bytes, '
-                                   f'beyond the end of the file ({size} bytes)')
-                span = None
-                if opcode == _OP_CHUNK and size - pos - 9 >= _CHUNK_TIMES.size:
-                    span = _CHUNK_TIMES.unpack_from(data, pos + 9)[:2]
-                partial = (name, pos, length, span)
-                break
-            body = data[pos + 9:end]
-            try:
-                if opcode == _OP_HEADER:
-                    out.profile = _record(R.Header, body).profile
-                elif opcode == _OP_SCHEMA:
-                    add_schema(_record(R.Schema, body))
-                elif opcode == _OP_CHANNEL:
-                    add_channel(_record(R.Channel, body))
-                elif opcode == _OP_MESSAGE:
-                    add_message(_record(R.Message, body, length))
-                elif opcode == _OP_CHUNK:
-                    for rec in _chunk_records(_record(R.Chunk, body)):
-                        if isinstance(rec, R.Schema):
-                            add_schema(rec)
-                        elif isinstance(rec, R.Channel):
-                            add_channel(rec)
-                        elif isinstance(rec, R.Message):
-                            add_message(rec)
-                elif opcode == _OP_METADATA:
-                    md = _record(R.Metadata, body)
-                    out.metadata[md.name] = dict(md.metadata)
-                elif opcode == _OP_DATA_END:
-                    crc = _record(R.DataEnd, body).data_section_crc
-                    if crc and zlib.crc32(data[:pos]) != crc:
-                        raise _Damaged('the data section fails its CRC check')
-                    data_end = True
-                elif opcode == _OP_STATISTICS:
-                    stats_count = _record(R.Statistics, body).message_count
-                elif opcode == _OP_FOOTER:
-                    footer = True
-            except _Damaged:
-                raise
-            except Exception as error:  # noqa: BLE001  any parse failure of a whole record
-                raise _Damaged(f'{name} record at byte {pos} is damaged ({_why(error)})') from None
-            pos = end
-    except _Damaged as damage:
-        raise BagError(f'{path}: corrupt bag: {damage}') from None
-    if footer and data[pos:pos + 8] != MAGIC and pos < size:
-        raise BagError(f'{path}: corrupt bag: no MCAP magic after the footer')
-    if stats_count is not None and stats_count != len(out.messages):
-        raise BagError(f'{path}: corrupt bag: its statistics count {stats_count} messages, '
-                       f'the chunks hold {len(out.messages)}')
-    if not footer:
-        out.truncated = True
-        out.lost = _lost_text(out, size, pos, partial, data_end)
-    if not out.messages:
-        if out.truncated:
-            raise BagError(f'{path}: truncated bag ({size} bytes) with no complete message: '
-                           f'{out.lost}')
-        raise BagError(f'{path}: the bag holds no messages (an empty recording)')
-    if out.truncated:
-        warnings.warn(f'{path}: truncated bag (recorder killed?): read {len(out.messages)} '
-                      f'complete messages; lost: {out.lost}', TruncatedBagWarning, stacklevel=2)
-    return out
+                self._cut(opcode, name, pos, length)
+                return
+            handler = _HANDLERS.get(opcode)
+            if handler is not None:
+                try:
+                    handler(self, data[pos + 9:end], length)
+                except _Damaged:
+                    raise
+                except Exception as error:  # noqa: BLE001  any parse failure of a whole record
+                    raise _Damaged(f'{name} record at byte {pos} is damaged '
+                                   f'({_why(error)})') from None
+            self.pos = end
+
+    def _cut(self, opcode: int, name: str, pos: int, length: int) -> None:
+        """Note a record that runs past the end: a cut file, or damage in a finished one."""
+        if self.ends_with_footer:
+            # the file was finished (footer and magic at its end): a length that runs past
+            # the end is damage, not a cut
+            raise _Damaged(f'{name} record at byte {pos} claims {length} bytes, beyond the '
+                           f'end of the file ({self.size} bytes)')
+        span = None
+        if opcode == _OP_CHUNK and self.size - pos - 9 >= _CHUNK_TIMES.size:
+            span = _CHUNK_TIMES.unpack_from(self.data, pos + 9)[:2]
+        self.partial = (name, pos, length, span)
+
+    def finish(self) -> Scan:
+        """Check what the walk found against the statistics and the footer; return the scan."""
+        out, path, size, pos = self.out, self.path, self.size, self.pos
+        if self.footer and self.data[pos:pos + 8] != MAGIC and pos < size:
+            raise BagError(f'{path}: corrupt bag: no MCAP magic after the footer')
+        if self.stats_count is not None and self.stats_count != len(out.messages):
+            raise BagError(f'{path}: corrupt bag: its statistics count {self.stats_count} '
+                           f'messages, the chunks hold {len(out.messages)}')
+        if not self.footer:
+            out.truncated = True
+            out.lost = _lost_text(out, size, pos, self.partial, self.data_end)
+        if not out.messages:
+            if out.truncated:
+                raise BagError(f'{path}: truncated bag ({size} bytes) with no complete '
+                               f'message: {out.lost}')
+            raise BagError(f'{path}: the bag holds no messages (an empty recording)')
+        return out
+
+    # --- one handler per record kind ------------------------------------------------------
+    def _header(self, body, length):
+        self.out.profile = _record(R.Header, body).profile
+
+    def _schema(self, body, length):
+        self._add_schema(_record(R.Schema, body))
+
+    def _channel(self, body, length):
+        self._add_channel(_record(R.Channel, body))
+
+    def _message(self, body, length):
+        self._add_message(_record(R.Message, body, length))
+
+    def _chunk(self, body, length):
+        for rec in _chunk_records(_record(R.Chunk, body)):
+            if isinstance(rec, R.Schema):
+                self._add_schema(rec)
+            elif isinstance(rec, R.Channel):
+                self._add_channel(rec)
+            elif isinstance(rec, R.Message):
+                self._add_message(rec)
+
+    def _metadata(self, body, length):
+        md = _record(R.Metadata, body)
+        self.out.metadata[md.name] = dict(md.metadata)
+
+    def _data_end_record(self, body, length):
+        crc = _record(R.DataEnd, body).data_section_crc
+        if crc and zlib.crc32(self.data[:self.pos]) != crc:
+            raise _Damaged('the data section fails its CRC check')
+        self.data_end = True
+
+    def _statistics(self, body, length):
+        self.stats_count = _record(R.Statistics, body).message_count
+
+    def _footer(self, body, length):
+        self.footer = True
+
+    def _add_schema(self, s):
+        self.schemas[s.id] = s
+
+    def _add_channel(self, c):
+        s = self.schemas.get(c.schema_id)
+        if c.schema_id != 0 and s is None:
+            raise _Damaged(f'channel {c.topic} refers to schema {c.schema_id}, which the bag '
+                           'does not hold')
+        info = ChannelInfo(c.id, c.topic, s.name if s else '', c.message_encoding,
+                           s.encoding if s else '', bytes(s.data) if s else b'',
+                           dict(c.metadata))
+        self.by_id[c.id] = info
+        self.out.channels.setdefault(c.topic, info)
+
+    def _add_message(self, m):
+        info = self.by_id.get(m.channel_id)
+        if info is None:
+            raise _Damaged(f'a message refers to channel {m.channel_id}, which the bag does '
+                           'not hold')
+        self.out.messages.append(RawMessage(info.topic, m.log_time, m.publish_time, m.sequence,
+                                            bytes(m.data)))
+
+
+_HANDLERS = {_OP_HEADER: _Walker._header, _OP_SCHEMA: _Walker._schema,
+             _OP_CHANNEL: _Walker._channel, _OP_MESSAGE: _Walker._message,
+             _OP_CHUNK: _Walker._chunk, _OP_METADATA: _Walker._metadata,
+             _OP_DATA_END: _Walker._data_end_record, _OP_STATISTICS: _Walker._statistics,
+             _OP_FOOTER: _Walker._footer}
 
 
 def _why(error) -> str:
