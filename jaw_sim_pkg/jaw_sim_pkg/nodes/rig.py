@@ -215,8 +215,7 @@ def _run(argv, stop) -> int:
     try:
         config = _config(argv)
     except ConfigError as error:
-        print(f'rig: {error}', file=sys.stderr)
-        return 2
+        return _refuse(error)
     executor = make_executor()
     run_id = random.getrandbits(63) | 1
     record = config.bag_path.lower() != 'none'
@@ -227,36 +226,58 @@ def _run(argv, stop) -> int:
     warm_s = warm_up()
     conflict = guard.wait(executor, stop, max(SETTLE_S - warm_s, MIN_SPIN_S))
     if conflict is not None:
-        print(f'rig: {conflict}', file=sys.stderr)
-        return 2
+        return _refuse(conflict)
     if stop:
         return 0
-    writer = None
-    if record:
-        try:
-            writer = open_bag(config, None, None, run_id)
-        except RecordingError as error:
-            print(f'rig: {error}', file=sys.stderr)
-            return 2
+    try:
+        writer, live = _open_outputs(config, run_id, record)
+    except (RecordingError, ConfigError) as error:
+        return _refuse(error)
+    rig = RigNodes(config, writer=writer, run_id=run_id)
+    why, n, sent = _spin(executor, rig, live, guard, stop)
+    stopped = '' if why == 'done' else f' (stopped: {why})'
+    if writer is not None:
+        print(f'[rig] bag closed: {writer.path} ({n} messages; {sent} published on the '
+              f'recorded topics){stopped}', file=sys.stderr)
+    dropped = rig.simulator.runs.dropped + rig.device.runs.dropped
+    if dropped:
+        print(f'[rig] dropped {dropped} lockstep messages of other rig runs', file=sys.stderr)
+    if why not in ('done', 'SIGINT', 'SIGTERM'):     # an earlier rig showed up
+        return _refuse(why)
+    return 0
+
+
+def _refuse(why) -> int:
+    """Say why the rig cannot run (or stopped) in one line; return exit code 2."""
+    print(f'rig: {why}', file=sys.stderr)
+    return 2
+
+
+def _open_outputs(config, run_id: int, record: bool):
+    """Return the bag writer (None: no bag) and the live view (None: off)."""
+    writer = open_bag(config, None, None, run_id) if record else None
     live = None
     if config.live_view:    # Foxglove live view (nodes/live_view.py); port taken: exit 2
-        from .live_view import LiveViewNode     # here: it needs foxglove, only for the view
+        from .live_view import LiveViewNode     # local: it needs foxglove, only for the view
         try:
             live = LiveViewNode(config.live_view_port)
-        except ConfigError as error:
-            print(f'rig: {error}', file=sys.stderr)
+        except ConfigError:
             if writer is not None:
                 writer.close()
-            return 2
-    rig = RigNodes(config, writer=writer, run_id=run_id)
+            raise
+    return writer, live
+
+
+def _spin(executor, rig: RigNodes, live, guard, stop):
+    """Run the trials to the end or the stop; return why, messages recorded and published."""
     log = rig.simulator.get_logger()
     try:
         if live is not None:
             executor.add_node(live)
         for node in rig.nodes:
             executor.add_node(node)
-        if writer is not None:
-            log.info(f'recording to {writer.path} (run {run_id:016x})')
+        if rig.writer is not None:
+            log.info(f'recording to {rig.writer.path} (run {rig.run_id:016x})')
         why = rig.run_until_recorded(executor, stop, guard=guard)
     finally:
         n = sum(rig.sink.counts.values()) if rig.sink else 0
@@ -272,17 +293,7 @@ def _run(argv, stop) -> int:
         if live is not None:
             live.close()
         guard.destroy_node()
-    stopped = '' if why == 'done' else f' (stopped: {why})'
-    if writer is not None:
-        print(f'[rig] bag closed: {writer.path} ({n} messages; {sent} published on the '
-              f'recorded topics){stopped}', file=sys.stderr)
-    dropped = rig.simulator.runs.dropped + rig.device.runs.dropped
-    if dropped:
-        print(f'[rig] dropped {dropped} lockstep messages of other rig runs', file=sys.stderr)
-    if why not in ('done', 'SIGINT', 'SIGTERM'):     # an earlier rig showed up
-        print(f'rig: {why}', file=sys.stderr)
-        return 2
-    return 0
+    return why, n, sent
 
 
 if __name__ == '__main__':
