@@ -220,12 +220,63 @@ _P21 = 2.0 * 1.0 / (_C1 * (_C1 - 1.0))                     # z1 -> z2_next
 _P22 = 2.0 * (2.0 - _C1) / (1.0 - _C1) - 1.0               # z2 -> z2_next
 
 
+@njit_inline
+def _solve_collocation(t, y, h, p, aux, ws, fresh, eta):
+    """
+    Simplified Newton iterations on the stage equations, from the increments in ``ws.z``.
+
+    The Newton matrix's LU factors are in ``ws.lu``; ``fresh`` says whether its Jacobian was
+    formed at this step; ``eta`` is the error factor the previous step left.  Returns
+    (converged, iters, eta, slow): ``slow`` when a kept Jacobian converged too slowly (stale,
+    the iterate in ``ws.z`` is worth going on from), else a failure is a divergence.
+    """
+    m, piv, z, y1, y2, f1, f2, g = ws.lu, ws.piv, ws.z, ws.y1, ws.y2, ws.f1, ws.f2, ws.g
+    obs, tmp = ws.obs, ws.tmp
+    n = y.shape[0]
+    converged = False
+    slow = False
+    prev = np.inf
+    iters = 0
+    for _ in range(_NEWTON_MAXITER):
+        iters += 1
+        for i in range(n):
+            y1[i] = y[i] + z[i]
+            y2[i] = y[i] + z[n + i]
+        f(t + _C1 * h, y1, p, aux, f1, obs, tmp)
+        f(t + _C2 * h, y2, p, aux, f2, obs, tmp)
+        for i in range(n):
+            g[i] = -(z[i] - h * (_A11 * f1[i] + _A12 * f2[i]))
+            g[n + i] = -(z[n + i] - h * (_A21 * f1[i] + _A22 * f2[i]))
+        _lu_solve(m, piv, g)
+        err = 0.0
+        for i in range(2 * n):
+            z[i] += g[i]
+            e = abs(g[i]) / (_NEWTON_ATOL * _SCALE[i % n] + _NEWTON_RTOL * abs(z[i]))
+            # not (e <= err): a NaN increment makes err NaN (caught below); with
+            # e > err it was skipped and a NaN step could pass as converged
+            if not e <= err:
+                err = e
+        if not np.isfinite(err):
+            break
+        if iters > 1:
+            theta = err / prev
+            if theta > _DIVERGENCE_RATE:
+                break
+            if not fresh and theta > _STALE_RATE:
+                slow = True
+                break
+            eta = theta / (1.0 - theta)
+        if (iters > 1 and eta * err < 1.0) or err < 1e-3:
+            converged = True
+            break
+        prev = err
+    return converged, iters, eta, slow
+
+
 @njit
 def radau_step(t, y, h, p, aux, y_new, ws):
     """One Radau IIA step of size ``h`` from (t, y) into ``y_new``; False if Newton failed."""
-    m, piv, z, y1, y2, f1, f2, g, f0 = (ws.lu, ws.piv, ws.z, ws.y1, ws.y2, ws.f1, ws.f2,
-                                        ws.g, ws.f0)
-    obs, tmp = ws.obs, ws.tmp
+    m, piv, z, f0 = ws.lu, ws.piv, ws.z, ws.f0
     st = ws.flags
     n = y.shape[0]
     for _attempt in range(2):
@@ -252,43 +303,7 @@ def radau_step(t, y, h, p, aux, y_new, ws):
         # stop when the error left, estimated from the contraction rate theta as
         # eta |increment| with eta = theta / (1 - theta), is below the tolerance (RADAU5's test)
         eta = max(st[_W_ETA], 1e-16) ** 0.8
-        converged = False
-        slow = False
-        prev = np.inf
-        iters = 0
-        for _ in range(_NEWTON_MAXITER):
-            iters += 1
-            for i in range(n):
-                y1[i] = y[i] + z[i]
-                y2[i] = y[i] + z[n + i]
-            f(t + _C1 * h, y1, p, aux, f1, obs, tmp)
-            f(t + _C2 * h, y2, p, aux, f2, obs, tmp)
-            for i in range(n):
-                g[i] = -(z[i] - h * (_A11 * f1[i] + _A12 * f2[i]))
-                g[n + i] = -(z[n + i] - h * (_A21 * f1[i] + _A22 * f2[i]))
-            _lu_solve(m, piv, g)
-            err = 0.0
-            for i in range(2 * n):
-                z[i] += g[i]
-                e = abs(g[i]) / (_NEWTON_ATOL * _SCALE[i % n] + _NEWTON_RTOL * abs(z[i]))
-                # not (e <= err): a NaN increment makes err NaN (caught below); with
-                # e > err it was skipped and a NaN step could pass as converged
-                if not e <= err:
-                    err = e
-            if not np.isfinite(err):
-                break
-            if iters > 1:
-                theta = err / prev
-                if theta > _DIVERGENCE_RATE:
-                    break
-                if not fresh and theta > _STALE_RATE:
-                    slow = True
-                    break
-                eta = theta / (1.0 - theta)
-            if (iters > 1 and eta * err < 1.0) or err < 1e-3:
-                converged = True
-                break
-            prev = err
+        converged, iters, eta, slow = _solve_collocation(t, y, h, p, aux, ws, fresh, eta)
         if converged:
             for i in range(n):
                 y_new[i] = y[i] + z[n + i]

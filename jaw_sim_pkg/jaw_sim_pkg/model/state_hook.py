@@ -90,7 +90,8 @@ def kernels(hook):
     g_dyn = dict(vars(dynamics), _STATE_HOOK=True, _state_hook=hook)
     evaluate_into = _copy(dynamics.evaluate_into, g_dyn)
     g_int = dict(vars(integrator), evaluate_into=evaluate_into)
-    for name in ('f', 'record', 'jacobian', 'radau_step', 'advance'):
+    for name in ('f', 'record', 'jacobian', '_solve_collocation', 'radau_step',
+                 'advance'):
         g_int[name] = _copy(getattr(integrator, name), g_int)
     g_sim = dict(vars(simulate), _INTEGRATE_HOLD=True, advance=g_int['advance'],
                  record=g_int['record'])
