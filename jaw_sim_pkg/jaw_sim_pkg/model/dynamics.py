@@ -142,6 +142,156 @@ def evaluate(t, y, p, aux, dy, obs):
     evaluate_into(t, y, p, aux, dy, obs, np.empty(5))
 
 
+@njit_inline
+def closer_recruitment(t_rel, p, aux):
+    """The closers' recruitment [1]: constant in the paper; reflex and deactivation lower it."""
+    r_c = aux[L.CLOSER_RECRUITMENT]
+    if p[_RFX_D] != 0.0 and t_rel > p[_RFX_L]:
+        r_c *= 1.0 - p[_RFX_D] * (1.0 - math.exp(-(t_rel - p[_RFX_L]) / p[_RFX_T]))
+    if p[_DEA_D] != 0.0 and t_rel > 0.0:
+        r_c *= 1.0 - p[_DEA_D] * (1.0 - math.exp(-t_rel / p[_DEA_T]))
+    return r_c
+
+
+@njit_inline
+def sheet(l_muscle, v_muscle, l_fibre, v_fibre, l_rest, fmax, p):
+    """
+    One muscle's tendinous sheet: (length [m], lengthening velocity [m/s], force [N]).
+
+    The sheet takes the muscle's length ``l_muscle`` (velocity ``v_muscle``) less its fibres'.
+    """
+    l_sheet = l_muscle - l_fibre
+    v_sheet = v_muscle - v_fibre
+    return l_sheet, v_sheet, tendinous_sheet.force(l_sheet, v_sheet, l_rest, p[_T_EPS],
+                                                   p[_T_SHAPE], fmax, p[_T_DAMP], p[_T_LIN])
+
+
+@njit_inline
+def output_force(d, vm, xb, vb, bite_lost, p, aux):
+    """Foutput [N], the bite force in the tooth suspension; 0 once the free jaw lost its bite."""
+    if bite_lost:
+        return 0.0
+    return tooth_suspension.force(aux[L.SUSPENSION_PRECOMPRESSION] + d - xb, p[_K_TS], vm - vb,
+                                  p[_TS_C])
+
+
+@njit_inline
+def apply_state_hook(t, y, p, aux, flags, rigid, closer, opener, f_out, r_c, r_o, tmp):
+    """
+    Call a plug-in's state hook: (force on the mandible, on the bar [N], r_c, r_o) after it.
+
+    ``closer`` and ``opener`` are each muscle's (sheet length, its velocity, sheet force); a
+    rigid closer sheet's force is its fibres' (at the recruitment before the hook).
+    """
+    lt_c, ltd_c, ft_c, lf_c, vf_c = closer
+    lt_o, ltd_o, ft_o = opener
+    hm = aux[_HOOK_M:_HOOK_M + _HOOK_N_M]
+    if rigid:
+        ft_c = fibre_force(lf_c, vf_c, aux[L.CLOSER_FIBRE_STATIC], r_c, aux[L.CLOSER_VMAX],
+                           aux[L.CLOSER_K], p[_C_FMAX], p[_C_LOPT], p, flags, tmp)
+    hm[0] = lt_c
+    hm[1] = ltd_c
+    hm[2] = ft_c
+    hm[3] = lt_o
+    hm[4] = ltd_o
+    hm[5] = ft_o
+    hm[6] = f_out
+    hm[7] = aux[L.CLOSER_FIBRE_STATIC]
+    hm[8] = aux[L.OPENER_FIBRE_STATIC]
+    ho = aux[_HOOK_OUT:_HOOK_OUT + 4]
+    ho[0] = 0.0
+    ho[1] = 0.0
+    ho[2] = 1.0
+    ho[3] = 1.0
+    _state_hook(t - aux[L.T_RELEASE], y, hm, aux[_HOOK_Q:], ho)
+    return ho[0], ho[1], r_c * ho[2], r_o * ho[3]
+
+
+@njit_inline
+def resistance_or_hold(t, xb, vb, f_out, bar_free, p, aux, out5):
+    """Fresistance [N], components in ``out5``; held, the solenoid takes what the bite gives."""
+    if bar_free:
+        return resistance(t, xb, vb, p, aux, out5)
+    out5[0] = f_out
+    out5[1] = 0.0
+    out5[2] = 0.0
+    out5[3] = 0.0
+    out5[4] = 0.0
+    return f_out
+
+
+@njit_inline
+def accelerations(y, rigid, bar_free, ft_c, ff_c, ft_o, ff_o, f_out, f_ext, f_res, f_bar, p, dy):
+    """
+    The state derivative into ``dy`` from the forces [N]; returns the mandible's [m/s2].
+
+    ``ft`` are the sheet forces, ``ff`` the fibre forces; a rigid closer sheet moves the
+    closers' internal mass with the mandible.
+    """
+    vm = y[L.MANDIBLE_VELOCITY]
+    if rigid:
+        a_m = (ft_c - ft_o - f_out - f_ext) / (p[_M_MAND] + p[_C_M])
+        dy[L.CLOSER_FIBRE_LENGTH] = -vm
+        dy[L.CLOSER_FIBRE_VELOCITY] = -a_m
+    else:
+        a_m = (ft_c - ft_o - f_out - f_ext) / p[_M_MAND]
+        dy[L.CLOSER_FIBRE_LENGTH] = y[L.CLOSER_FIBRE_VELOCITY]
+        dy[L.CLOSER_FIBRE_VELOCITY] = (ft_c - ff_c) / p[_C_M]
+    dy[L.MANDIBLE_POSITION] = vm
+    dy[L.MANDIBLE_VELOCITY] = a_m
+    if bar_free:
+        dy[L.LOWER_BAR_POSITION] = y[L.LOWER_BAR_VELOCITY]
+        dy[L.LOWER_BAR_VELOCITY] = (f_out - f_res - f_bar) / p[_M_BAR]
+    else:
+        dy[L.LOWER_BAR_POSITION] = 0.0
+        dy[L.LOWER_BAR_VELOCITY] = 0.0
+    dy[L.OPENER_FIBRE_LENGTH] = y[L.OPENER_FIBRE_VELOCITY]
+    dy[L.OPENER_FIBRE_VELOCITY] = (ft_o - ff_o) / p[_O_M]
+    return a_m
+
+
+# the channels of one muscle, from its active force on (layout.CHANNELS); the openers' the same
+_MUSCLE_CHANNELS = ('active_force_n', 'passive_force_n', 'tendon_force_n', 'fibre_length_m',
+                    'fibre_velocity_m_s', 'tendon_length_m', 'tendon_velocity_m_s',
+                    'isometric_active_force_n')
+_CLOSER_CH, _OPENER_CH = L.CH['closer_active_force_n'], L.CH['opener_active_force_n']
+assert all(L.CHANNELS[_CLOSER_CH + i] == 'closer_' + c
+           and L.CHANNELS[_OPENER_CH + i] == 'opener_' + c for i, c in enumerate(_MUSCLE_CHANNELS))
+
+
+@njit_inline
+def record_muscle(obs, first, fibre3, ft, lf, vf, lt, ltd):
+    """One muscle's 8 channels from ``obs[first]`` on; ``fibre3`` as ``fibre_force`` left it."""
+    obs[first] = fibre3[0]
+    obs[first + 1] = fibre3[1]
+    obs[first + 2] = ft
+    obs[first + 3] = lf
+    obs[first + 4] = vf
+    obs[first + 5] = lt
+    obs[first + 6] = ltd
+    obs[first + 7] = fibre3[2]
+
+
+@njit_inline
+def record_jaw(obs, t, y, f_out, f_res, device5, a_m, released, r_c, r_o):
+    """The channels of the jaw, the device and the recruitment (all but the muscles')."""
+    obs[0] = t
+    obs[1] = f_out
+    obs[2] = f_res
+    obs[3] = device5[1]
+    obs[4] = device5[2]
+    obs[5] = device5[3]
+    obs[6] = device5[4]
+    obs[7] = y[L.MANDIBLE_POSITION]
+    obs[8] = y[L.MANDIBLE_VELOCITY]
+    obs[9] = y[L.LOWER_BAR_POSITION]
+    obs[10] = y[L.LOWER_BAR_VELOCITY]
+    obs[27] = a_m
+    obs[28] = 1.0 if released else 0.0
+    obs[29] = r_c
+    obs[30] = r_o
+
+
 @njit
 def evaluate_into(t, y, p, aux, dy, obs, tmp):
     """
@@ -154,18 +304,12 @@ def evaluate_into(t, y, p, aux, dy, obs, tmp):
     released = aux[L.RELEASED] > 0.5
     free_jaw = (flags & L.FREE_JAW) != 0
     rigid = (flags & L.RIGID_CLOSER_TENDON) != 0
+    bar_free = released and not free_jaw
     d = y[L.MANDIBLE_POSITION]
     vm = y[L.MANDIBLE_VELOCITY]
-    xb = y[L.LOWER_BAR_POSITION]
-    vb = y[L.LOWER_BAR_VELOCITY]
     t_rel = t - aux[L.T_RELEASE] if released else 0.0
 
-    # closer recruitment: constant in the paper; reflex and deactivation mechanisms lower it
-    r_c = aux[L.CLOSER_RECRUITMENT]
-    if p[_RFX_D] != 0.0 and t_rel > p[_RFX_L]:
-        r_c *= 1.0 - p[_RFX_D] * (1.0 - math.exp(-(t_rel - p[_RFX_L]) / p[_RFX_T]))
-    if p[_DEA_D] != 0.0 and t_rel > 0.0:
-        r_c *= 1.0 - p[_DEA_D] * (1.0 - math.exp(-t_rel / p[_DEA_T]))
+    r_c = closer_recruitment(t_rel, p, aux)
     r_o = aux[L.OPENER_RECRUITMENT]
     f_ext = 0.0
     if aux[L.HAS_TABLES] > 0.5 and released:
@@ -184,127 +328,37 @@ def evaluate_into(t, y, p, aux, dy, obs, tmp):
     else:
         lf_c = y[L.CLOSER_FIBRE_LENGTH]
         vf_c = y[L.CLOSER_FIBRE_VELOCITY]
-        lt_c = lc_mtu - lf_c
-        ltd_c = -vm - vf_c
-        ft_c = tendinous_sheet.force(lt_c, ltd_c, p[_C_LTS], p[_T_EPS], p[_T_SHAPE], p[_C_FMAX],
-                                     p[_T_DAMP], p[_T_LIN])
-
+        lt_c, ltd_c, ft_c = sheet(lc_mtu, -vm, lf_c, vf_c, p[_C_LTS], p[_C_FMAX], p)
     # openers: lengthen 1:1 with closing, less what the hyoid (their origin) follows
     follow = 1.0 - p[_HYOID]
-    lo_mtu = aux[L.OPENER_MTU_STATIC] + follow * d
     lf_o = y[L.OPENER_FIBRE_LENGTH]
     vf_o = y[L.OPENER_FIBRE_VELOCITY]
-    lt_o = lo_mtu - lf_o
-    ltd_o = follow * vm - vf_o
-    ft_o = tendinous_sheet.force(lt_o, ltd_o, p[_O_LTS], p[_T_EPS], p[_T_SHAPE], p[_O_FMAX],
-                                 p[_T_DAMP], p[_T_LIN])
+    lt_o, ltd_o, ft_o = sheet(aux[L.OPENER_MTU_STATIC] + follow * d, follow * vm, lf_o, vf_o,
+                              p[_O_LTS], p[_O_FMAX], p)
 
-    # bite force in the tooth suspension; the free jaw loses its bite at the release
-    if free_jaw and released:
-        f_out = 0.0
-    else:
-        f_out = tooth_suspension.force(aux[L.SUSPENSION_PRECOMPRESSION] + d - xb, p[_K_TS],
-                                       vm - vb, p[_TS_C])
-
+    xb = y[L.LOWER_BAR_POSITION]
+    vb = y[L.LOWER_BAR_VELOCITY]
+    f_out = output_force(d, vm, xb, vb, free_jaw and released, p, aux)
     f_bar = 0.0
-    if _STATE_HOOK:
-        # a plug-in's state hook (model.state_hook): it sees the state, the sheets and the
-        # muscle forces, then adds forces and scales the recruitment (compiled in only when a
-        # hooked kernel is built; this branch is gone from the plain kernel)
-        hm = aux[_HOOK_M:_HOOK_M + _HOOK_N_M]
-        if rigid:
-            ft_c = fibre_force(lf_c, vf_c, aux[L.CLOSER_FIBRE_STATIC], r_c, aux[L.CLOSER_VMAX],
-                               aux[L.CLOSER_K], p[_C_FMAX], p[_C_LOPT], p, flags, tmp)
-        hm[0] = lt_c
-        hm[1] = ltd_c
-        hm[2] = ft_c
-        hm[3] = lt_o
-        hm[4] = ltd_o
-        hm[5] = ft_o
-        hm[6] = f_out
-        hm[7] = aux[L.CLOSER_FIBRE_STATIC]
-        hm[8] = aux[L.OPENER_FIBRE_STATIC]
-        ho = aux[_HOOK_OUT:_HOOK_OUT + 4]
-        ho[0] = 0.0
-        ho[1] = 0.0
-        ho[2] = 1.0
-        ho[3] = 1.0
-        _state_hook(t - aux[L.T_RELEASE], y, hm, aux[_HOOK_Q:], ho)
-        f_ext += ho[0]
-        f_bar = ho[1]
-        r_c *= ho[2]
-        r_o *= ho[3]
+    if _STATE_HOOK:     # compiled in only when a hooked kernel is built (``model.state_hook``)
+        f_hook, f_bar, r_c, r_o = apply_state_hook(t, y, p, aux, flags, rigid,
+                                                   (lt_c, ltd_c, ft_c, lf_c, vf_c),
+                                                   (lt_o, ltd_o, ft_o), f_out, r_c, r_o, tmp)
+        f_ext += f_hook
 
     ff_c = fibre_force(lf_c, vf_c, aux[L.CLOSER_FIBRE_STATIC], r_c, aux[L.CLOSER_VMAX],
                        aux[L.CLOSER_K], p[_C_FMAX], p[_C_LOPT], p, flags, tmp)
-    act_c, pas_c, iso_c = tmp[0], tmp[1], tmp[2]
     if rigid:
         ft_c = ff_c
+    record_muscle(obs, _CLOSER_CH, tmp, ft_c, lf_c, vf_c, lt_c, ltd_c)
     ff_o = fibre_force(lf_o, vf_o, aux[L.OPENER_FIBRE_STATIC], r_o, aux[L.OPENER_VMAX],
                        aux[L.OPENER_K], p[_O_FMAX], p[_O_LOPT], p, flags, tmp)
-    act_o, pas_o, iso_o = tmp[0], tmp[1], tmp[2]
+    record_muscle(obs, _OPENER_CH, tmp, ft_o, lf_o, vf_o, lt_o, ltd_o)
 
-    # resistance of the device
-    if released and not free_jaw:
-        f_res = resistance(t, xb, vb, p, aux, tmp)
-    else:
-        f_res = f_out   # held: the solenoid takes whatever the bite gives
-        tmp[0] = f_res
-        tmp[1] = 0.0
-        tmp[2] = 0.0
-        tmp[3] = 0.0
-        tmp[4] = 0.0
-
-    if rigid:
-        a_m = (ft_c - ft_o - f_out - f_ext) / (p[_M_MAND] + p[_C_M])
-        dy[L.CLOSER_FIBRE_LENGTH] = -vm
-        dy[L.CLOSER_FIBRE_VELOCITY] = -a_m
-    else:
-        a_m = (ft_c - ft_o - f_out - f_ext) / p[_M_MAND]
-        dy[L.CLOSER_FIBRE_LENGTH] = vf_c
-        dy[L.CLOSER_FIBRE_VELOCITY] = (ft_c - ff_c) / p[_C_M]
-    dy[L.MANDIBLE_POSITION] = vm
-    dy[L.MANDIBLE_VELOCITY] = a_m
-    if released and not free_jaw:
-        dy[L.LOWER_BAR_POSITION] = vb
-        dy[L.LOWER_BAR_VELOCITY] = (f_out - f_res - f_bar) / p[_M_BAR]
-    else:
-        dy[L.LOWER_BAR_POSITION] = 0.0
-        dy[L.LOWER_BAR_VELOCITY] = 0.0
-    dy[L.OPENER_FIBRE_LENGTH] = vf_o
-    dy[L.OPENER_FIBRE_VELOCITY] = (ft_o - ff_o) / p[_O_M]
-
-    obs[0] = t
-    obs[1] = f_out
-    obs[2] = f_res
-    obs[3] = tmp[1]
-    obs[4] = tmp[2]
-    obs[5] = tmp[3]
-    obs[6] = tmp[4]
-    obs[7] = d
-    obs[8] = vm
-    obs[9] = xb
-    obs[10] = vb
-    obs[11] = act_c
-    obs[12] = pas_c
-    obs[13] = ft_c
-    obs[14] = lf_c
-    obs[15] = vf_c
-    obs[16] = lt_c
-    obs[17] = ltd_c
-    obs[18] = iso_c
-    obs[19] = act_o
-    obs[20] = pas_o
-    obs[21] = ft_o
-    obs[22] = lf_o
-    obs[23] = vf_o
-    obs[24] = lt_o
-    obs[25] = ltd_o
-    obs[26] = iso_o
-    obs[27] = a_m
-    obs[28] = 1.0 if released else 0.0
-    obs[29] = r_c
-    obs[30] = r_o
+    f_res = resistance_or_hold(t, xb, vb, f_out, bar_free, p, aux, tmp)
+    a_m = accelerations(y, rigid, bar_free, ft_c, ff_c, ft_o, ff_o, f_out, f_ext, f_res, f_bar,
+                        p, dy)
+    record_jaw(obs, t, y, f_out, f_res, tmp, a_m, released, r_c, r_o)
 
 
 @njit

@@ -88,8 +88,9 @@ def kernels(hook):
     if key in _KERNELS and _KERNELS[key][0] is hook:
         return _KERNELS[key][1]
     g_dyn = dict(vars(dynamics), _STATE_HOOK=True, _state_hook=hook)
-    evaluate_into = _copy(dynamics.evaluate_into, g_dyn)
-    g_int = dict(vars(integrator), evaluate_into=evaluate_into)
+    for name in ('apply_state_hook', 'evaluate_into'):
+        g_dyn[name] = _copy(getattr(dynamics, name), g_dyn)
+    g_int = dict(vars(integrator), evaluate_into=g_dyn['evaluate_into'])
     for name in ('f', 'record', 'jacobian', '_solve_collocation', 'radau_step',
                  'advance'):
         g_int[name] = _copy(getattr(integrator, name), g_int)
