@@ -31,7 +31,7 @@ import numpy as np
 
 from . import layout as L
 from . import simd_rhs as R
-from ._jit import njit
+from ._jit import njit, njit_inline
 from .integrator import (_A11, _A12, _A21, _A22, _C1, _C2, _DIVERGENCE_RATE, _NEWTON_ATOL,
                          _NEWTON_MAXITER, _NEWTON_RTOL, _P11, _P12, _P21, _P22,
                          _REFRESH_ITERATIONS, _SCALE, _STALE_RATE, SPLIT_LEVELS, _lu_solve,
@@ -188,6 +188,39 @@ def _solve_all(LUS, G):
             G[i, b] = G[i, b] / LUS[i, i, b]
 
 
+@njit_inline
+def _iterate_on(j, b, fresh, G, Z, prev, eta, iters, conv, slow):
+    """
+    Add lane b's Newton increment (G[:, b]) to Z and test it; True while the lane iterates on.
+
+    ``j`` is its position in ``lanes``; ``conv[j]`` and ``slow[j]`` as in the scalar step.
+    """
+    iters[j] += 1
+    err = 0.0
+    for i in range(N2):
+        Z[i, b] += G[i, b]
+        e = abs(G[i, b]) / (_NEWTON_ATOL * _SCALE[i % N] + _NEWTON_RTOL * abs(Z[i, b]))
+        # not (e <= err): a NaN increment makes err NaN (caught below); with
+        # e > err it was skipped and a NaN step could pass as converged
+        if not e <= err:
+            err = e
+    if not np.isfinite(err):
+        return False
+    if iters[j] > 1:
+        theta = err / prev[j]
+        if theta > _DIVERGENCE_RATE:
+            return False
+        if not fresh and theta > _STALE_RATE:
+            slow[j] = True
+            return False
+        eta[j] = theta / (1.0 - theta)
+    if (iters[j] > 1 and eta[j] * err < 1.0) or err < 1e-3:
+        conv[j] = True
+        return False
+    prev[j] = err
+    return True
+
+
 @njit
 def _newton(general, lanes, m, fresh, TB, HB, YC, Z, ST_ETA, C, AUX, LU, LUS, PIV, G, ys, dy,
             obs, w, conv, slow, iters, eta_out):
@@ -241,37 +274,56 @@ def _newton(general, lanes, m, fresh, TB, HB, YC, Z, ST_ETA, C, AUX, LU, LUS, PI
         n_next = 0
         for q in range(n_act):
             j = act[q]
-            b = sub[q]
-            iters[j] += 1
-            err = 0.0
-            for i in range(N2):
-                Z[i, b] += G[i, b]
-                e = abs(G[i, b]) / (_NEWTON_ATOL * _SCALE[i % N] + _NEWTON_RTOL * abs(Z[i, b]))
-                # not (e <= err): a NaN increment makes err NaN (caught below); with
-                # e > err it was skipped and a NaN step could pass as converged
-                if not e <= err:
-                    err = e
-            if not np.isfinite(err):
-                continue
-            if iters[j] > 1:
-                theta = err / prev[j]
-                if theta > _DIVERGENCE_RATE:
-                    continue
-                if not fresh[j] and theta > _STALE_RATE:
-                    slow[j] = True
-                    continue
-                eta[j] = theta / (1.0 - theta)
-            if (iters[j] > 1 and eta[j] * err < 1.0) or err < 1e-3:
-                conv[j] = True
-                continue
-            prev[j] = err
-            run[n_next] = j
-            n_next += 1
+            if _iterate_on(j, sub[q], fresh[j], G, Z, prev, eta, iters, conv, slow):
+                run[n_next] = j
+                n_next += 1
         for q in range(n_next):
             act[q] = run[q]
         n_act = n_next
     for j in range(m):
         eta_out[j] = eta[j]
+
+
+@njit_inline
+def _start(b, h, fresh, ST, F0, JAC, LU, LUS, PIV, Z):
+    """
+    Lane b's Newton matrix for a step ``h`` (also lane-innermost in LUS) and first guess in Z.
+
+    As ``integrator.radau_step`` before its iterations; False if the matrix is singular.
+    """
+    if ST[b, 1] != h:
+        if not _newton_matrix(h, JAC[b], LU[b], PIV[b]):
+            ST[b, 0] = 0.0
+            ST[b, 2] = np.nan
+            return False
+        ST[b, 1] = h
+        for i in range(N2):
+            for k in range(N2):
+                LUS[i, k, b] = LU[b, i, k]
+    if ST[b, 2] != h:
+        if fresh:
+            for i in range(N):
+                Z[i, b] = _C1 * h * F0[i, b]
+                Z[N + i, b] = _C2 * h * F0[i, b]
+        else:
+            for i in range(N2):
+                Z[i, b] = 0.0
+    return True
+
+
+@njit_inline
+def _accept(b, h, eta, iters, ST, YC, YN, Z):
+    """Lane b's converged step into YN, the next step's predictor into Z, its reuse state."""
+    for i in range(N):
+        YN[i, b] = YC[i, b] + Z[N + i, b]
+    for i in range(N):
+        z1, z2 = Z[i, b], Z[N + i, b]
+        Z[i, b] = _P11 * z1 + _P12 * z2
+        Z[N + i, b] = _P21 * z1 + _P22 * z2
+    ST[b, 2] = h
+    ST[b, 3] = eta
+    if iters > _REFRESH_ITERATIONS:
+        ST[b, 0] = 0.0
 
 
 @njit
@@ -314,24 +366,8 @@ def _radau(general, lanes, m, TB, HB, YC, YN, Z, ST, F0, F0_AT, JAC, LU, LUS, PI
         keep = 0
         for q in range(n_pend):
             b = pend[q]
-            h = HB[b]
-            if ST[b, 1] != h:
-                if not _newton_matrix(h, JAC[b], LU[b], PIV[b]):
-                    ST[b, 0] = 0.0
-                    ST[b, 2] = np.nan
-                    continue        # ok stays False
-                ST[b, 1] = h
-                for i in range(N2):
-                    for k in range(N2):
-                        LUS[i, k, b] = LU[b, i, k]
-            if ST[b, 2] != h:
-                if fresh[q]:
-                    for i in range(N):
-                        Z[i, b] = _C1 * h * F0[i, b]
-                        Z[N + i, b] = _C2 * h * F0[i, b]
-                else:
-                    for i in range(N2):
-                        Z[i, b] = 0.0
+            if not _start(b, HB[b], fresh[q], ST, F0, JAC, LU, LUS, PIV, Z):
+                continue        # a singular Newton matrix: ok stays False
             pend[keep] = b
             fresh[keep] = fresh[q]
             ppos[keep] = ppos[q]
@@ -342,18 +378,8 @@ def _radau(general, lanes, m, TB, HB, YC, YN, Z, ST, F0, F0_AT, JAC, LU, LUS, PI
         keep = 0
         for q in range(n_pend):
             b = pend[q]
-            h = HB[b]
             if conv[q]:
-                for i in range(N):
-                    YN[i, b] = YC[i, b] + Z[N + i, b]
-                for i in range(N):
-                    z1, z2 = Z[i, b], Z[N + i, b]
-                    Z[i, b] = _P11 * z1 + _P12 * z2
-                    Z[N + i, b] = _P21 * z1 + _P22 * z2
-                ST[b, 2] = h
-                ST[b, 3] = eta[q]
-                if iters[q] > _REFRESH_ITERATIONS:
-                    ST[b, 0] = 0.0
+                _accept(b, HB[b], eta[q], iters[q], ST, YC, YN, Z)
                 ok[ppos[q]] = True
                 continue
             if not slow[q]:
