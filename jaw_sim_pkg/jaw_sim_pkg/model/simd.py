@@ -447,11 +447,12 @@ def _advance(general, lanes, m, t, h, first_level, Y, YC, YN, Z, ST, F0, F0_AT, 
 
 
 @njit
-def _run(general, C, AUX, Y0, dt, n_sub, n_static, release_level, after_impact_s, t_max_s, OUT,
-         SUM):
-    """All trials of a batch together; OUT and SUM as ``simulate._run`` fills them per trial."""
-    nb = Y0.shape[0]
-    Y = np.ascontiguousarray(Y0.T)
+def _workspace(nb):
+    """
+    The lanes' scratch and reuse state (``integrator.Workspace``, one column per lane).
+
+    Returns (YC, YN, Z, ST, F0, F0_AT, JAC, LU, LUS, PIV, G, TB, HB, ys, dy, obs, w).
+    """
     YC = np.empty((N, nb))
     YN = np.empty((N, nb))
     Z = np.zeros((N2, nb))
@@ -473,9 +474,18 @@ def _run(general, C, AUX, Y0, dt, n_sub, n_static, release_level, after_impact_s
     dy = np.empty((N, cap))
     obs = np.empty((L.N_CHANNELS, cap))
     w = np.zeros(R.W_ROWS * R.CAP)
-    alive = np.arange(nb)
-    trial_of = np.arange(nb)
-    ok_step = np.empty(nb, dtype=np.bool_)
+    return YC, YN, Z, ST, F0, F0_AT, JAC, LU, LUS, PIV, G, TB, HB, ys, dy, obs, w
+
+
+@njit
+def _start_trials(C, AUX, ST, SUM, t_max_s):
+    """
+    Every lane held, with no Jacobian, no impact yet and converged so far (in SUM).
+
+    Returns (t_end, i_pos, i_vel, free_jaw): each trial's end [s] until its impact, the state
+    slots whose crossing of the travel is the impact, and whether the jaw is free.
+    """
+    nb = ST.shape[0]
     for b in range(nb):
         ST[b, 0] = 0.0
         ST[b, 1] = np.nan
@@ -494,6 +504,42 @@ def _run(general, C, AUX, Y0, dt, n_sub, n_static, release_level, after_impact_s
         i_vel[b] = L.MANDIBLE_VELOCITY if free_jaw[b] else L.LOWER_BAR_VELOCITY
         AUX[L.RELEASED, b] = 0.0
         C[R.RELEASED_ROW, b] = 0.0
+    return t_end, i_pos, i_vel, free_jaw
+
+
+@njit_inline
+def _release(C, AUX, ST, F0_AT):
+    """The solenoid lets go in every lane: the equations change (``integrator.invalidate``)."""
+    for b in range(ST.shape[0]):
+        AUX[L.RELEASED, b] = 1.0
+        C[R.RELEASED_ROW, b] = 1.0
+        ST[b, 0] = 0.0
+        ST[b, 1] = np.nan
+        ST[b, 2] = np.nan
+        F0_AT[b] = np.nan
+
+
+@njit_inline
+def _impact(b, ts, h, i_pos, i_vel, Y, YN, AUX, SUM):
+    """Lane b's impact within the step (ts, ts + h): its time [s] and velocity [m/s] in SUM."""
+    x0, x1 = Y[i_pos, b], YN[i_pos, b]
+    v0, v1 = Y[i_vel, b], YN[i_vel, b]
+    s_ = hermite_crossing(x0, x1, v0, v1, h, AUX[L.TRAVEL, b])
+    SUM[b, 1] = ts + s_ * h
+    SUM[b, 2] = v0 + s_ * (v1 - v0)
+
+
+@njit
+def _run(general, C, AUX, Y0, dt, n_sub, n_static, release_level, after_impact_s, t_max_s, OUT,
+         SUM):
+    """All trials of a batch together; OUT and SUM as ``simulate._run`` fills them per trial."""
+    nb = Y0.shape[0]
+    Y = np.ascontiguousarray(Y0.T)
+    YC, YN, Z, ST, F0, F0_AT, JAC, LU, LUS, PIV, G, TB, HB, ys, dy, obs, w = _workspace(nb)
+    alive = np.arange(nb)
+    trial_of = np.arange(nb)
+    ok_step = np.empty(nb, dtype=np.bool_)
+    t_end, i_pos, i_vel, free_jaw = _start_trials(C, AUX, ST, SUM, t_max_s)
     h = dt / n_sub
     max_rows = OUT.shape[1]
     t0 = -n_static * dt
@@ -505,13 +551,7 @@ def _run(general, C, AUX, Y0, dt, n_sub, n_static, release_level, after_impact_s
     while row < max_rows and n_alive > 0:
         t_k = t0 + k * dt
         if k == n_static:
-            for b in range(nb):
-                AUX[L.RELEASED, b] = 1.0
-                C[R.RELEASED_ROW, b] = 1.0
-                ST[b, 0] = 0.0          # integrator.invalidate
-                ST[b, 1] = np.nan
-                ST[b, 2] = np.nan
-                F0_AT[b] = np.nan
+            _release(C, AUX, ST, F0_AT)
         if k < n_static:
             k += 1
             _record(general, t0 + k * dt, alive, n_alive, Y, C, AUX, F0, F0_AT, OUT, row,
@@ -532,11 +572,7 @@ def _run(general, C, AUX, Y0, dt, n_sub, n_static, release_level, after_impact_s
                     continue
                 if AUX[L.RELEASED, b] > 0.5 and np.isnan(SUM[b, 1]) \
                         and YN[i_pos[b], b] >= AUX[L.TRAVEL, b]:
-                    x0, x1 = Y[i_pos[b], b], YN[i_pos[b], b]
-                    v0, v1 = Y[i_vel[b], b], YN[i_vel[b], b]
-                    s_ = hermite_crossing(x0, x1, v0, v1, h, AUX[L.TRAVEL, b])
-                    SUM[b, 1] = ts + s_ * h
-                    SUM[b, 2] = v0 + s_ * (v1 - v0)
+                    _impact(b, ts, h, i_pos[b], i_vel[b], Y, YN, AUX, SUM)
                     t_end[b] = min(t_max_s, SUM[b, 1] + (0.0 if free_jaw[b] else after_impact_s))
                 for i in range(N):
                     Y[i, b] = YN[i, b]
