@@ -144,7 +144,7 @@ def evaluate(t, y, p, aux, dy, obs):
 
 @njit_inline
 def closer_recruitment(t_rel, p, aux):
-    """The closers' recruitment [1]: constant in the paper; reflex and deactivation lower it."""
+    """Return the closers' recruitment [1]: the paper's, less a reflex's or deactivation's."""
     r_c = aux[L.CLOSER_RECRUITMENT]
     if p[_RFX_D] != 0.0 and t_rel > p[_RFX_L]:
         r_c *= 1.0 - p[_RFX_D] * (1.0 - math.exp(-(t_rel - p[_RFX_L]) / p[_RFX_T]))
@@ -223,7 +223,7 @@ def resistance_or_hold(t, xb, vb, f_out, bar_free, p, aux, out5):
 @njit_inline
 def accelerations(y, rigid, bar_free, ft_c, ff_c, ft_o, ff_o, f_out, f_ext, f_res, f_bar, p, dy):
     """
-    The state derivative into ``dy`` from the forces [N]; returns the mandible's [m/s2].
+    Write the state derivative into ``dy`` from the forces [N]; return the mandible's [m/s2].
 
     ``ft`` are the sheet forces, ``ff`` the fibre forces; a rigid closer sheet moves the
     closers' internal mass with the mandible.
@@ -274,7 +274,7 @@ def record_muscle(obs, first, fibre3, ft, lf, vf, lt, ltd):
 
 @njit_inline
 def record_jaw(obs, t, y, f_out, f_res, device5, a_m, released, r_c, r_o):
-    """The channels of the jaw, the device and the recruitment (all but the muscles')."""
+    """Record the channels of the jaw, the device and the recruitment (all but the muscles')."""
     obs[0] = t
     obs[1] = f_out
     obs[2] = f_res

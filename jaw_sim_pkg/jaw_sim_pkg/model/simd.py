@@ -449,7 +449,7 @@ def _advance(general, lanes, m, t, h, first_level, Y, YC, YN, Z, ST, F0, F0_AT, 
 @njit
 def _workspace(nb):
     """
-    The lanes' scratch and reuse state (``integrator.Workspace``, one column per lane).
+    Allocate the lanes' scratch and reuse state (``integrator.Workspace``, a column per lane).
 
     Returns (YC, YN, Z, ST, F0, F0_AT, JAC, LU, LUS, PIV, G, TB, HB, ys, dy, obs, w).
     """
@@ -509,7 +509,7 @@ def _start_trials(C, AUX, ST, SUM, t_max_s):
 
 @njit_inline
 def _release(C, AUX, ST, F0_AT):
-    """The solenoid lets go in every lane: the equations change (``integrator.invalidate``)."""
+    """Release every lane: the solenoid lets go, the equations change (``invalidate``)."""
     for b in range(ST.shape[0]):
         AUX[L.RELEASED, b] = 1.0
         C[R.RELEASED_ROW, b] = 1.0
