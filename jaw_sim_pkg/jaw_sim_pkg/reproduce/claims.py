@@ -266,23 +266,23 @@ def compute(params=None, trials=None) -> list[Claim]:
     return tab.rows
 
 
+def _static(tr, ch):
+    """Return a channel's value in the static bite (the release row)."""
+    return tr[ch][_release_row(tr)]
+
+
 def _device_claims(tab, p, by):
+    """R1-R4 (the muscles' forces before and after unloading), then R5-R7, R9, R17-R22."""
     ref, ref40 = by[REF.label], by[REF_40.label]
     ref245 = by[MO_GRID_100[0].label]
-    lopt_c = p[INDEX['closer_optimal_fibre_length']]
-    lopt_o = p[INDEX['opener_optimal_fibre_length']]
-
-    def static(tr, ch):
-        return tr[ch][_release_row(tr)]
-
     period = suspension_period_s(p)
 
     def at13(ch):
         return period_mean(ref, ch, T_FIG7_S, period)
 
     def share(tr):
-        act = static(tr, 'closer_active_force_n')
-        return 100.0 * act / (act + static(tr, 'closer_passive_force_n'))
+        act = _static(tr, 'closer_active_force_n')
+        return 100.0 * act / (act + _static(tr, 'closer_passive_force_n'))
 
     t_imp = ref.impact_time_s
     n13 = (f'mean over 13 ms +- half a period of the {1.0 / period:.0f} Hz mandible/bar '
@@ -295,15 +295,15 @@ def _device_claims(tab, p, by):
     tab.value('R2', 'Foutput at the end of the Fig. 7 trial ("drops from 98 to 9 N within '
               '13 ms"), 100 N / MO 33.5 / TD 3.7', 9.0, 0, at13('f_output_n'), 'N', n13)
     tab.value('R3a', 'closer active force before unloading, 100 N / MO 33.5', 84.0, 0,
-              static(ref, 'closer_active_force_n'), 'N')
+              _static(ref, 'closer_active_force_n'), 'N')
     tab.value('R3b', 'closer active force at the end of the Fig. 7 trial, 100 N / MO 33.5', 4.0,
               0, at13('closer_active_force_n'), 'N', n13)
     tab.value('R3c', 'closer passive force before unloading, 100 N / MO 33.5 ("~20 N" in the '
-              'appendix)', 19.0, 0, static(ref, 'closer_passive_force_n'), 'N')
+              'appendix)', 19.0, 0, _static(ref, 'closer_passive_force_n'), 'N')
     tab.value('R3d', 'closer passive force at the end of the Fig. 7 trial, 100 N / MO 33.5',
               15.0, 0, at13('closer_passive_force_n'), 'N', n13)
     tab.value('R3e', 'closer active force before unloading, 100 N / MO 24.5', 97.0, 0,
-              static(ref245, 'closer_active_force_n'), 'N')
+              _static(ref245, 'closer_active_force_n'), 'N')
     tab.value('R3f', 'closer active force at the end of the movement, 100 N / MO 24.5', 9.0, 0,
               ref245.value_at_impact('closer_active_force_n'), 'N', nimp)
     tab.within('R4b', 'opener active force at the end of the Fig. 7 trial, MO 33.5 (from 5 N): '
@@ -313,7 +313,18 @@ def _device_claims(tab, p, by):
                'stated to the newton)')
     tab.value('R4c', 'opener active force at the end of the movement, MO 24.5 (from 5 N)', 8.0,
               0, ref245.value_at_impact('opener_active_force_n'), 'N', nimp)
-    dlf = static(ref, 'closer_fibre_length_m') - ref.value_at_impact('closer_fibre_length_m')
+    _fibre_claims(tab, p, by, nimp)
+    _r9(tab, by[R9_COND.label], period)
+    _fig7_shape(tab, p, ref, ref245, p[INDEX['closer_optimal_fibre_length']],
+                p[INDEX['opener_optimal_fibre_length']])
+
+
+def _fibre_claims(tab, p, by, nimp: str):
+    """R5-R7: the fibres' length changes and the isometric force rise during the movement."""
+    ref, ref245 = by[REF.label], by[MO_GRID_100[0].label]
+    lopt_c = p[INDEX['closer_optimal_fibre_length']]
+    lopt_o = p[INDEX['opener_optimal_fibre_length']]
+    dlf = _static(ref, 'closer_fibre_length_m') - ref.value_at_impact('closer_fibre_length_m')
     tab.value('R5', 'closer fibre length change over the 3.7 mm muscle length change', 1.8, 1,
               dlf / MM, 'mm', nimp)
     for id_, tr, mus, lopt, lo, hi in (('R6a', ref, 'closer', lopt_c, 1.22, 1.19),
@@ -321,7 +332,7 @@ def _device_claims(tab, p, by):
                                        ('R6c', ref, 'opener', lopt_o, 0.71, 0.78),
                                        ('R6d', ref245, 'opener', lopt_o, 0.91, 0.98)):
         ch = f'{mus}_fibre_length_m'
-        start, end = static(tr, ch) / lopt, tr.value_at_impact(ch) / lopt
+        start, end = _static(tr, ch) / lopt, tr.value_at_impact(ch) / lopt
         mo = 33.5 if tr is ref else 24.5
         tab.value(id_, f'{mus} normalized fibre length change over the movement, MO {mo:g} '
                   f'({lo:.2f} to {hi:.2f})', round(hi - lo, 2), 2, end - start,
@@ -332,9 +343,9 @@ def _device_claims(tab, p, by):
     for c in MO_GRID_100:
         tr = by[c.label]
         rise_c.append(tr.value_at_impact('closer_isometric_active_force_n')
-                      - static(tr, 'closer_isometric_active_force_n'))
+                      - _static(tr, 'closer_isometric_active_force_n'))
         rise_o.append(tr.value_at_impact('opener_isometric_active_force_n')
-                      - static(tr, 'opener_isometric_active_force_n'))
+                      - _static(tr, 'opener_isometric_active_force_n'))
     for id_, muscle, rise, lo, hi in (('R7a', 'closer', rise_c, 1.2, 4.1),
                                       ('R7b', 'opener', rise_o, 0.1, 1.9)):
         tab.range(id_, f'{muscle} isometric active force rise during the movement, 100 N / '
@@ -342,8 +353,6 @@ def _device_claims(tab, p, by):
                   min(rise), max(rise), 'N',
                   f'model {min(rise):.2f}-{max(rise):.2f} N; each end within its stated '
                   'tolerance')
-    _r9(tab, by[R9_COND.label], period)
-    _fig7_shape(tab, p, ref, ref245, lopt_c, lopt_o)
 
 
 def _r9(tab, tr, period):
