@@ -26,7 +26,7 @@ from ..recording.cdr import Encoder
 from ..recording.mcap_writer import McapBagWriter
 from ..recording.metadata import fixture_metadata, rig_metadata
 from ..recording.trials import TrialRecord
-from ..rig.config import ConfigError, RigConfig
+from ..rig.config import SPEC, ConfigError, RigConfig
 from ..rig.lockstep import Event
 from .dataset import velocity
 
@@ -43,10 +43,10 @@ def _cli_values(trial: TrialRecord, dt_s: float, sensors: dict | None = None) ->
     config_json), for trials a known rig recorded (an experiment's calibration session).
     """
     c = trial.condition
-    values = {'initial_force': c.fstart_n, 'mouth_opening': c.mouth_opening_m * 1e3,
-              'travel_distance': c.travel_m * 1e3, 'free_jaw': bool(c.free_jaw),
-              'sample_rate_hz': round(1.0 / dt_s, 6), 'auto_trigger': True,
-              'realtime': False, 'topics': list(TOPICS)}
+    values = {**{n: SPEC[n].cli(getattr(c, SPEC[n].condition))
+                 for n in ('initial_force', 'mouth_opening', 'travel_distance')},
+              'free_jaw': bool(c.free_jaw), 'sample_rate_hz': round(1.0 / dt_s, 6),
+              'auto_trigger': True, 'realtime': False, 'topics': list(TOPICS)}
     if c.opener_force_n is not None:
         values['opener_force'] = c.opener_force_n
     try:
