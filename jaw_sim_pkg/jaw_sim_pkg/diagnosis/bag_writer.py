@@ -26,7 +26,7 @@ from ..recording.cdr import Encoder
 from ..recording.mcap_writer import McapBagWriter
 from ..recording.metadata import fixture_metadata, rig_metadata
 from ..recording.trials import TrialRecord
-from ..rig.config import SPEC, ConfigError, RigConfig
+from ..rig.config import ConfigError, RigConfig, condition_values
 from ..rig.lockstep import Event
 from .dataset import velocity
 
@@ -43,12 +43,8 @@ def _cli_values(trial: TrialRecord, dt_s: float, sensors: dict | None = None) ->
     config_json), for trials a known rig recorded (an experiment's calibration session).
     """
     c = trial.condition
-    values = {**{n: SPEC[n].cli(getattr(c, SPEC[n].condition))
-                 for n in ('initial_force', 'mouth_opening', 'travel_distance')},
-              'free_jaw': bool(c.free_jaw), 'sample_rate_hz': round(1.0 / dt_s, 6),
+    values = {**condition_values(c), 'sample_rate_hz': round(1.0 / dt_s, 6),
               'auto_trigger': True, 'realtime': False, 'topics': list(TOPICS)}
-    if c.opener_force_n is not None:
-        values['opener_force'] = c.opener_force_n
     try:
         values = RigConfig.from_values(values).cli_values()
     except ConfigError:      # a condition outside the rig's ranges: the values as given

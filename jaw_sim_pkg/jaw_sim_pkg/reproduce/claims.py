@@ -315,8 +315,7 @@ def _device_claims(tab, p, by):
               0, ref245.value_at_impact('opener_active_force_n'), 'N', nimp)
     _fibre_claims(tab, p, by, nimp)
     _r9(tab, by[R9_COND.label], period)
-    _fig7_shape(tab, p, ref, ref245, p[INDEX['closer_optimal_fibre_length']],
-                p[INDEX['opener_optimal_fibre_length']])
+    _fig7_shape(tab, p, ref, ref245)
 
 
 def _fibre_claims(tab, p, by, nimp: str):
@@ -401,8 +400,10 @@ def movement_end_s(trial) -> float:
     return float(trial.t[after[0]] if after.size else trial.t[-1])
 
 
-def _fig7_shape(tab, p, ref, ref245, lopt_c, lopt_o):
+def _fig7_shape(tab, p, ref, ref245):
     """Add the Fig. 7/8 statements of v2 (held out: R17-R22)."""
+    lopt_c = p[INDEX['closer_optimal_fibre_length']]
+    lopt_o = p[INDEX['opener_optimal_fibre_length']]
     tab.bound('R17', 'duration of the Fig. 7 movement: release to impact ("within 13 ms")',
               13.0, '<=', ref.impact_time_s * 1e3, 'ms',
               '"within": an upper bound (v2.1; v2 also failed a movement shorter than 11.7 ms), '

@@ -163,6 +163,21 @@ SPECS = (
 SPEC = {s.name: s for s in SPECS}
 
 
+def condition_values(cond: model.Condition, names=None) -> dict:
+    """
+    Return a model trial condition as rig parameters, in CLI units (``Spec.condition``).
+
+    ``names`` limits it to those parameters; fields the condition leaves None are left out.
+    """
+    out = {}
+    for spec in SPECS:
+        if spec.condition and (names is None or spec.name in names):
+            value = getattr(cond, spec.condition)
+            if value is not None:
+                out[spec.name] = bool(value) if spec.kind == 'bool' else spec.cli(value)
+    return out
+
+
 def _default(name: str):
     """Return the SI default of rig parameter ``name`` (a field default below)."""
     s = SPEC[name]
@@ -239,16 +254,10 @@ class RigConfig:
     def with_condition(self, cond: model.Condition) -> 'RigConfig':
         """Return this configuration with another trial condition, validated as at the CLI."""
         values = self.cli_values()
-        for spec in SPECS:
-            if spec.condition:
-                value = getattr(cond, spec.condition)
-                if value is None:           # opener_force: the model's tuned Fopeners
-                    value = spec.default
-                elif spec.kind == 'bool':
-                    value = bool(value)
-                else:
-                    value = spec.cli(value)
-                values[spec.name] = value
+        # a field the condition leaves None (opener_force): the parameter's default
+        values.update({s.name: s.default for s in SPECS
+                       if s.condition and getattr(cond, s.condition) is None})
+        values.update(condition_values(cond))
         return RigConfig.from_values(values)
 
     def cli_values(self) -> dict:

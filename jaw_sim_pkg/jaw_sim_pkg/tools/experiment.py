@@ -54,7 +54,7 @@ from ..model import Condition, conditions as mc
 from ..model.parameters import INDEX, REGISTRY, defaults
 from ..recording import offline as offline_bag
 from ..recording.offline import MEASUREMENT_TOPICS
-from ..rig.config import SPEC, ConfigError, RigConfig, check_condition
+from ..rig.config import SPEC, ConfigError, RigConfig, check_condition, condition_values
 from ..rig.lockstep import run_offline
 from .calibration_session import record_session
 
@@ -153,8 +153,8 @@ def rig_config(p: TrialPlan, params, rig_values: dict, bag_path: str):
     """Return the rig configuration of one trial (raises rig.config.ConfigError)."""
     values = {'noise': True, 'auto_trigger': True, 'realtime': False, 'trials': 1,
               'autostart': True, **rig_values,
-              **{n: SPEC[n].cli(getattr(p.condition, SPEC[n].condition))
-                 for n in ('initial_force', 'mouth_opening', 'travel_distance')},
+              **condition_values(p.condition,
+                                 ('initial_force', 'mouth_opening', 'travel_distance')),
               'seed': p.seed, 'bag_path': bag_path, 'topics': list(_topics())}
     return RigConfig.from_values(values, params)
 
