@@ -210,12 +210,33 @@ def predict_many(data: list[ConditionData], points, mechanism=None, signals=SIGN
     dt = float(data[0].t_s[1] - data[0].t_s[0])
     k = trial_draws(mechs, mechanism_values(points[0][1]), data)
     seed = None if k == 1 else DRAWS_SEED
-    ps, conds, hooks, hook_q, offsets = [], [], [], [], []
-    for params, all_values in points:
+    ps = [apply_all(params, mechs, mechanism_values(all_values)) for params, all_values in points]
+    vals = [all_values for _, all_values in points]
+    run_key = (data, tuple(map(id, data)), tuple(mechs), k, n_sub)
+    source = kernel_twins(ps, vals)
+    unique = sorted(set(source))
+    # the last single-point run: a Jacobian at the point a step has just evaluated shares it
+    remembered = [j for j in unique if _LAST_RUN.matches(run_key, ps[j], vals[j])]
+    todo = [j for j in unique if j not in remembered]
+    runs = {j: _LAST_RUN.trials for j in remembered}
+    if todo:
+        trials = _run_points(data, [ps[j] for j in todo], [vals[j] for j in todo], mechs, k,
+                             seed, t_max, n_sub)
+        n = len(data) * k
+        runs.update({j: trials[b * n:(b + 1) * n] for b, j in enumerate(todo)})
+        if len(todo) == 1 and k == 1:     # k draws would hold k times the memory
+            _LAST_RUN.remember(run_key, ps[todo[0]], vals[todo[0]], runs[todo[0]])
+    return [[_condition_row(cd, runs[source[j]][c * k:(c + 1) * k], p, mechs,
+                            mechanism_values(vals[j]), dt, signals, c * k, seed)
+             for c, cd in enumerate(data)] for j, p in enumerate(ps)]
+
+
+def _run_points(data, ps, vals, mechs, k: int, seed, t_max: float, n_sub: int) -> list:
+    """Integrate every condition at each point (``k`` draws each): the trials, point-major."""
+    conds, hooks, hook_q, offsets = [], [], [], []
+    for p, all_values in zip(ps, vals):
         values = mechanism_values(all_values)
         offsets.append(np.repeat(cocontraction_offsets(data, all_values), k))
-        p = apply_all(params, mechs, values)
-        ps.append(p)
         cs = release_conditions(data, p)
         hooks += [h for h in mechanism_hooks(mechs, values, cs) or [None] * len(cs)
                   for _ in range(k)]
@@ -237,10 +258,81 @@ def predict_many(data: list[ConditionData], points, mechanism=None, signals=SIGN
                             kernel=KERNEL, state_hook=state_hook,
                             hook_q=None if state_hook is None else np.concatenate(hook_q))
     check_hooked_trials(mechs, trials)
-    n = len(data) * k
-    return [[_condition_row(cd, trials[j * n + c * k:j * n + (c + 1) * k], p, mechs,
-                            mechanism_values(points[j][1]), dt, signals, c * k, seed)
-             for c, cd in enumerate(data)] for j, p in enumerate(ps)]
+    return trials
+
+
+# Registry slots only the sensors read (``sensor_view``), never the kernel nor a mechanism's
+# hooks: points that differ in these alone integrate the same trials.  A finite-difference
+# Jacobian's columns of the strain gauge's time constant and the position sensor's delay
+# then cost no model run (tests/test_finder_predict.py checks the kernel ignores them).
+SENSOR_ONLY_SLOTS = (_TAU, _DELAY)
+
+
+def kinetic_key(p: np.ndarray) -> np.ndarray:
+    """Return ``p`` with the ``SENSOR_ONLY_SLOTS`` zeroed: what the kernel's run depends on."""
+    q = np.array(p, dtype=np.float64)
+    q[list(SENSOR_ONLY_SLOTS)] = 0.0
+    return q
+
+
+def kernel_twins(ps: list[np.ndarray], values: list[dict | None]) -> list[int]:
+    """
+    For each point, the first point whose kernel run it can share (itself if none).
+
+    Two points share it when their mechanism values are equal and their parameter vectors
+    (mechanisms applied) differ in ``SENSOR_ONLY_SLOTS`` alone.
+    """
+    keys = [kinetic_key(p) for p in ps]
+    out, firsts = [], []
+    for j, (q, v) in enumerate(zip(keys, values)):
+        twin = next((i for i in firsts if _same_values(values[i], v)
+                     and np.array_equal(keys[i], q)), None)
+        if twin is None:
+            firsts.append(j)
+        out.append(j if twin is None else twin)
+    return out
+
+
+class _LastRun:
+    """
+    The trials of the last single-point kernel run, and what they were run for.
+
+    A fit evaluates a step at one point, then (often) its Jacobian there: the Jacobian's
+    sensor-only columns are that run again.  The trials are the kernel's output, read only.
+    """
+
+    def __init__(self):
+        self.key, self.p, self.values, self.trials = None, None, None, None
+
+    def matches(self, key, p, values) -> bool:
+        """Tell whether the remembered run is the one ``p`` and ``values`` would integrate."""
+        if self.key is None or len(key) != len(self.key):
+            return False
+        # the same data and mechanisms (by identity: the key holds them, so no id is reused)
+        same = (key[0] is self.key[0] and key[1] == self.key[1] and len(key[2]) ==
+                len(self.key[2]) and all(a is b for a, b in zip(key[2], self.key[2]))
+                and key[3:] == self.key[3:])
+        return (same and _same_values(self.values, values)
+                and np.array_equal(self.p, kinetic_key(p)))
+
+    def remember(self, key, p, values, trials) -> None:
+        """Keep the run of ``p`` (the last one only: a point's trials are ~10 MB)."""
+        self.key, self.p, self.values, self.trials = key, kinetic_key(p), dict(values or {}), \
+            trials
+
+
+_LAST_RUN = _LastRun()
+
+
+def _same_values(a: dict | None, b: dict | None) -> bool:
+    """Tell whether two points' values are equal (anything not comparable counts as unequal)."""
+    a, b = a or {}, b or {}
+    if a.keys() != b.keys():
+        return False
+    try:
+        return all(bool(a[name] == b[name]) for name in a)
+    except (TypeError, ValueError):
+        return False
 
 
 def _condition_row(cd: ConditionData, draws, p, mechs, values: dict, dt: float, signals,

@@ -242,13 +242,23 @@ def fit_mask(cd: ConditionData) -> np.ndarray:
     return m & (cd.t_s >= FIT_FROM_S - 1e-12)
 
 
+def _fit_targets(cd: ConditionData):
+    """Return a condition's fitted samples (mask) and, per fit signal, their mean and floor."""
+    cache = cd.__dict__.setdefault('_cache', {})
+    if 'fit_targets' not in cache:
+        m = fit_mask(cd)
+        cache['fit_targets'] = (m, tuple((cd.mean(s)[m], noise_scale(cd, s)[m])
+                                         for s in FIT_SIGNALS))
+    return cache['fit_targets']
+
+
 def residual_blocks(data, prediction) -> list[np.ndarray]:
     """Noise-scaled residuals of each condition (both fit signals), as fitted."""
     out = []
     for cd, pr in zip(data, prediction):
-        m = fit_mask(cd)
-        out.append(np.concatenate([((cd.mean(s) - pr.signal(s)) / noise_scale(cd, s))[m]
-                                   for s in FIT_SIGNALS]))
+        m, targets = _fit_targets(cd)
+        out.append(np.concatenate([(mean - pr.signal(s)[m]) / scale
+                                   for s, (mean, scale) in zip(FIT_SIGNALS, targets)]))
     return out
 
 

@@ -1,13 +1,16 @@
 """
 Sensor models of the recordings: what a strain gauge and a position sensor make of the truth.
 
-Pure numpy, used by the rig's device node (online, sample by sample) and by synthesis and
-diagnosis (offline, on whole traces), so both see the same sensors.
+Numpy (the lag's recursion compiled), used by the rig's device node (online, sample by
+sample) and by synthesis and diagnosis (offline, on whole traces), so both see the same
+sensors.
 """
 
 from __future__ import annotations
 
 import numpy as np
+
+from ._jit import njit
 
 
 def first_order_lag(signal: np.ndarray, dt_s: float, tau_s: float) -> np.ndarray:
@@ -20,11 +23,16 @@ def first_order_lag(signal: np.ndarray, dt_s: float, tau_s: float) -> np.ndarray
     signal = np.asarray(signal, dtype=np.float64)
     if tau_s <= 0.0:
         return signal.copy()
-    a = np.exp(-dt_s / tau_s)
+    return _lag(np.ascontiguousarray(signal), float(np.exp(-dt_s / tau_s)))
+
+
+@njit
+def _lag(signal, a):
+    """The recursion of ``first_order_lag`` (compiled: the finder filters ~1e5 traces a run)."""
     out = np.empty_like(signal)
     acc = signal[0]
-    for i, x in enumerate(signal):
-        acc = a * acc + (1.0 - a) * x
+    for i in range(signal.size):
+        acc = a * acc + (1.0 - a) * signal[i]
         out[i] = acc
     return out
 
