@@ -90,8 +90,7 @@ def test_points_differing_in_sensor_slots_share_one_run_and_predict_as_apart(dat
     assert not np.array_equal(together[0][0].position_m, together[2][0].position_m)
 
 
-def test_the_last_single_point_run_is_shared_only_by_its_own_data_and_mechanisms(data,
-                                                                                    counted):
+def test_the_last_run_is_shared_only_by_its_own_data_and_mechanisms(data, counted):
     p = defaults()
     predict._LAST_RUN.__init__()
     first = predict.predict(data, p, REFLEX, REFLEX_VALUES)
