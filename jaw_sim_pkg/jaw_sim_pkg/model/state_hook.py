@@ -26,8 +26,12 @@ How: ``dynamics.evaluate_into`` has the hook's call behind a global switch that 
 kernel's functions with the switches on and the hook in place of the stand-in (numba freezes
 globals when it compiles), so the plain kernel is untouched (bit-identical, as fast) and the
 hooked one calls the hook directly, as cheap as a built-in law.  The copies compile once per
-hook and process (seconds; not cached on disk).  The SIMD kernel has no hooks: a batch with
-one runs on this scalar kernel.
+hook (some 10 s) and are cached on disk (``hook_cache``: numba's cache keyed also by a
+fingerprint of the hook and the kernel), so a later process loads them (some 0.03 s; measured
+on the hinge example: 10.1-10.4 s to the first hooked trial in the first process, 0.02-0.03
+s in the next).  A hook that cannot be fingerprinted (object mode, an unknown global) or that
+reaches numba functions through a module or a container compiles in memory, once per hook and
+process.  The SIMD kernel has no hooks: a batch with one runs on this scalar kernel.
 """
 
 from __future__ import annotations
@@ -39,7 +43,7 @@ from concurrent.futures import ThreadPoolExecutor
 import numba
 import numpy as np
 
-from . import dynamics, integrator, layout as L
+from . import dynamics, hook_cache, integrator, layout as L
 
 # the module (the package's ``simulate`` is the function of that name)
 simulate = importlib.import_module(__package__ + '.simulate')
@@ -63,18 +67,71 @@ def set_q(aux: np.ndarray, q) -> None:
     aux[dynamics._HOOK_Q:] = q
 
 
-def _copy(disp, glb: dict, **override):
+def _copy(disp, glb: dict, suffix: str = '_hooked', closure=None):
     """Return a fresh numba function of ``disp``'s Python body with the globals ``glb``."""
     py = disp.py_func
-    fn = types.FunctionType(py.__code__, glb, py.__name__, py.__defaults__, py.__closure__)
-    fn.__qualname__ = py.__qualname__ + '_hooked'
+    fn = types.FunctionType(py.__code__, glb, py.__name__, py.__defaults__,
+                            py.__closure__ if closure is None else closure)
+    fn.__kwdefaults__ = py.__kwdefaults__
+    fn.__qualname__ = py.__qualname__ + suffix
     fn.__doc__ = py.__doc__
     opts = {k: v for k, v in disp.targetoptions.items() if k not in ('cache', 'nopython')}
-    opts.update(override)
     return numba.njit(**opts)(fn)
 
 
+class _Unowned(Exception):
+    """The hook reaches a numba function its copy cannot point to a copy of."""
+
+
+def _own(disp, copies: list, memo: dict):
+    """
+    Return a copy of the hook ``disp`` calling copies of the numba functions it calls.
+
+    The kernel's copies and these are renamed with the fingerprint when the kernel is
+    cached (``hook_cache.attach``): a name in a cached library then names one behaviour.
+    Raises _Unowned for a numba function reached through a module or a container.
+    """
+    if id(disp) in memo:
+        return memo[id(disp)]
+    py = disp.py_func
+    names = hook_cache.names(py.__code__)
+    glb = dict(py.__globals__)
+    cells = tuple(types.CellType() for _ in py.__closure__ or ())
+    memo[id(disp)] = new = _copy(disp, glb, '', cells or None)
+    copies.append(new)
+    for cell, old in zip(cells, py.__closure__ or ()):
+        try:
+            cell.cell_contents = _owned(old.cell_contents, names, copies, memo)
+        except ValueError:          # an empty cell stays empty
+            pass
+    for name in names & glb.keys():
+        glb[name] = _owned(glb[name], names, copies, memo)
+    return new
+
+
+def _calls(value) -> bool:
+    """Tell whether ``value`` is (or holds) a numba function or a module of user code."""
+    if isinstance(value, (tuple, list)):
+        return any(_calls(v) for v in value)
+    return isinstance(value, numba.core.dispatcher.Dispatcher) or (
+        isinstance(value, types.ModuleType) and not hook_cache.is_library(value.__name__))
+
+
+def _owned(value, names, copies, memo):
+    if isinstance(value, numba.core.dispatcher.Dispatcher):
+        return _own(value, copies, memo)
+    if isinstance(value, types.ModuleType):
+        attrs = vars(value)
+        if _calls(value) and any(_calls(attrs[n]) for n in names & attrs.keys()):
+            raise _Unowned(value.__name__)
+    elif _calls(value):
+        raise _Unowned(type(value).__name__)
+    return value
+
+
 _KERNELS: dict = {}
+_DYNAMICS = ('apply_state_hook', 'evaluate_into')
+_INTEGRATOR = ('f', 'record', 'jacobian', '_solve_collocation', 'radau_step', 'advance')
 
 
 def kernels(hook):
@@ -82,23 +139,32 @@ def kernels(hook):
     Return (run, None): ``simulate._run`` with ``hook`` compiled in.
 
     The same signature; the hold is integrated, not held.  Batches run it on threads
-    (``run_threads``).
+    (``run_threads``).  Cached on disk when ``hook_cache`` can fingerprint it (then the
+    hook, the numba functions it calls and the kernel's copies are fresh copies renamed
+    with the fingerprint), else compiled in memory.
     """
     key = id(hook)
     if key in _KERNELS and _KERNELS[key][0] is hook:
         return _KERNELS[key][1]
-    g_dyn = dict(vars(dynamics), _STATE_HOOK=True, _state_hook=hook)
-    for name in ('apply_state_hook', 'evaluate_into'):
+    copies = []
+    try:
+        own = _own(hook, copies, {})
+    except _Unowned:        # in memory only, the hook as it is
+        own, copies = hook, None
+    g_dyn = dict(vars(dynamics), _STATE_HOOK=True, _state_hook=own)
+    for name in _DYNAMICS:
         g_dyn[name] = _copy(getattr(dynamics, name), g_dyn)
     g_int = dict(vars(integrator), evaluate_into=g_dyn['evaluate_into'])
-    for name in ('f', 'record', 'jacobian', '_solve_collocation', 'radau_step',
-                 'advance'):
+    for name in _INTEGRATOR:
         g_int[name] = _copy(getattr(integrator, name), g_int)
     g_sim = dict(vars(simulate), _INTEGRATE_HOLD=True, advance=g_int['advance'],
                  record=g_int['record'])
-    g_sim['_run'] = _copy(simulate._run, g_sim)
+    run = g_sim['_run'] = _copy(simulate._run, g_sim)
+    if copies is not None:
+        copies += [g_dyn[n] for n in _DYNAMICS] + [g_int[n] for n in _INTEGRATOR] + [run]
+        hook_cache.attach(run, copies)
     # no parallel copy of ``_run_batch`` (it would double the compile time): ``run_threads``
-    out = (g_sim['_run'], None)
+    out = (run, None)
     _KERNELS[key] = (hook, out)
     return out
 
