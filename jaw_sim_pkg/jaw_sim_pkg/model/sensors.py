@@ -28,7 +28,7 @@ def first_order_lag(signal: np.ndarray, dt_s: float, tau_s: float) -> np.ndarray
 
 @njit
 def _lag(signal, a):
-    """The recursion of ``first_order_lag`` (compiled: the finder filters ~1e5 traces a run)."""
+    """Run the recursion of ``first_order_lag`` (compiled: the finder filters ~1e5 traces)."""
     out = np.empty_like(signal)
     acc = signal[0]
     for i in range(signal.size):
