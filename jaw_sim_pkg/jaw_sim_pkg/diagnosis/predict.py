@@ -212,11 +212,11 @@ def predict_many(data: list[ConditionData], points, mechanism=None, signals=SIGN
     seed = None if k == 1 else DRAWS_SEED
     ps = [apply_all(params, mechs, mechanism_values(all_values)) for params, all_values in points]
     vals = [all_values for _, all_values in points]
-    run_key = (data, tuple(map(id, data)), tuple(mechs), k, n_sub)
+    run = (data, tuple(mechs), k, n_sub)
     source = kernel_twins(ps, vals)
     unique = sorted(set(source))
     # the last single-point run: a Jacobian at the point a step has just evaluated shares it
-    remembered = [j for j in unique if _LAST_RUN.matches(run_key, ps[j], vals[j])]
+    remembered = [j for j in unique if _LAST_RUN.matches(*run, ps[j], vals[j])]
     todo = [j for j in unique if j not in remembered]
     runs = {j: _LAST_RUN.trials for j in remembered}
     if todo:
@@ -225,7 +225,7 @@ def predict_many(data: list[ConditionData], points, mechanism=None, signals=SIGN
         n = len(data) * k
         runs.update({j: trials[b * n:(b + 1) * n] for b, j in enumerate(todo)})
         if len(todo) == 1 and k == 1:     # k draws would hold k times the memory
-            _LAST_RUN.remember(run_key, ps[todo[0]], vals[todo[0]], runs[todo[0]])
+            _LAST_RUN.remember(*run, ps[todo[0]], vals[todo[0]], runs[todo[0]])
     return [[_condition_row(cd, runs[source[j]][c * k:(c + 1) * k], p, mechs,
                             mechanism_values(vals[j]), dt, signals, c * k, seed)
              for c, cd in enumerate(data)] for j, p in enumerate(ps)]
@@ -299,26 +299,26 @@ class _LastRun:
 
     A fit evaluates a step at one point, then (often) its Jacobian there: the Jacobian's
     sensor-only columns are that run again.  The trials are the kernel's output, read only.
+    The data and mechanisms are compared by identity (held here, so no id is reused).
     """
 
     def __init__(self):
-        self.key, self.p, self.values, self.trials = None, None, None, None
+        self.data, self.data_ids, self.mechs = None, (), ()
+        self.k, self.n_sub, self.p, self.values, self.trials = 0, 0, None, None, None
 
-    def matches(self, key, p, values) -> bool:
+    def matches(self, data, mechs, k, n_sub, p, values) -> bool:
         """Tell whether the remembered run is the one ``p`` and ``values`` would integrate."""
-        if self.key is None or len(key) != len(self.key):
-            return False
-        # the same data and mechanisms (by identity: the key holds them, so no id is reused)
-        same = (key[0] is self.key[0] and key[1] == self.key[1] and len(key[2]) ==
-                len(self.key[2]) and all(a is b for a, b in zip(key[2], self.key[2]))
-                and key[3:] == self.key[3:])
-        return (same and _same_values(self.values, values)
+        return (data is self.data and tuple(map(id, data)) == self.data_ids
+                and len(mechs) == len(self.mechs)
+                and all(a is b for a, b in zip(mechs, self.mechs))
+                and (k, n_sub) == (self.k, self.n_sub) and _same_values(self.values, values)
                 and np.array_equal(self.p, kinetic_key(p)))
 
-    def remember(self, key, p, values, trials) -> None:
+    def remember(self, data, mechs, k, n_sub, p, values, trials) -> None:
         """Keep the run of ``p`` (the last one only: a point's trials are ~10 MB)."""
-        self.key, self.p, self.values, self.trials = key, kinetic_key(p), dict(values or {}), \
-            trials
+        self.data, self.data_ids, self.mechs = data, tuple(map(id, data)), mechs
+        self.k, self.n_sub, self.p, self.values = k, n_sub, kinetic_key(p), dict(values or {})
+        self.trials = trials
 
 
 _LAST_RUN = _LastRun()

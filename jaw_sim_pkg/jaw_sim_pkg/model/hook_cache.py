@@ -150,6 +150,14 @@ class _Walker:
         else:
             self._refuse(obj, 'an object of unknown behaviour')
 
+    def _named(self, kind, name: str, value, names) -> None:
+        """Feed ``value`` reached by ``name`` (tagged ``kind`` unless None), for refusals."""
+        if kind is not None:
+            self.put(kind, name)
+        self._where.append(name)
+        self.add(value, names)
+        self._where.pop()
+
     def _sequence(self, obj) -> None:
         cls = type(obj)
         self.put('sequence', cls.__module__, cls.__qualname__, getattr(cls, '_fields', ()),
@@ -181,10 +189,7 @@ class _Walker:
         attrs = vars(mod)
         for name in sorted(names):
             if name in attrs:
-                self.put('attribute', name)
-                self._where.append(name)
-                self.add(attrs[name], names)
-                self._where.pop()
+                self._named('attribute', name, attrs[name], names)
 
     def _dispatcher(self, disp) -> None:
         if self._revisit(id(disp)):
@@ -217,16 +222,11 @@ class _Walker:
             except ValueError:          # an empty cell
                 self.put('empty_cell')
             else:
-                self._where.append(name)
-                self.add(value, read)
-                self._where.pop()
+                self._named(None, name, value, read)
         glb = fn.__globals__
         for name in sorted(read):
             if name in glb:
-                self.put('global', name)
-                self._where.append(name)
-                self.add(glb[name], read)
-                self._where.pop()
+                self._named('global', name, glb[name], read)
             elif hasattr(builtins, name):
                 self.put('builtin', name)
 
