@@ -118,6 +118,7 @@ def _counting(counts: Counts):
     """Swap the integrator's kernels for their Python bodies around a counting rhs."""
     f_c, record_c = integrator.f, sim_mod.record
     step_c, jac_c, adv_c = integrator.radau_step, integrator.jacobian, sim_mod.advance
+    newton_c = integrator._solve_collocation
     n_jac = [0, 0]          # Jacobians, and the rhs evaluations they took
 
     def f(t, y, p, aux, dy, obs, tmp):
@@ -150,12 +151,15 @@ def _counting(counts: Counts):
 
     integrator.f, integrator.jacobian = f, jacobian
     integrator.radau_step = radau_step
+    # the Newton iterations too: compiled, they would call the compiled rhs, not ``f`` above
+    integrator._solve_collocation = newton_c.py_func
     sim_mod.record, sim_mod.advance = record, integrator.advance.py_func
     try:
         yield counts
     finally:
         counts.jacobians += n_jac[0]
         integrator.f, integrator.jacobian, integrator.radau_step = f_c, jac_c, step_c
+        integrator._solve_collocation = newton_c
         sim_mod.record, sim_mod.advance = record_c, adv_c
 
 

@@ -8,7 +8,8 @@ machine absolute times move with the load; the ratios measured in the same run m
 Rows, all on the 48 conditions of ``model.experiment_grid()`` with ``after_impact_s=0``:
 
 1. the scalar batch (``simulate_batch(kernel='scalar')``) on 1 thread and on all threads;
-2. the SIMD batch (``kernel='simd'``: one lane per trial, one thread);
+2. the SIMD batch (``kernel='simd'``: one lane per trial) on 1 thread and on all threads
+   (the trials dealt to the threads, one vector each);
 3. solve_ivp RK45 on the Python rhs (``ivp_baseline``), on K conditions, scaled to 48;
 4. the flop limit of the counted rhs evaluations (``flops``), libm-charged and strict.
 
@@ -71,6 +72,7 @@ def main(argv=None) -> int:
     simd1 = _median_s(lambda: batch('simd'), args.repeats)
     numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
     scalar_all = _median_s(lambda: batch('scalar'), args.repeats)
+    simd_all = _median_s(lambda: batch('simd'), args.repeats)
 
     k = max(1, min(args.ivp_conditions, len(grid)))
     idx = np.linspace(0, len(grid) - 1, k).round().astype(int)
@@ -88,6 +90,7 @@ def main(argv=None) -> int:
     rows = [('scalar batch, 1 thread', scalar1), (f'scalar batch, {numba.get_num_threads()} '
                                                   f'threads', scalar_all),
             ('SIMD batch, 1 thread', simd1),
+            (f'SIMD batch, {numba.get_num_threads()} threads', simd_all),
             (f'solve_ivp RK45 ({k} conditions x {scale:g})', ivp),
             ('flop limit, libm-charged (1 thread)', lim),
             (f'flop limit, strict ({flops.TRANSCENDENTAL_FLOPS} flops per exp/pow/sin)', strict)]
@@ -100,6 +103,8 @@ def main(argv=None) -> int:
         rel = f'{r:.3g}x faster' if r >= 1.0 else f'{1.0 / r:.3g}x slower'
         rel = '-' if label == 'SIMD batch, 1 thread' else rel
         print(f'| {label} | {t * 1e3:.3g} ms | {rel} |')
+    print(f'SIMD on {numba.get_num_threads()} threads against 1: {simd1 / simd_all:.3g}x; '
+          f'against the scalar batch on as many: {scalar_all / simd_all:.3g}x')
     print(f'targets (issue 15): within 3x of the strict limit: {simd1 / strict:.3g}x '
           f'({"met" if simd1 <= 3 * strict else "not met"}); at least 500x solve_ivp: '
           f'{ivp / simd1:.3g}x ({"met" if ivp >= 500 * simd1 else "not met"})')

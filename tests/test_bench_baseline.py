@@ -8,11 +8,13 @@ timings here, and no OpenSim.
 
 import importlib.util
 import pathlib
+import sys
 
 import numpy as np
 import pytest
 
-from jaw_sim_pkg.model import Condition, defaults, dynamics, layout as L, make, static_state
+from jaw_sim_pkg.model import (Condition, defaults, dynamics, layout as L, make, simulate,
+                               static_state)
 
 BENCH = pathlib.Path(__file__).resolve().parents[1] / 'bench'
 
@@ -21,6 +23,7 @@ def _load(name):
     """Import bench/<name>.py (bench/ is a folder of scripts, not a package)."""
     spec = importlib.util.spec_from_file_location(f'bench_{name}', BENCH / f'{name}.py')
     module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module     # dataclasses look their module up there
     spec.loader.exec_module(module)
     return module
 
@@ -61,3 +64,23 @@ def test_python_rhs_refuses_ablations():
     y0, aux = static_state(p, Condition(ablation='no_force_velocity'))
     with pytest.raises(ValueError, match='ablation'):
         python_rhs.PythonRhs(p, aux)
+
+
+def test_the_flop_count_runs_the_compiled_kernels_integration():
+    """
+    bench/flops.py's counting run is the kernel's own integration, in Python, counted.
+
+    Its impact velocity is the compiled kernel's, and its counts add up: two right-hand sides
+    per Newton iteration, N_STATE + 1 per Jacobian at most, one recorded row per output row.
+    """
+    flops = _load('flops')
+    cond = Condition(100.0, 0.0335, 0.0037)
+    counts = flops.count_evaluations([cond], t_max_s=0.04)
+    compiled = simulate(cond, t_max_s=0.04, after_impact_s=0.0)
+    assert counts.impact_velocities_m_s[0] == pytest.approx(compiled.impact_velocity_m_s,
+                                                             rel=1e-12)
+    assert counts.radau_steps > 0 and counts.jacobians > 0
+    newton_rhs = 2 * counts.newton_iterations
+    assert newton_rhs < counts.rhs_released + counts.rhs_held
+    assert counts.rhs_released + counts.rhs_held <= \
+        newton_rhs + counts.jacobians * (L.N_STATE + 1)

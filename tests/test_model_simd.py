@@ -130,3 +130,46 @@ def test_kernel_switch(monkeypatch):
         model.simulate_batch(conds)
     with pytest.raises(ValueError, match="kernel='fast'"):
         model.simulate_batch(conds, kernel='fast')
+
+
+def _same(a, b):
+    """Two runs of one trial: bitwise the same rows and summary."""
+    np.testing.assert_array_equal(a.data, b.data, err_msg=a.condition.label)
+    assert (a.impact_time_s, a.impact_velocity_m_s, a.converged) == \
+        (b.impact_time_s, b.impact_velocity_m_s, b.converged)
+
+
+@pytest.mark.timeout(600)
+def test_a_simd_trial_does_not_depend_on_its_batch():
+    """
+    A trial's result is bitwise the same alone, in any order, beside any trials, on 1 or 2 threads.
+
+    The batch mixes the fast variant, the general one (a mechanism switch) and a law the
+    SIMD kernel lacks (the reference kernel's trial); the finder's shared runs rely on this
+    (``diagnosis.predict``), as the scalar kernel gives it.
+    """
+    grid = model.experiment_grid()[::3]
+    grid = grid + grid[:4]
+    p = model.defaults()
+    P = np.tile(p, (len(grid), 1))
+    P[-4:-1, model.parameters.INDEX['reflex_depth']] = 0.4            # the general variant
+    P[-1, model.parameters.INDEX['tendon_linear_fraction']] = 0.2     # the reference kernel's
+    kw = dict(t_max_s=0.06, after_impact_s=0.005)
+    threads = numba.get_num_threads()
+    try:
+        numba.set_num_threads(1)
+        full = simd.simulate_batch_simd(grid, P, **kw)
+        numba.set_num_threads(max(2, threads))
+        for a, b in zip(full, simd.simulate_batch_simd(grid[::-1], P[::-1], **kw)[::-1]):
+            _same(a, b)
+    finally:
+        numba.set_num_threads(threads)
+    for i in (0, 1, len(grid) - 5, len(grid) - 2, len(grid) - 1):
+        _same(full[i], simd.simulate_batch_simd([grid[i]], P[i], **kw)[0])
+    # changing one trial moves no other
+    Q = P.copy()
+    Q[3, model.parameters.INDEX['closer_fmax']] *= 1.01
+    moved = simd.simulate_batch_simd(grid, Q, **kw)
+    assert not np.array_equal(moved[3].data, full[3].data)
+    for i in set(range(len(grid))) - {3}:
+        _same(full[i], moved[i])

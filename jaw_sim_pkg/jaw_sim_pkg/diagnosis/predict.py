@@ -146,11 +146,13 @@ def true_force(measured_n, params) -> float:
 # set against a converged solution and biases every estimate; two stay within a third of a
 # floor (measured on noise-free synthetic sets; tests/test_finder_world.py).
 PREDICT_N_SUB = 2
-# The finder's kernel: the scalar reference.  The SIMD one agrees with it to 1e-11 on every
-# library mechanism and predicts a 12-condition set in about 60 % of the time, but a baseline
-# that fits badly (chi-square 2e5 on a hidden contact pulse) amplifies such differences into
-# another located window: the verdicts are the reference kernel's.
-KERNEL = 'scalar'
+# The finder's kernel: None is simulate_batch's default, JAW_SIM_KERNEL or else the scalar
+# reference.  The SIMD one agrees with it to 1e-11 on every library mechanism, and its
+# trials, like the scalar ones, do not depend on their batch (the shared runs below rely on
+# it), but a baseline that fits badly (chi-square 2e5 on a hidden contact pulse) amplifies
+# such differences into another located window: the verdicts the README reports are the
+# reference kernel's.
+KERNEL = None
 # integrate this long past each trial's own impact: the recordings' window plus a margin for
 # a model whose impact comes earlier than the data's (beyond it the last value holds)
 AFTER_IMPACT_S = POST_IMPACT_S + 3e-3

@@ -16,7 +16,11 @@ decision by decision, so the two agree to rounding (``tests/test_model_simd.py``
 3. the Jacobians a round needs (per trial, when its reuse test says so) are formed together:
    9 right-hand sides per trial in one vector call; the LU factors and the Newton solves are
    per trial (``integrator._lu_factor``, ``_lu_solve``: the reference's own code);
-4. impact and end of trial per trial; finished trials leave the vector.
+4. impact and end of trial per trial; finished trials leave the vector;
+5. a batch is split by variant (fast or general right-hand side) and dealt to numba's threads,
+   one vector per thread (``run_batch``).  A trial's lanes never see another trial's numbers
+   and every vector call is padded to whole vectors (``_VECTOR``), so a trial's result is
+   bitwise the same whatever batch, order or thread count it runs in.
 
 Exp, pow and sin are ``vecmath``'s (within 2 ulp of libm), not SVML: see ``vecmath`` for
 why.  Fastmath here is limited to contraction, reciprocals and signed zeros (no "no-nan":
@@ -25,6 +29,8 @@ the kernel tests for nan).  Select it with ``simulate_batch(..., kernel='simd')`
 """
 
 from __future__ import annotations
+
+from concurrent.futures import ThreadPoolExecutor
 
 import numba
 import numpy as np
@@ -45,6 +51,15 @@ vjit = numba.njit(cache=True, nogil=True, error_model='numpy', fastmath=_FASTMAT
 
 N = L.N_STATE
 N2 = 2 * N
+# LLVM runs the lane loop (``simd_rhs.lanes``) a whole vector at a time (8 doubles with
+# AVX-512, 4 twice over with AVX2) and the lanes past the last whole vector in a scalar
+# remainder whose rounding differs in the last bits: the same trial in two orders of one batch
+# came out 3e-10 N apart.  Every call is padded to whole vectors with copies of its last lane
+# (their results are dropped), so that a trial's result does not depend on which trials share
+# its batch (``tests/test_model_simd.py``), as in the scalar kernel.
+_VECTOR = 8
+# a thread's share of a batch (``run_batch``): fewer trials than this run on one thread
+_MIN_THREAD_TRIALS = 2
 _LEVELS = SPLIT_LEVELS + 1   # advance: up to 2**SPLIT_LEVELS sub-steps, as integrator's
 
 
@@ -55,25 +70,27 @@ def _eval_packed(general, with_obs, m, ys, c, aux, dy, obs, w):
 
     ``c`` holds every trial's constants, gathered here by the trial in row N + 1 of ys.
 
-    Runs in chunks of ``simd_rhs.CAP`` lanes through the flat workspace ``w`` (the SIMD loop).
+    Runs in chunks of ``simd_rhs.CAP`` lanes through the flat workspace ``w`` (the SIMD loop),
+    each padded to whole vectors (``_VECTOR``).
     """
     cap = R.CAP
     sub = np.empty(cap, dtype=np.int64)
     for j0 in range(0, m, cap):
         n = min(cap, m - j0)
+        n_pad = min(cap, (n + _VECTOR - 1) // _VECTOR * _VECTOR)
         for r in range(N + 2):
-            for j in range(n):
-                w[(R.W_Y + r) * cap + j] = ys[r, j0 + j]
-        for j in range(n):      # the lanes' trials, for the constants' gather below
-            sub[j] = int(ys[N + 1, j0 + j])
+            for j in range(n_pad):
+                w[(R.W_Y + r) * cap + j] = ys[r, j0 + min(j, n - 1)]
+        for j in range(n_pad):      # the lanes' trials, for the constants' gather below
+            sub[j] = int(ys[N + 1, j0 + min(j, n - 1)])
         for r in range(R.N_CONST):
-            for j in range(n):
+            for j in range(n_pad):
                 w[(R.W_C + r) * cap + j] = c[r, sub[j]]
         if general:
-            R.general_inputs(n, w, aux)
-            R.lanes(True, n, w)
+            R.general_inputs(n_pad, w, aux)
+            R.lanes(True, n_pad, w)
         else:
-            R.lanes(False, n, w)
+            R.lanes(False, n_pad, w)
         for r in range(N):
             for j in range(n):
                 dy[r, j0 + j] = w[(R.W_DY + r) * cap + j]
@@ -530,14 +547,18 @@ def _impact(b, ts, h, i_pos, i_vel, Y, YN, AUX, SUM):
 
 
 @njit
-def _run(general, C, AUX, Y0, dt, n_sub, n_static, release_level, after_impact_s, t_max_s, OUT,
-         SUM):
-    """All trials of a batch together; OUT and SUM as ``simulate._run`` fills them per trial."""
+def _run(general, C, AUX, Y0, trial_of, dt, n_sub, n_static, release_level, after_impact_s,
+         t_max_s, OUT, SUM):
+    """
+    The trials ``trial_of`` of a batch together, one lane each.
+
+    C, AUX, Y0 and SUM hold those trials only (lane b is trial ``trial_of[b]``); OUT is the
+    batch's, its rows filled as ``simulate._run`` fills them per trial.
+    """
     nb = Y0.shape[0]
     Y = np.ascontiguousarray(Y0.T)
     YC, YN, Z, ST, F0, F0_AT, JAC, LU, LUS, PIV, G, TB, HB, ys, dy, obs, w = _workspace(nb)
     alive = np.arange(nb)
-    trial_of = np.arange(nb)
     ok_step = np.empty(nb, dtype=np.bool_)
     t_end, i_pos, i_vel, free_jaw = _start_trials(C, AUX, ST, SUM, t_max_s)
     h = dt / n_sub
@@ -597,14 +618,41 @@ def _run(general, C, AUX, Y0, dt, n_sub, n_static, release_level, after_impact_s
         SUM[alive[j], 0] = row
 
 
-def run_batch(P, AUX, Y, dt_s, n_sub, n_static, after_impact_s, t_max_s, OUT, SUM):
-    """Fill OUT and SUM as ``simulate._run_batch`` does, with all trials in one vector."""
-    general = R.needs_general(P, AUX)
-    C = R.constants(P, AUX)
-    AUXT = np.ascontiguousarray(AUX.T)
-    _run(general, C, AUXT, Y, dt_s, n_sub, n_static, RELEASE_LEVEL, after_impact_s, t_max_s,
-         OUT, SUM)
-    AUX[:, L.RELEASED] = AUXT[L.RELEASED]
+def run_batch(P, AUX, Y, dt_s, n_sub, n_static, after_impact_s, t_max_s, OUT, SUM,
+              trials=None):
+    """
+    Fill OUT and SUM as ``simulate._run_batch`` does for ``trials`` (default: all), in lanes.
+
+    The trials that need the general variant (``simd_rhs.needs_general``) and those that do
+    not run apart, each group dealt to numba's threads (``numba.get_num_threads()``) in
+    turn, one vector per thread: a trial's lanes see only its own numbers, so the result is
+    the same for any split, thread count or batch.
+    """
+    trials = np.arange(P.shape[0]) if trials is None else np.asarray(trials, dtype=np.int64)
+    general = R.needs_general(P[trials], AUX[trials])
+    n_threads = max(1, numba.get_num_threads())
+    parts = []
+    for variant in (False, True):
+        group = trials[general == variant]
+        k = max(1, min(n_threads, len(group) // _MIN_THREAD_TRIALS))
+        parts += [(variant, group[i::k]) for i in range(k) if len(group[i::k])]
+
+    def one(part):
+        variant, idx = part
+        C = R.constants(P[idx], AUX[idx])
+        AUXT = np.ascontiguousarray(AUX[idx].T)
+        SUML = np.zeros((len(idx), SUM.shape[1]))
+        _run(variant, C, AUXT, Y[idx], idx, dt_s, n_sub, n_static, RELEASE_LEVEL,
+             after_impact_s, t_max_s, OUT, SUML)
+        AUX[idx, L.RELEASED] = AUXT[L.RELEASED]
+        SUM[idx] = SUML
+
+    if len(parts) <= 1:
+        for part in parts:
+            one(part)
+    else:       # _run drops the GIL; each part writes only its own trials' rows
+        with ThreadPoolExecutor(min(n_threads, len(parts))) as pool:
+            list(pool.map(one, parts))
 
 
 def simulate_batch_simd(conditions, params=None, **kw):

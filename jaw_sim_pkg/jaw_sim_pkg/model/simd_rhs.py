@@ -129,10 +129,10 @@ def constants(P, AUX):
     return c
 
 
-def needs_general(P, AUX) -> bool:
-    """Whether any lane uses a mechanism or the time tables (the general variant)."""
+def needs_general(P, AUX) -> np.ndarray:
+    """Which lanes (trials) use a mechanism or the time tables (the general variant): bools."""
     mech = P[:, [INDEX[n] for n in SWITCHES]]
-    return bool(np.any(mech != 0.0) or np.any(AUX[:, L.HAS_TABLES] > 0.5))
+    return np.any(mech != 0.0, axis=1) | (AUX[:, L.HAS_TABLES] > 0.5)
 
 
 @njit_inline

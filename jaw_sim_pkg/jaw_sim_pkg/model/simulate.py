@@ -105,7 +105,7 @@ def _run(p, aux, y, dt, n_sub, n_static, after_impact_s, t_max_s, out, summary):
 
 @njit_parallel
 def _run_batch(P, AUX, Y, dt, n_sub, n_static, after_impact_s, t_max_s, OUT, SUM, ORDER):
-    for i in numba.prange(P.shape[0]):
+    for i in numba.prange(ORDER.shape[0]):
         b = ORDER[i]
         _run(P[b], AUX[b], Y[b], dt, n_sub, n_static, after_impact_s, t_max_s, OUT[b], SUM[b])
 
@@ -221,17 +221,21 @@ def simulate_batch(conditions, params=None, *, static_s=0.005, after_impact_s=0.
     OUT = np.empty((nb, rows, L.N_CHANNELS))   # only the rows a trial writes are read
     SUM = np.zeros((nb, 4))
     recruit = AUX[:, [L.CLOSER_RECRUITMENT, L.OPENER_RECRUITMENT]].copy()
-    if kernel == 'simd' and np.any(P[:, _SIMD_UNKNOWN] != 0.0):
-        # laws the SIMD kernel does not have yet (the tendon's linear share, the magnet's
-        # gap): the reference kernel computes these batches
-        kernel = 'scalar'
     run, run_batch = _run, _run_batch
     if state_hook is not None:
         kernel = 'scalar'
         run, run_batch = hooked.kernels(state_hook)
     if kernel == 'simd':
-        from .simd import run_batch     # local: simd imports this module
-        run_batch(P, AUX, Y, dt_s, n_sub, n_static, after_impact_s, t_max_s, OUT, SUM)
+        from . import simd     # local: simd imports this module
+        # laws the SIMD kernel does not have yet (the tendon's linear share, the magnet's
+        # gap): the reference kernel computes the trials that use them
+        scalar = np.any(P[:, _SIMD_UNKNOWN] != 0.0, axis=1)
+        simd.run_batch(P, AUX, Y, dt_s, n_sub, n_static, after_impact_s, t_max_s, OUT, SUM,
+                       np.flatnonzero(~scalar))
+        if scalar.any():
+            idx = np.flatnonzero(scalar)
+            _run_batch(P, AUX, Y, dt_s, n_sub, n_static, after_impact_s, t_max_s, OUT, SUM,
+                       idx[_round_robin(len(idx), numba.get_num_threads())])
     elif nb == 1:   # one trial: the parallel loop's thread start-up would cost more than it gives
         run(P[0], AUX[0], Y[0], dt_s, n_sub, n_static, after_impact_s, t_max_s, OUT[0], SUM[0])
     elif run_batch is None:
