@@ -202,7 +202,7 @@ def test_a_mechanism_without_randomness_is_predicted_from_one_trial_per_conditio
     sims = simulate_batch(conds, np.repeat(p[None, :], len(conds), axis=0),
                           static_s=PRE_S + 2e-3, t_max_s=max(cd.t_s[-1] for cd in data) + 1e-3,
                           after_impact_s=predict_mod.AFTER_IMPACT_S, n_sub=predict_mod.PREDICT_N_SUB,
-                          kernel=predict_mod.KERNEL, state_hook=hook, hook_q=q)
+                          kernel=predict_mod.finder_kernel(), state_hook=hook, hook_q=q)
     for cd, tr, row in zip(data, sims, got):
         f = tr['f_output_n'].copy()
         f[tr.t < 0.0] = predict_mod.true_force(cd.hold_force(tr.t[tr.t < 0.0]), p)

@@ -20,6 +20,7 @@ trials, as a trial's own Fopeners is in synthesis.
 from __future__ import annotations
 
 import dataclasses
+import os
 from collections.abc import Sequence
 
 import numpy as np
@@ -30,6 +31,7 @@ from ..mechanisms.hooks import (DRAWS, DRAWS_SEED, apply_sensors, batch_state_ho
 from ..model import SimulatedTrial, sensors, simulate_batch
 from ..model.conditions import FSTART_RANGE_N
 from ..model.parameters import INDEX, REGISTRY
+from ..model.simulate import KERNEL_ENV
 from .dataset import POST_IMPACT_S, PRE_S, SIGNALS, ConditionData, velocity
 
 _GAIN, _OFFSET = INDEX['strain_gauge_gain'], INDEX['strain_gauge_offset']
@@ -146,19 +148,24 @@ def true_force(measured_n, params) -> float:
 # set against a converged solution and biases every estimate; two stay within a third of a
 # floor (measured on noise-free synthetic sets; tests/test_finder_world.py).
 PREDICT_N_SUB = 2
-# The finder's kernel: None is simulate_batch's default, JAW_SIM_KERNEL or else the scalar
-# reference.  The SIMD one agrees with it to 1e-11 on every library mechanism, and its
-# trials, like the scalar ones, do not depend on their batch (the shared runs below rely on
-# it), but a baseline that fits badly (chi-square 2e5 on a hidden contact pulse) amplifies
-# such differences into another located window: the verdicts the README reports are the
-# reference kernel's.
-KERNEL = None
+# The finder's kernel unless JAW_SIM_KERNEL names one: the SIMD kernel.  It agrees with the
+# scalar reference to 1e-11 on every library mechanism, its trials do not depend on their
+# batch (the shared runs below rely on it), and it gave the scalar kernel's answers on all 17
+# sets of the power benchmark's families a, b and d in less time (README, speed section).  A
+# baseline that fits badly (chi-square 2e5 on a hidden contact pulse) can amplify 1e-11 into
+# another located window; JAW_SIM_KERNEL=scalar gives the reference kernel's verdicts.
+KERNEL = 'simd'
 # integrate this long past each trial's own impact: the recordings' window plus a margin for
 # a model whose impact comes earlier than the data's (beyond it the last value holds)
 AFTER_IMPACT_S = POST_IMPACT_S + 3e-3
 # the hold synthesis integrates before the release (with a state hook), and the finder's draws
 # of a stochastic mechanism too: a random hold effect starts as it did in the data
 SYNTH_HOLD_S = 0.01
+
+
+def finder_kernel() -> str:
+    """Return the kernel the finder integrates with: JAW_SIM_KERNEL if set, else KERNEL."""
+    return os.environ.get(KERNEL_ENV) or KERNEL
 
 
 def release_conditions(data: list[ConditionData], params) -> list:
@@ -257,7 +264,7 @@ def _run_points(data, ps, vals, mechs, k: int, seed, t_max: float, n_sub: int) -
     trials = simulate_batch(conds, P, static_s=PRE_S + 2e-3 if k == 1 else SYNTH_HOLD_S,
                             t_max_s=t_max, after_impact_s=AFTER_IMPACT_S, n_sub=n_sub,
                             aux_hooks=hooks if any(h is not None for h in hooks) else None,
-                            kernel=KERNEL, state_hook=state_hook,
+                            kernel=finder_kernel(), state_hook=state_hook,
                             hook_q=None if state_hook is None else np.concatenate(hook_q))
     check_hooked_trials(mechs, trials)
     return trials

@@ -51,12 +51,13 @@ vjit = numba.njit(cache=True, nogil=True, error_model='numpy', fastmath=_FASTMAT
 
 N = L.N_STATE
 N2 = 2 * N
-# LLVM runs the lane loop (``simd_rhs.lanes``) a whole vector at a time (8 doubles with
-# AVX-512, 4 twice over with AVX2) and the lanes past the last whole vector in a scalar
-# remainder whose rounding differs in the last bits: the same trial in two orders of one batch
-# came out 3e-10 N apart.  Every call is padded to whole vectors with copies of its last lane
-# (their results are dropped), so that a trial's result does not depend on which trials share
-# its batch (``tests/test_model_simd.py``), as in the scalar kernel.
+# LLVM runs the lane loop (``simd_rhs.lanes``) a whole vector at a time (zmm registers, 8
+# doubles, on this AVX-512 machine; 4 on AVX2) and the lanes past the last whole vector in a
+# scalar remainder whose rounding differs in the last bits: the same trial in two orders of
+# one batch came out 3e-10 N apart.  Every call is padded to a multiple of 8 lanes with copies
+# of its last lane (their results are dropped), so that a trial's result does not depend on
+# which trials share its batch (``tests/test_model_simd.py`` fails without the padding), as in
+# the scalar kernel.
 _VECTOR = 8
 # a thread's share of a batch (``run_batch``): fewer trials than this run on one thread
 _MIN_THREAD_TRIALS = 2
@@ -550,7 +551,7 @@ def _impact(b, ts, h, i_pos, i_vel, Y, YN, AUX, SUM):
 def _run(general, C, AUX, Y0, trial_of, dt, n_sub, n_static, release_level, after_impact_s,
          t_max_s, OUT, SUM):
     """
-    The trials ``trial_of`` of a batch together, one lane each.
+    Integrate the trials ``trial_of`` of a batch together, one lane each.
 
     C, AUX, Y0 and SUM hold those trials only (lane b is trial ``trial_of[b]``); OUT is the
     batch's, its rows filled as ``simulate._run`` fills them per trial.
