@@ -20,7 +20,6 @@ trials, as a trial's own Fopeners is in synthesis.
 from __future__ import annotations
 
 import dataclasses
-import os
 from collections.abc import Sequence
 
 import numpy as np
@@ -31,7 +30,7 @@ from ..mechanisms.hooks import (DRAWS, DRAWS_SEED, apply_sensors, batch_state_ho
 from ..model import SimulatedTrial, sensors, simulate_batch
 from ..model.conditions import FSTART_RANGE_N
 from ..model.parameters import INDEX, REGISTRY
-from ..model.simulate import KERNEL_ENV
+from ..model.simulate import resolve_kernel
 from .dataset import POST_IMPACT_S, PRE_S, SIGNALS, ConditionData, velocity
 
 _GAIN, _OFFSET = INDEX['strain_gauge_gain'], INDEX['strain_gauge_offset']
@@ -165,7 +164,7 @@ SYNTH_HOLD_S = 0.01
 
 def finder_kernel() -> str:
     """Return the kernel the finder integrates with: JAW_SIM_KERNEL if set, else KERNEL."""
-    return os.environ.get(KERNEL_ENV) or KERNEL
+    return resolve_kernel(default=KERNEL)
 
 
 def release_conditions(data: list[ConditionData], params) -> list:

@@ -637,8 +637,8 @@ def run_batch(P, AUX, Y, dt_s, n_sub, n_static, after_impact_s, t_max_s, OUT, SU
         group = trials[general == variant]
         k = max(1, min(n_threads, len(group) // _MIN_THREAD_TRIALS))
         # contiguous copies: a strided index array would compile a second _run
-        parts += [(variant, np.ascontiguousarray(group[i::k])) for i in range(k)
-                  if len(group[i::k])]
+        parts += [(variant, np.ascontiguousarray(group[i::k]))
+                  for i in range(min(k, len(group)))]
 
     def one(part):
         variant, idx = part

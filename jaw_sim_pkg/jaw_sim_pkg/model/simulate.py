@@ -173,8 +173,9 @@ KERNEL_ENV = 'JAW_SIM_KERNEL'   # the default kernel when ``kernel`` is not give
 _SIMD_UNKNOWN = [INDEX['tendon_linear_fraction'], INDEX['device_magnet_gap']]
 
 
-def _kernel(kernel):
-    k = os.environ.get(KERNEL_ENV, 'scalar') if kernel is None else kernel
+def resolve_kernel(kernel=None, default: str = 'scalar') -> str:
+    """Return ``kernel``, else JAW_SIM_KERNEL, else ``default``; ValueError naming a bad one."""
+    k = os.environ.get(KERNEL_ENV) or default if kernel is None else kernel
     if k not in KERNELS:
         src = f'{KERNEL_ENV}={k!r}' if kernel is None else f'kernel={k!r}'
         raise ValueError(f'{src} is not a kernel; allowed: {", ".join(KERNELS)}')
@@ -197,7 +198,7 @@ def simulate_batch(conditions, params=None, *, static_s=0.005, after_impact_s=0.
     scalar kernel whatever ``kernel`` says (the SIMD kernel has no hooks).
     Raises ConditionError (a ValueError) for a condition the model cannot hold.
     """
-    kernel = _kernel(kernel)
+    kernel = resolve_kernel(kernel)
     conditions = list(conditions)
     nb = len(conditions)
     p = defaults() if params is None else np.asarray(params, dtype=np.float64)
