@@ -101,6 +101,11 @@ def _lines(text):
     return [ln for ln in text.splitlines() if ln.strip()]
 
 
+def _state(*rigs):
+    """The rigs' exit codes (None: running) and stderr, for a failure message."""
+    return ''.join(f'\n--- rig {i}: exit {r.proc.poll()}\n{r.stderr}' for i, r in enumerate(rigs))
+
+
 def _trigger(*args):
     return subprocess.run(TRIGGER + list(args), capture_output=True, text=True,
                           timeout=TIMEOUT_S)
@@ -157,10 +162,10 @@ def test_namespaced_rigs_and_trigger_rig(tmp_path):
         assert '2 rigs answer' in both.stderr and '/rig2' in both.stderr
         assert '--rig' in both.stderr
         far = _trigger('--timeout', '60', '--rig', '/rig2', 'arm', '--threshold', '1e9')
-        assert far.returncode == 2, far.stderr + far.stdout
+        assert far.returncode == 2, far.stderr + far.stdout + _state(a, b)
         assert len(_lines(far.stderr)) == 1 and 'reachable thresholds: 0-100' in far.stderr
         ok = _trigger('--timeout', '60', '--rig', '/rig2', 'arm', '--threshold', '100')
-        assert ok.returncode == 0, ok.stderr + ok.stdout
+        assert ok.returncode == 0, ok.stderr + ok.stdout + _state(a, b)
         assert b.finish() == 0, b.stderr
         ok = _trigger('--timeout', '60', '--rig', '/', 'arm', '--threshold', '100')
         assert ok.returncode == 0, ok.stderr + ok.stdout
@@ -171,6 +176,34 @@ def test_namespaced_rigs_and_trigger_rig(tmp_path):
     for path in (a_path, b_path):
         bag = assert_own_run(path)
         assert [e[0] for e in bag.events].count('RELEASED') == 1
+
+
+def test_the_rig_node_keeps_the_run_parameters(tmp_path):
+    """
+    The rig reads its parameters on its first node, ``rig``, and keeps it for the run: one
+    DDS participant for the whole run (a throwaway parameter node took the participant down
+    with it, and that destruction hung once in ~6 starts under load, in Fast DDS).
+    """
+    from rcl_interfaces.srv import GetParameters
+    from rclpy.executors import SingleThreadedExecutor
+    rig = Rig(f'bag_path:={tmp_path / "held.mcap"}', 'initial_force:=80.0', ns='/probe')
+    context = Context()
+    rclpy.init(context=context)
+    try:
+        rig.wait_for('LOADING trial 1')
+        node = rclpy.create_node('parameter_probe', context=context)
+        client = node.create_client(GetParameters, '/probe/rig/get_parameters')
+        assert client.wait_for_service(timeout_sec=60), rig.stderr
+        future = client.call_async(GetParameters.Request(names=['initial_force', 'trials']))
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        executor.spin_until_future_complete(future, timeout_sec=60)
+        force, trials = future.result().values
+        assert (force.double_value, trials.integer_value) == (80.0, 1)
+        assert rig.proc.poll() is None, rig.stderr
+    finally:
+        rig.kill()
+        rclpy.shutdown(context=context)
 
 
 # --- crash-safe recording and clean stops -------------------------------------------------

@@ -41,11 +41,13 @@ from ..rig.config import ConfigError
 from ..rig.lockstep import warm_up
 from . import messages as mm
 from .device_node import DeviceNode
+from .discovery import DISCOVERY_S
 from .publishing import BagSink
 from .recorder_node import open_bag
 from .simulator_node import SimulatorNode
 
-SETTLE_S = 1.5     # time for DDS discovery to show another rig before this one starts
+SETTLE_S = DISCOVERY_S   # time for DDS discovery to show another rig before this one starts
+#                          (one announcement period and a margin: discovery.py)
 MIN_SPIN_S = 0.3   # of which at least this is spent taking the other rigs' announcements
 HAND_OVER_S = 0.01  # wall s of lockstep exchanges between two looks at services and timers
 
@@ -67,16 +69,31 @@ def make_executor(context=None):
 
 
 class RunGuard(Node):
-    """This rig's announcement on rig/run, and the other rigs heard there."""
+    """
+    The rig's first node: its parameters, its announcement on rig/run, the other rigs heard.
 
-    def __init__(self, run_id: int, bag_path: str, **kwargs):
+    Made before any other node and kept to the end, so the process has one DDS participant
+    for its whole run.  (A throwaway node that read the parameters first took the
+    participant down with it; its destruction hung once in ~6 starts under load, inside
+    Fast DDS's ``set_listener``, with discovery callbacks of the other rig in flight.)
+    """
+
+    def __init__(self, run_id: int, **kwargs):
         super().__init__('rig', **kwargs)
         self.own = RigRun(run_id=run_id, created_unix_ns=time.time_ns(), pid=os.getpid(),
                           host=socket.gethostname(),
-                          fully_qualified_namespace=self.get_namespace(), bag_path=bag_path)
+                          fully_qualified_namespace=self.get_namespace(), bag_path='')
         self.others: dict[int, RigRun] = {}
         self._pub = self.create_publisher(RigRun, fmt.RIG_RUN.ros_name, mm.LATCHED)
         self.create_subscription(RigRun, fmt.RIG_RUN.ros_name, self._heard, mm.LATCHED)
+
+    def config(self, argv):
+        """Read and validate the rig parameters on this node (raises ConfigError)."""
+        return mm.config_from_node(self, argv=argv)
+
+    def announce(self, bag_path: str) -> None:
+        """Publish this run (latched) on rig/run."""
+        self.own.bag_path = bag_path
         self._pub.publish(self.own)
 
     def _heard(self, msg: RigRun) -> None:
@@ -115,15 +132,6 @@ class RunGuard(Node):
         while time.monotonic() < deadline and not stop:
             executor.spin_once(timeout_sec=0.05)
         return self.conflict()
-
-
-def _config(argv):
-    """Read and validate the rig parameters from the command line (raises ConfigError)."""
-    node = Node('rig')
-    try:
-        return mm.config_from_node(node, argv=argv)
-    finally:
-        node.destroy_node()
 
 
 class RigNodes:
@@ -212,14 +220,22 @@ LIVE_VIEW_DRAIN_S = 1.0   # s the live view may still forward after the last blo
 
 
 def _run(argv, stop) -> int:
+    guard = RunGuard(random.getrandbits(63) | 1)
     try:
-        config = _config(argv)
+        return _run_guarded(argv, stop, guard)
+    finally:
+        guard.destroy_node()
+
+
+def _run_guarded(argv, stop, guard: RunGuard) -> int:
+    try:
+        config = guard.config(argv)
     except ConfigError as error:
         return _refuse(error)
     executor = make_executor()
-    run_id = random.getrandbits(63) | 1
+    run_id = guard.own.run_id
     record = config.bag_path.lower() != 'none'
-    guard = RunGuard(run_id, config.bag_path if record else '')
+    guard.announce(config.bag_path if record else '')
     executor.add_node(guard)
     # while DDS discovers the other rigs: load the compiled physics, so that the first
     # trial runs at full speed (counted in the settle time: discovery runs meanwhile)
@@ -292,7 +308,6 @@ def _spin(executor, rig: RigNodes, live, guard, stop):
         rig.close()
         if live is not None:
             live.close()
-        guard.destroy_node()
     return why, n, sent
 
 

@@ -30,11 +30,13 @@ from jaw_interfaces.srv import ArmSolenoid, ReleaseSolenoid, StartTrial  # noqa:
 
 from ..recording import format as fmt  # noqa: E402
 from . import messages as mm  # noqa: E402
+from .discovery import DISCOVERY_S, use_loopback_udp  # noqa: E402
 
 WAIT_S = 10.0
 DEVICE_NODE = 'unloading_device'    # the node that offers the rig's services
-SETTLE_S = 2.5     # after the first rig appears, time for the others to be discovered (DDS
-#                  discovery of a second rig took over 1 s on a loaded 2-core machine)
+SETTLE_S = 2.5     # after the rigs seen last changed, time for more of them to appear
+MIN_LOOK_S = DISCOVERY_S   # from the start: a rig that missed the first exchange shows up
+#                            with its next announcement (discovery.py)
 
 
 def _positive(text: str) -> float:
@@ -98,13 +100,17 @@ def find_rig(node, wanted: str | None, timeout_s: float):
     """
     Return (namespace, None, 0) of the one rig to command, else (None, reason, exit code).
 
-    Waits up to ``timeout_s`` for a first rig, then until the rigs seen have not changed
-    for ``SETTLE_S``: every rig seen (a release service, or a device node whose services
-    are still being discovered) restarts that wait, and a device node without its service
-    yet is waited for.  On a loaded machine discovery comes in bursts seconds apart, and
-    a fixed wait after the first rig could miss the second one and command the first.
+    The rig named by ``wanted`` is taken as soon as it answers.  Otherwise waits up to
+    ``timeout_s`` for a first rig, then until the rigs seen have not changed for
+    ``SETTLE_S`` and at least ``MIN_LOOK_S`` have passed since the start (one announcement
+    period of the rigs, and a margin): every rig seen (a release service, or a device node
+    whose services are still being discovered) restarts that wait, and a device node
+    without its service yet is waited for.  Discovery of a second rig can come one
+    announcement period after the first; a shorter look would command the one it saw.
     """
-    deadline = time.monotonic() + timeout_s
+    start = time.monotonic()
+    deadline = start + timeout_s
+    earliest = min(deadline, start + MIN_LOOK_S)
     found, settle, seen = [], None, None
     while time.monotonic() < deadline:
         found = rig_namespaces(node)
@@ -113,7 +119,7 @@ def find_rig(node, wanted: str | None, timeout_s: float):
         pending = sorted(set(device_namespaces(node)) - set(found))
         if found and (found, pending) != seen:
             seen = (found, pending)
-            settle = min(deadline, time.monotonic() + SETTLE_S)
+            settle = min(deadline, max(earliest, time.monotonic() + SETTLE_S))
         if settle is not None and time.monotonic() >= settle and not pending:
             break
         rclpy.spin_once(node, timeout_sec=0.05)
@@ -166,6 +172,7 @@ def main(args=None):
         return 2 if exc.code else 0
     srv, service, req = _request(opts)
     wanted = None if opts.rig is None else _namespace(opts.rig)
+    use_loopback_udp()      # no shared-memory port of an earlier trigger (discovery.py)
     with rclpy.init(args=['trigger'] + ros_args):
         node = rclpy.create_node('trigger')
         try:
