@@ -273,3 +273,42 @@ def test_the_readme_commands_scheduler_and_workers(tmp_path):
             p.terminate()
             p.wait(timeout=60)
         logs.close()
+
+
+_SCRIPT_IMPORTING_NUMBA = '''
+import os, sys
+import numba                  # at the top, as bench/finder_power.py (via jaw_sim_pkg) does:
+from jaw_sim_pkg import sweep  # a spawned worker re-imports this script before its env
+
+
+def compile_after_launch(k):
+    threads = numba.get_num_threads()    # launches numba's threads
+
+    @numba.njit
+    def fresh(x):                        # a compile in the worker after the launch
+        return x + k
+    return threads, fresh(1)
+
+
+if __name__ == '__main__':
+    tasks = [sweep.Task(f'c{k}', compile_after_launch, {'k': k}) for k in range(2)]
+    out = sweep.run(tasks, sys.argv[1], scheduler='local', workers=2, progress=None)
+    print(sorted(out.values()))
+'''
+
+
+def test_a_local_worker_compiles_after_numba_launched_its_threads(tmp_path):
+    """
+    A spawned worker of a script that imports numba at the top can still compile, with
+    numba's threads shared out (cores // workers).  With NUMBA_NUM_THREADS set in the
+    workers' environment (dask applies it after the start) the compile failed: "Cannot set
+    NUMBA_NUM_THREADS to a different value once the threads have been launched".
+    """
+    import subprocess
+    script = tmp_path / 'compile_in_worker.py'
+    script.write_text(_SCRIPT_IMPORTING_NUMBA)
+    r = subprocess.run([sys.executable, str(script), str(tmp_path / 'out')],
+                       capture_output=True, text=True, timeout=110)
+    assert r.returncode == 0, r.stderr[-3000:]
+    threads = max(1, (os.cpu_count() or 1) // 2)
+    assert r.stdout.strip() == str([(threads, 1), (threads, 2)]), r.stdout

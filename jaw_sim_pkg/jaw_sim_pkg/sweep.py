@@ -130,8 +130,28 @@ def result_path(out_dir, task_id: str) -> pathlib.Path:
     return pathlib.Path(out_dir) / f'{task_id}{SUFFIX}'
 
 
+WORKER_THREADS_ENV = 'JAW_SWEEP_NUMBA_THREADS'   # numba threads per task on a local worker
+
+
+def _limit_numba_threads() -> None:
+    """
+    On a local cluster's worker: numba's threads for this task, from ``WORKER_THREADS_ENV``.
+
+    Not through NUMBA_NUM_THREADS: dask applies a worker's environment after the process
+    has started, and a spawned worker re-imports the main script first, so numba has read
+    its thread count by then; the variable changed under it made the next compile in the
+    worker fail ("Cannot set NUMBA_NUM_THREADS ... once the threads have been launched").
+    ``numba.set_num_threads`` holds for the calling thread, the one that runs the task.
+    """
+    threads = os.environ.get(WORKER_THREADS_ENV)
+    if threads:
+        import numba
+        numba.set_num_threads(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS)))
+
+
 def execute(fn, kwargs, task_id):
     """Run one task with the global generators seeded from its id (what a worker runs)."""
+    _limit_numba_threads()
     seed = task_seed(task_id)
     np.random.seed(seed)
     random.seed(seed)
@@ -268,7 +288,7 @@ class Engine:
         self.cluster = distributed.LocalCluster(
             n_workers=self.workers, threads_per_worker=1, processes=True, host='127.0.0.1',
             dashboard_address=None,
-            env={'NUMBA_NUM_THREADS': str(threads), 'OMP_NUM_THREADS': '1'})
+            env={WORKER_THREADS_ENV: str(threads), 'OMP_NUM_THREADS': '1'})
         self.client = distributed.Client(self.cluster)
 
     def __exit__(self, *exc) -> None:
