@@ -135,8 +135,9 @@ def test_two_rigs_started_together_do_not_mix(tmp_path):
     codes = [r.finish() for r in rigs]
     for r, code in zip(rigs, codes):
         assert 'Traceback' not in r.stderr
-        assert code in (0, 2), r.stderr
-    assert 0 in codes, [r.stderr for r in rigs]
+    # each hears the other's announcement within the look: the later one refuses, the
+    # earlier runs (both ran when a rig's own announcement hid the other's)
+    assert sorted(codes) == [0, 2], _state(*rigs)
     for r, code, path in zip(rigs, codes, paths):
         if code == 2:        # refused: one line naming the other rig and the ways out
             lines = _lines(r.stderr)

@@ -29,6 +29,13 @@ RELIABLE_ALL = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=Reliabilit
 LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                      reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# A reader of a latched topic that many writers publish on (every rig's rig/run): one keyless
+# history of depth 1 keeps only the newest sample of all writers, so a rig's own announcement
+# overwrote one received from an earlier rig before the first spin, and two rigs started
+# together both ran.  Keep-all keeps each writer's latched sample until it is taken.
+LATCHED_ALL_WRITERS = QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=0,
+                                 reliability=ReliabilityPolicy.RELIABLE,
+                                 durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def qos_of(channel: fmt.Channel) -> QoSProfile:

@@ -47,6 +47,7 @@ from .recorder_node import open_bag
 from .simulator_node import SimulatorNode
 
 SETTLE_S = DISCOVERY_S   # time for DDS discovery to show another rig before this one starts
+ANNOUNCEMENT_GRACE_S = DISCOVERY_S   # more time for the announcement of a simulator seen
 #                          (one announcement period and a margin: discovery.py)
 MIN_SPIN_S = 0.3   # of which at least this is spent taking the other rigs' announcements
 HAND_OVER_S = 0.01  # wall s of lockstep exchanges between two looks at services and timers
@@ -85,7 +86,8 @@ class RunGuard(Node):
                           fully_qualified_namespace=self.get_namespace(), bag_path='')
         self.others: dict[int, RigRun] = {}
         self._pub = self.create_publisher(RigRun, fmt.RIG_RUN.ros_name, mm.LATCHED)
-        self.create_subscription(RigRun, fmt.RIG_RUN.ros_name, self._heard, mm.LATCHED)
+        self.create_subscription(RigRun, fmt.RIG_RUN.ros_name, self._heard,
+                                 mm.LATCHED_ALL_WRITERS)
 
     def config(self, argv):
         """Read and validate the rig parameters on this node (raises ConfigError)."""
@@ -107,30 +109,57 @@ class RunGuard(Node):
         return min(earlier, key=lambda r: (r.created_unix_ns, r.run_id)) if earlier else None
 
     def conflict(self) -> str | None:
-        """One sentence naming an earlier rig on these names (None when there is none)."""
+        """
+        One sentence naming the rig this one must give way to (None when there is none).
+
+        That is the earliest rig heard that began before this one or, when a jaw simulator
+        already publishes on these names, the rig it belongs to: a rig heard, whichever began
+        first (it passed its own look before this one), else the node alone.
+        """
         r = self.earlier()
+        node, topic = (None, '') if r is not None else self.other_simulator()
+        if r is None and node is not None and self.others:
+            r = min(self.others.values(), key=lambda o: (o.created_unix_ns, o.run_id))
         if r is not None:
             bag = f', recording {r.bag_path}' if r.bag_path else ''
             started = time.strftime('%H:%M:%S', time.localtime(r.created_unix_ns * 1e-9))
             who = (f'another rig runs on these topics: run {r.run_id:016x} (pid {r.pid} on '
                    f'{r.host}, namespace {r.fully_qualified_namespace}{bag}, started '
                    f'{started})')
-        else:
-            topic = self.resolve_topic_name(fmt.BAR_STATE_BLOCK.ros_name)
-            pubs = self.get_publishers_info_by_topic(topic)
-            if not pubs:
-                return None
-            node = pubs[0].node_namespace.rstrip('/') + '/' + pubs[0].node_name
+        elif node is not None:
             who = f'another jaw simulator (node {node}) publishes on {topic}'
+        else:
+            return None
         ns = self.get_namespace().rstrip('/')
         return (f'{who}; give this rig its own namespace (--ros-args -r __ns:={ns}/rig2) or '
                 f'ROS domain (ROS_DOMAIN_ID=<n> for both it and its trigger)')
 
-    def wait(self, executor, stop, settle_s: float = SETTLE_S) -> str | None:
-        """Spin ``settle_s`` (discovery), then return ``conflict()``."""
-        deadline = time.monotonic() + settle_s
-        while time.monotonic() < deadline and not stop:
-            executor.spin_once(timeout_sec=0.05)
+    def other_simulator(self) -> tuple[str | None, str]:
+        """Return the node publishing on this rig's bar-state topic (None: none), and the topic."""
+        topic = self.resolve_topic_name(fmt.BAR_STATE_BLOCK.ros_name)
+        pubs = self.get_publishers_info_by_topic(topic)
+        if not pubs:
+            return None, topic
+        return pubs[0].node_namespace.rstrip('/') + '/' + pubs[0].node_name, topic
+
+    def wait(self, executor, stop, settle_s: float = SETTLE_S,
+             grace_s: float = ANNOUNCEMENT_GRACE_S) -> str | None:
+        """
+        Spin ``settle_s`` (discovery), then return ``conflict()``.
+
+        A simulator seen on the graph before any rig's announcement has arrived gets up to
+        ``grace_s`` more for that announcement: DDS reports a discovered endpoint before it
+        has delivered the latched sample, and a rig started together with this one was
+        refused that way (CI), with a refusal that named a node instead of the run and its
+        bag.
+        """
+        def spin_until(deadline, done=lambda: False):
+            while time.monotonic() < deadline and not stop and not done():
+                executor.spin_once(timeout_sec=0.05)
+
+        spin_until(time.monotonic() + settle_s)
+        if not self.others and self.other_simulator()[0] is not None:
+            spin_until(time.monotonic() + grace_s, lambda: bool(self.others))
         return self.conflict()
 
 
