@@ -9,13 +9,15 @@ PACKAGE = 'jaw_sim_pkg'
 # The one list of executables: (name, 'module:function').  Each becomes a console script in
 # install/jaw_sim_pkg/lib/jaw_sim_pkg/<name>, i.e. what `ros2 run jaw_sim_pkg <name>` starts.
 # Only list executables whose module exists (the `rig` node is added with its module).
+# The nodes that SIGINT/SIGTERM stop start through nodes.entry: their stop flag goes up
+# before their modules load rclpy and numba.
 EXECUTABLES = [
-    ('rig', 'jaw_sim_pkg.nodes.rig:main'),
+    ('rig', 'jaw_sim_pkg.nodes.entry:rig'),
     ('trigger', 'jaw_sim_pkg.nodes.trigger:main'),
     ('summary', 'jaw_sim_pkg.summary:main'),
-    ('jaw_simulator', 'jaw_sim_pkg.nodes.simulator_node:main'),
-    ('unloading_device', 'jaw_sim_pkg.nodes.device_node:main'),
-    ('recorder', 'jaw_sim_pkg.nodes.recorder_node:main'),
+    ('jaw_simulator', 'jaw_sim_pkg.nodes.entry:jaw_simulator'),
+    ('unloading_device', 'jaw_sim_pkg.nodes.entry:unloading_device'),
+    ('recorder', 'jaw_sim_pkg.nodes.entry:recorder'),
     ('reproduce', 'jaw_sim_pkg.reproduce.cli:main'),
     ('synth', 'jaw_sim_pkg.diagnosis.cli:synth_main'),
     ('diagnose', 'jaw_sim_pkg.diagnosis.cli:diagnose_main'),

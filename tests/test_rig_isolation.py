@@ -1,8 +1,8 @@
 """
 A rig you can trust (issue 14): isolation, crash-safe recording, clean stops, bad input.
 
-- Two rigs started together in the default environment: the second refuses with one line
-  naming the first, or both bags are exactly their own run's (equal to the in-process
+- Two rigs started together in the default environment: the later refuses with one line
+  naming the earlier, which runs; its bag is exactly its own run's (equal to the in-process
   lockstep driven by the bag's own events and configuration).
 - Two rigs in two namespaces run side by side; ``trigger`` refuses to guess between them
   and commands the one named with ``--rig``.
@@ -10,6 +10,8 @@ A rig you can trust (issue 14): isolation, crash-safe recording, clean stops, ba
   is missing, and ``recover`` makes a complete MCAP of it.
 - SIGINT at the release, 5 times: no traceback, exit 0, a complete bag with RELEASED and
   true statistics.
+- SIGINT or SIGTERM while the rig starts (its flag is up before rclpy loads: nodes.entry)
+  or after its bag closed: exit 0, no traceback; no file when no trial ran.
 - Bad input: one line on stderr, exit 2, no file written.
 
 No timing assertions: every wait has a generous timeout for a loaded 2-core machine.
@@ -268,6 +270,91 @@ def test_sigint_at_release_closes_a_true_bag(attempt, tmp_path):
     assert [e[2] for e in bag.events if e[0] == 'RELEASED'] == [n_rel]
     assert np.array_equal(bag.gauge_sample, np.arange(len(bag.gauge_sample)))
     assert bag.gauge_sample[-1] >= n_rel
+
+
+# --- a signal while the rig starts or ends -----------------------------------------------
+ENTRY_RIG = [sys.executable, '-m', 'jaw_sim_pkg.nodes.entry', 'rig']   # what `rig` runs
+
+
+def _catches(pid: int, sig: signal.Signals) -> bool:
+    """Whether process ``pid`` has a handler of its own for ``sig`` (/proc SigCgt)."""
+    try:
+        with open(f'/proc/{pid}/status') as f:
+            mask = next(int(ln.split()[1], 16) for ln in f if ln.startswith('SigCgt:'))
+    except (FileNotFoundError, ProcessLookupError):
+        return False
+    return bool(mask >> (sig - 1) & 1)
+
+
+def test_the_entry_puts_the_flag_up_before_the_node_module_loads(tmp_path, monkeypatch):
+    from jaw_sim_pkg.nodes import entry
+    from jaw_sim_pkg.nodes.stop_flag import StopFlag
+    (tmp_path / 'fake_rig_node.py').write_text(
+        'import signal\n'
+        'AT_IMPORT = signal.getsignal(signal.SIGINT)\n'
+        'def main(args=None, stop=None):\n'
+        '    return 7 if stop is not None and not stop else 1\n')
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setitem(entry.NODES, 'fake', 'fake_rig_node')
+    saved = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        code = entry.run('fake')
+        after = {sig: signal.getsignal(sig) for sig in saved}
+    finally:
+        for sig, handler in saved.items():
+            signal.signal(sig, handler)
+    import fake_rig_node
+    assert isinstance(getattr(fake_rig_node.AT_IMPORT, '__self__', None), StopFlag)
+    assert code == 7                                  # main got the flag, not yet set
+    assert all(h == signal.SIG_IGN for h in after.values())   # and the end ignores both
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_while_the_rig_starts_stops_it_quietly(sig, tmp_path):
+    """The flag is up before rclpy and numba load: a Ctrl-C then is no traceback, no file."""
+    path = tmp_path / 'never.mcap'
+    proc = subprocess.Popen(ENTRY_RIG + ['--ros-args', '-p', f'bag_path:={path}'],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + TIMEOUT_S
+        while not _catches(proc.pid, signal.SIGTERM) and proc.poll() is None:
+            assert time.monotonic() < deadline, 'the rig never put its stop flag up'
+            time.sleep(0.001)
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=TIMEOUT_S)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0, err
+    assert _lines(err) == [f'[rig] stopped ({sig.name}) before the run began: no bag written']
+    assert not path.exists()
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_after_the_bag_closed_leaves_exit_0(sig, tmp_path):
+    """
+    The interpreter's shutdown put the default action back: such a signal was a kill.
+
+    The signal is sent every 20 ms from the bag's closing line to the exit, so some land in
+    the shutdown (about half a second).
+    """
+    path = str(tmp_path / 'done.mcap')
+    rig = Rig('auto_trigger:=true', 'realtime:=false', f'bag_path:={path}')
+    try:
+        rig.wait_for('bag closed')
+        sent = 0
+        while rig.proc.poll() is None:
+            rig.proc.send_signal(sig)
+            sent += 1
+            time.sleep(0.02)
+        code = rig.finish()
+    finally:
+        rig.kill()
+    assert sent >= 1
+    assert code == 0, rig.stderr
+    assert 'Traceback' not in rig.stderr
+    assert_own_run(path)
 
 
 # --- bad input: one line, exit 2, nothing written ------------------------------------------

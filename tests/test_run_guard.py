@@ -62,9 +62,18 @@ def _announce_later(other, delay_s, created_unix_ns):
     timer = other.create_timer(delay_s, fire)
 
 
+class _NoStop:
+    """A stop flag never set (a StopFlag would take pytest's own SIGINT handler)."""
+
+    signal = None
+
+    def __bool__(self):
+        return False
+
+
 def _look(guard, executor):
     t0 = time.monotonic()
-    why = guard.wait(executor, mm.StopFlag(), settle_s=SETTLE_S, grace_s=GRACE_S)
+    why = guard.wait(executor, _NoStop(), settle_s=SETTLE_S, grace_s=GRACE_S)
     return why, time.monotonic() - t0
 
 

@@ -162,10 +162,11 @@ class DeviceNode(Node):
         return self._answer(response, start)
 
 
-def main(args=None):
+def main(args=None, stop=None):
     """Run the unloading device alone (the simulator runs elsewhere)."""
-    return mm.spin_until_finished(DeviceNode, 'unloading_device', args)
+    return mm.spin_until_finished(DeviceNode, 'unloading_device', args, stop)
 
 
 if __name__ == '__main__':
-    sys.exit(main())
+    from jaw_sim_pkg.nodes.entry import run_main
+    sys.exit(run_main(main))

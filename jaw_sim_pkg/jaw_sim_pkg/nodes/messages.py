@@ -8,7 +8,6 @@ values) are defined once in ``recording.messages``; topic names and frame ids in
 
 from __future__ import annotations
 
-import signal
 import sys
 
 import rclpy
@@ -20,6 +19,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from ..recording import format as fmt
 from ..rig import config as rc
+from .stop_flag import StopFlag
 
 # Every rig topic: reliable, keep-all.  No sample may be dropped: the lockstep and the bag
 # (contiguous sample indices) rely on it.
@@ -156,15 +156,17 @@ def split_ros_args(argv):
     return argv, []
 
 
-def spin_until_finished(make_node, prog: str, args=None) -> int:
+def spin_until_finished(make_node, prog: str, args=None, stop: StopFlag | None = None) -> int:
     """
     Run one node alone until it is finished (ros2/examples style ``main``).
 
     A configuration error: one line on stderr, exit code 2.  SIGINT/SIGTERM end the spin
-    between two callbacks (``StopFlag``), without a traceback.
+    between two callbacks (``stop``, else a ``StopFlag`` put up here), without a traceback.
     """
     with rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO):
-        stop = StopFlag()
+        stop = StopFlag() if stop is None else stop
+        if stop:            # stopped while starting: nothing begun, nothing to close
+            return 0
         try:
             node = make_node()
         except rc.ConfigError as error:
@@ -178,23 +180,3 @@ def spin_until_finished(make_node, prog: str, args=None) -> int:
         finally:
             node.destroy_node()
     return 0
-
-
-class StopFlag:
-    """
-    SIGINT and SIGTERM set this flag, nothing else: the spin loop stops between callbacks.
-
-    rclpy's own handlers shut the context down from inside the signal, while a callback may
-    be publishing, which is what gave tracebacks and half-written chunks.
-    """
-
-    def __init__(self):
-        self.signal = None
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, self._set)
-
-    def _set(self, signum, frame) -> None:
-        self.signal = signal.Signals(signum).name
-
-    def __bool__(self) -> bool:
-        return self.signal is not None

@@ -32,6 +32,7 @@ from ..recording.metadata import rig_metadata, software_version  # noqa: F401  (
 from ..rig import config as rc
 from ..rig.config import ConfigError
 from . import messages as mm
+from .stop_flag import StopFlag
 from .publishing import BagSink
 
 
@@ -118,10 +119,12 @@ class RecorderNode(Node):
                 print(f'[recorder] {text}', file=sys.stderr)
 
 
-def main(args=None):
-    """Record the rig's topics until SIGINT/SIGTERM."""
+def main(args=None, stop=None):
+    """Record the rig's topics until SIGINT/SIGTERM (``stop``: the flag they set)."""
     with rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO):
-        stop = mm.StopFlag()
+        stop = StopFlag() if stop is None else stop
+        if stop:            # stopped while starting: no file begun
+            return 0
         try:
             node = RecorderNode()
         except (ConfigError, RecordingError) as error:
@@ -139,4 +142,5 @@ def main(args=None):
 
 
 if __name__ == '__main__':
-    sys.exit(main())
+    from jaw_sim_pkg.nodes.entry import run_main
+    sys.exit(run_main(main))

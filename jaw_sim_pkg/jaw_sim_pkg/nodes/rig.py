@@ -40,6 +40,7 @@ from ..recording.mcap_writer import RecordingError
 from ..rig.config import ConfigError
 from ..rig.lockstep import warm_up
 from . import messages as mm
+from .stop_flag import StopFlag
 from .device_node import DeviceNode
 from .discovery import DISCOVERY_S
 from .publishing import BagSink
@@ -229,7 +230,13 @@ class RigNodes:
             node.destroy_node()
 
 
-def main(args=None):
+def main(args=None, stop=None):
+    """
+    Run the rig (ros2/examples style).
+
+    ``stop`` is the SIGINT/SIGTERM flag (``nodes.entry`` puts it up before this module is
+    imported); without one, one is put up here.
+    """
     argv = sys.argv if args is None else list(args)
     try:
         ros = rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
@@ -238,7 +245,7 @@ def main(args=None):
               file=sys.stderr)
         return 2
     with ros:                   # ros2/examples: the context ends with the block
-        stop = mm.StopFlag()
+        stop = StopFlag() if stop is None else stop
         try:
             return _run(argv, stop)
         except ExternalShutdownException:
@@ -261,6 +268,8 @@ def _run_guarded(argv, stop, guard: RunGuard) -> int:
         config = guard.config(argv)
     except ConfigError as error:
         return _refuse(error)
+    if stop:
+        return _stopped_before_the_run(stop)
     executor = make_executor()
     run_id = guard.own.run_id
     record = config.bag_path.lower() != 'none'
@@ -273,7 +282,7 @@ def _run_guarded(argv, stop, guard: RunGuard) -> int:
     if conflict is not None:
         return _refuse(conflict)
     if stop:
-        return 0
+        return _stopped_before_the_run(stop)
     try:
         writer, live = _open_outputs(config, run_id, record)
     except (RecordingError, ConfigError) as error:
@@ -289,6 +298,12 @@ def _run_guarded(argv, stop, guard: RunGuard) -> int:
         print(f'[rig] dropped {dropped} lockstep messages of other rig runs', file=sys.stderr)
     if why not in ('done', 'SIGINT', 'SIGTERM'):     # an earlier rig showed up
         return _refuse(why)
+    return 0
+
+
+def _stopped_before_the_run(stop) -> int:
+    """Say that a signal came before the first trial (nothing recorded); return exit code 0."""
+    print(f'[rig] stopped ({stop.signal}) before the run began: no bag written', file=sys.stderr)
     return 0
 
 
@@ -341,4 +356,5 @@ def _spin(executor, rig: RigNodes, live, guard, stop):
 
 
 if __name__ == '__main__':
-    sys.exit(main())
+    from jaw_sim_pkg.nodes.entry import run_main
+    sys.exit(run_main(main))

@@ -209,10 +209,11 @@ class SimulatorNode(Node):
             self.pub_clock.publish_values(msgs.stamp_values(last), last * msgs.NS_PER_SAMPLE)
 
 
-def main(args=None):
+def main(args=None, stop=None):
     """Run the jaw simulator alone (the device and a recorder run elsewhere)."""
-    return mm.spin_until_finished(SimulatorNode, 'jaw_simulator', args)
+    return mm.spin_until_finished(SimulatorNode, 'jaw_simulator', args, stop)
 
 
 if __name__ == '__main__':
-    sys.exit(main())
+    from jaw_sim_pkg.nodes.entry import run_main
+    sys.exit(run_main(main))
