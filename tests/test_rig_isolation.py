@@ -4,6 +4,8 @@ A rig you can trust (issue 14): isolation, crash-safe recording, clean stops, ba
 - Two rigs started together in the default environment: the later refuses with one line
   naming the earlier, which runs; its bag is exactly its own run's (equal to the in-process
   lockstep driven by the bag's own events and configuration).
+- An earlier rig heard only during the run stops the rig: exit 2, one line naming it, and
+  the bag of what it recorded kept, closed and complete.
 - Two rigs in two namespaces run side by side; ``trigger`` refuses to guess between them
   and commands the one named with ``--rig``.
 - SIGKILL at the release, 5 times: the RELEASED event is in the bag, at most 2 ms of signal
@@ -150,6 +152,43 @@ def test_two_rigs_started_together_do_not_mix(tmp_path):
         else:
             bag = assert_own_run(path)
             assert [e[0] for e in bag.events].count('RELEASED') == 1
+
+
+def test_an_earlier_rig_heard_during_the_run_stops_it_and_keeps_its_bag(tmp_path):
+    """
+    A rig heard only after this one began (discovery healed late) that began earlier: this
+    rig stops, keeps the bag of what it recorded (closed, readable), and says why in one line.
+    """
+    from jaw_interfaces.msg import RigRun
+    path = str(tmp_path / 'kept.mcap')
+    rig = Rig(f'bag_path:={path}')                   # holds in LOADING until armed
+    context = Context()
+    rclpy.init(context=context)
+    try:
+        rig.wait_for('LOADING trial 1')
+        node = rclpy.create_node('late_rig', context=context)
+        pub = node.create_publisher(RigRun, fmt.RIG_RUN.ros_name, mm.LATCHED)
+        pub.publish(RigRun(run_id=0x0123456789abcdef, pid=1, host='elsewhere',
+                           created_unix_ns=time.time_ns() - 3600 * 10**9,
+                           fully_qualified_namespace='/', bag_path='bags/first.mcap'))
+        code = rig.finish()
+        node.destroy_node()
+    finally:
+        rig.kill()
+        context.try_shutdown()
+    assert code == 2, rig.stderr
+    assert 'Traceback' not in rig.stderr
+    last = _lines(rig.stderr)[-1]
+    assert last.startswith('rig: another rig runs on these topics: run 0123456789abcdef')
+    assert 'bags/first.mcap' in last and '__ns:=' in last and 'ROS_DOMAIN_ID' in last
+    assert 'bag closed' in rig.stderr
+    with warnings.catch_warnings():
+        warnings.simplefilter('error', bags.TruncatedBagWarning)
+        sc = bags.scan(path)                         # complete, statistics true
+    assert sc.counts()[fmt.SENSOR_BLOCK.topic] > 0
+    bag = read_bag(path)
+    assert [e[0] for e in bag.events] == ['LOADING'], bag.events   # held: never released
+    assert np.array_equal(bag.gauge_sample, np.arange(len(bag.gauge_sample)))
 
 
 def test_namespaced_rigs_and_trigger_rig(tmp_path):
