@@ -11,12 +11,15 @@ Contract:
    sentence on stderr and exits 2, leaving no file behind.
 2. The rig announces its run (random ``run_id``) on ``rig/run`` and listens ``SETTLE_S`` for
    other rigs on the same names.  If an earlier one is there, it refuses (exit 2) with one
-   line that names it and says how to separate the two: a namespace or a ROS domain.
+   line that names it and says how to separate the two: a namespace or a ROS domain.  One
+   heard only during the run stops it the same way, its bag kept.
 3. One executor spins both nodes; every lockstep message carries the run id, and messages
    of another run are dropped and counted.  The nodes' publishers write each message to the
    bag as they publish it (``nodes.publishing``), so the bag is exactly this run's.
 4. SIGINT/SIGTERM set a flag; the rig stops between two callbacks and closes the bag with
-   everything published until then, with true statistics; exit 0.  A SIGKILL loses at most
+   everything published until then, with true statistics; exit 0.  Through ``nodes.entry``
+   (the ``rig`` script) the flag is up before this module loads, and a signal after the run
+   is ignored: at either end a signal gives exit 0 and no traceback.  A SIGKILL loses at most
    the open 1 ms chunk, never an event (``recover BAG`` completes such a file).
 """
 
