@@ -39,7 +39,8 @@ import ivp_baseline  # noqa: E402
 AGREE = 1e-9
 
 
-def _median_s(fn, repeats: int) -> float:
+def median_s(fn, repeats: int) -> float:
+    """Median wall time of ``fn()`` over ``repeats`` calls, after one call (compile or load)."""
     fn()
     out = []
     for _ in range(repeats):
@@ -68,11 +69,11 @@ def main(argv=None) -> int:
         return 1
 
     numba.set_num_threads(1)
-    scalar1 = _median_s(lambda: batch('scalar'), args.repeats)
-    simd1 = _median_s(lambda: batch('simd'), args.repeats)
+    scalar1 = median_s(lambda: batch('scalar'), args.repeats)
+    simd1 = median_s(lambda: batch('simd'), args.repeats)
     numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
-    scalar_all = _median_s(lambda: batch('scalar'), args.repeats)
-    simd_all = _median_s(lambda: batch('simd'), args.repeats)
+    scalar_all = median_s(lambda: batch('scalar'), args.repeats)
+    simd_all = median_s(lambda: batch('simd'), args.repeats)
 
     k = max(1, min(args.ivp_conditions, len(grid)))
     idx = np.linspace(0, len(grid) - 1, k).round().astype(int)

@@ -12,24 +12,14 @@ SIMD / scalar per batch size comes from this script.
 from __future__ import annotations
 
 import argparse
-import statistics
-import time
 
 import numba
 
 from jaw_sim_pkg import model
 
+from simd import median_s  # bench/simd.py (this script's folder is first on sys.path)
+
 SIZES = (1, 2, 3, 4, 8, 16, 48)
-
-
-def _median_s(fn, repeats: int) -> float:
-    fn()                                    # compile or load the kernel first
-    out = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        out.append(time.perf_counter() - t0)
-    return statistics.median(out)
 
 
 def main(argv=None) -> int:
@@ -42,8 +32,8 @@ def main(argv=None) -> int:
     print('|---|---|---|---|')
     for n in SIZES:
         conds = grid[:n]
-        times = [_median_s(lambda k=kernel: model.simulate_batch(conds, after_impact_s=0.0,
-                                                                 kernel=k), args.repeats)
+        times = [median_s(lambda k=kernel: model.simulate_batch(conds, after_impact_s=0.0,
+                                                                kernel=k), args.repeats)
                  for kernel in ('scalar', 'simd')]
         print(f'| {n} | {times[0] * 1e3:.2f} | {times[1] * 1e3:.2f} | '
               f'{times[1] / times[0]:.2f} |')
