@@ -114,3 +114,40 @@ def test_a_refresh_cap_of_zero_computes_no_jacobian_beyond_the_start():
                            final_jacobian=False, max_refresh=0)
     assert calls['n'] == 0 and res.njev == 0
     assert res.cost <= float(_rosenbrock(x0) @ _rosenbrock(x0))
+
+
+def _rough_problem():
+    """
+    Return a linear misfit (chi2 ~ 230 at its optimum) with a ripple at the difference step.
+
+    The ripple stands for the model's step-size decisions, which make the finder's residuals
+    rough at the scale of its finite-difference step (1e-3): the fresh Jacobians then promise
+    gains that no step realizes.
+    """
+    rng = np.random.default_rng(1)
+    a = rng.normal(size=(200, 6))
+    y = a @ rng.uniform(0.3, 0.7, 6) + rng.normal(size=200)
+    b = rng.normal(size=(200, 6))
+
+    def fun(x):
+        return a @ x - y + 1e-3 * np.sin(2.0 * np.pi / 3e-3 * (b @ x))
+    smooth = a @ np.linalg.lstsq(a, y, rcond=None)[0] - y
+    return fun, _fd(fun, h=1e-3), float(smooth @ smooth)
+
+
+def test_fresh_jacobians_that_stop_paying_end_the_fit_as_converged():
+    fun, jac, smooth_optimum = _rough_problem()
+    res = least_squares_lm(fun, jac, np.full(6, 0.5), 60)
+    # before the stall test this spent the whole budget (MAX_STEPS) on 18 Jacobians, each
+    # bought for a step that gained ~1e-6 of the chi-square
+    assert res.status is Status.STALL and res.status.converged, res.status
+    assert res.nsteps < 60 and res.njev <= 12, (res.nsteps, res.njev)
+    # and it stopped where spending the budget would not have gone: within 1e-3 of the
+    # chi-square of the smooth problem's optimum (the ripple costs about 0.1 of 230)
+    assert res.cost <= smooth_optimum * (1.0 + 1e-3), (res.cost, smooth_optimum)
+
+
+def test_a_decreasing_fit_is_not_called_stalled():
+    # the curved valley gains a lot between its fresh Jacobians until it converges
+    res = least_squares_lm(_rosenbrock, _fd(_rosenbrock), np.array([0.05, 0.9]), 200)
+    assert res.status is not Status.STALL

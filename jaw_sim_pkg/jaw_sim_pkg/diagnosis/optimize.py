@@ -16,8 +16,11 @@ of J^T J), raised on a failed step and lowered on a good one (Nielsen's rule).
 
 Convergence: on a fresh Jacobian, the chi-square decrease the linear model promises for an
 undamped (Gauss-Newton) step is below ``ftol`` of the chi-square, or the gradient's scaled
-norm is below ``gtol`` (first-order optimality), or the step is below ``xtol``.  A fit that
-runs out of steps says so (``status``).
+norm is below ``gtol`` (first-order optimality), or the step is below ``xtol``; or the
+decrease actually reached between fresh Jacobians stays below ``ftol`` of the chi-square
+``STALL_CYCLES`` times running (MINPACK's actual-reduction test, per Jacobian: a residual
+rough at the scale of the finite-difference step promises gains that no step realizes).  A fit
+that runs out of steps says so (``status``).
 """
 
 from __future__ import annotations
@@ -34,13 +37,14 @@ class Status(enum.Enum):
     FTOL = 'relative chi-square decrease below ftol'
     GTOL = 'scaled gradient below gtol'
     XTOL = 'step below xtol'
+    STALL = 'actual chi-square decrease below ftol between fresh Jacobians'
     MAX_STEPS = 'step budget spent'
     STALLED = 'no decrease even at the largest damping'
 
     @property
     def converged(self) -> bool:
         """Tell whether the stop is a convergence criterion (not a budget or a stall)."""
-        return self in (Status.FTOL, Status.GTOL, Status.XTOL)
+        return self in (Status.FTOL, Status.GTOL, Status.XTOL, Status.STALL)
 
 
 @dataclasses.dataclass
@@ -64,6 +68,11 @@ XTOL = 1e-7
 LAMBDA_MAX = 1e8
 RADIUS_MAX = 1.0       # the trust radius (max-norm of a step, unit-box coordinates)
 RADIUS_MIN = 1e-6
+# fresh Jacobians in a row after each of which less than ftol of the chi-square was gained:
+# converged as far as the finite differences can tell.  Measured on the 48-condition
+# diagnosis (2026-12-21): refits whose chi-square moved by less than 0.1 in 2 600 over 12 to
+# 17 fresh Jacobians, each spending a Jacobian on one step gaining ~1e-6 of it
+STALL_CYCLES = 2
 
 
 def _free_mask(x, g):
@@ -89,11 +98,21 @@ class _State:
     radius: float = 0.2        # trust radius, max-norm in the unit box
     d_seen: np.ndarray | None = None   # the largest diagonal of J^T J seen, per coordinate
     refreshed: int = 0         # finite-difference Jacobians after the first
+    cycle_cost: float | None = None    # the chi-square at the last fresh Jacobian
+    quiet: int = 0             # fresh Jacobians in a row that gained < ftol (``STALL_CYCLES``)
 
     def refresh(self, jac) -> None:
         """Recompute the Jacobian by finite differences at ``x``."""
         self.J, self.fresh = jac(self.x), True
         self.nfev, self.njev = self.nfev + self.x.size, self.njev + 1
+        self.cycle_cost = self.cost
+
+    def stalled(self, ftol: float) -> bool:
+        """Tell whether the steps since the last fresh Jacobian, and before, gained < ftol."""
+        if self.cycle_cost is None:
+            return False
+        self.quiet = self.quiet + 1 if self.cycle_cost - self.cost < ftol * self.cost else 0
+        return self.quiet >= STALL_CYCLES
 
 
 def least_squares_lm(fun, jac, x0, max_steps: int, *, jac0=None, ftol=FTOL, gtol=GTOL,
@@ -133,6 +152,9 @@ def least_squares_lm(fun, jac, x0, max_steps: int, *, jac0=None, ftol=FTOL, gtol
             if s.fresh or not may_refresh():
                 status = Status.XTOL
                 break
+            if s.stalled(ftol):
+                status = Status.STALL
+                break
             s.refresh(jac)
             s.refreshed += 1
             continue
@@ -143,7 +165,11 @@ def least_squares_lm(fun, jac, x0, max_steps: int, *, jac0=None, ftol=FTOL, gtol
         if np.isfinite(cost_new) and cost_new < s.cost:
             _accept(s, x_new, r_new, cost_new, step)
         elif not s.fresh and may_refresh():
-            # an updated Jacobian misled the step: refresh it before damping harder
+            # an updated Jacobian misled the step: refresh it before damping harder, unless
+            # the fresh ones stopped paying
+            if s.stalled(ftol):
+                status = Status.STALL
+                break
             s.refresh(jac)
             s.refreshed += 1
         elif _reject(s, step):
