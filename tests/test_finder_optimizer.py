@@ -138,16 +138,16 @@ def _rough_problem():
 def test_fresh_jacobians_that_stop_paying_end_the_fit_as_converged():
     fun, jac, smooth_optimum = _rough_problem()
     res = least_squares_lm(fun, jac, np.full(6, 0.5), 60)
-    # before the stall test this spent the whole budget (MAX_STEPS) on 18 Jacobians, each
+    # before the no-gain test this spent the whole budget (MAX_STEPS) on 18 Jacobians, each
     # bought for a step that gained ~1e-6 of the chi-square
-    assert res.status is Status.STALL and res.status.converged, res.status
+    assert res.status is Status.NO_GAIN and res.status.converged, res.status
     assert res.nsteps < 60 and res.njev <= 12, (res.nsteps, res.njev)
     # and it stopped where spending the budget would not have gone: within 1e-3 of the
     # chi-square of the smooth problem's optimum (the ripple costs about 0.1 of 230)
     assert res.cost <= smooth_optimum * (1.0 + 1e-3), (res.cost, smooth_optimum)
 
 
-def test_a_decreasing_fit_is_not_called_stalled():
+def test_a_decreasing_fit_is_not_stopped_for_no_gain():
     # the curved valley gains a lot between its fresh Jacobians until it converges
     res = least_squares_lm(_rosenbrock, _fd(_rosenbrock), np.array([0.05, 0.9]), 200)
-    assert res.status is not Status.STALL
+    assert res.status is not Status.NO_GAIN

@@ -18,7 +18,7 @@ Convergence: on a fresh Jacobian, the chi-square decrease the linear model promi
 undamped (Gauss-Newton) step is below ``ftol`` of the chi-square, or the gradient's scaled
 norm is below ``gtol`` (first-order optimality), or the step is below ``xtol``; or the
 decrease actually reached between fresh Jacobians stays below ``ftol`` of the chi-square
-``STALL_CYCLES`` times running (MINPACK's actual-reduction test, per Jacobian: a residual
+``NO_GAIN_JACOBIANS`` times running (MINPACK's actual-reduction test, per Jacobian: a residual
 rough at the scale of the finite-difference step promises gains that no step realizes).  A fit
 that runs out of steps says so (``status``).
 """
@@ -37,14 +37,14 @@ class Status(enum.Enum):
     FTOL = 'relative chi-square decrease below ftol'
     GTOL = 'scaled gradient below gtol'
     XTOL = 'step below xtol'
-    STALL = 'actual chi-square decrease below ftol between fresh Jacobians'
+    NO_GAIN = 'actual chi-square decrease below ftol between fresh Jacobians'
     MAX_STEPS = 'step budget spent'
     STALLED = 'no decrease even at the largest damping'
 
     @property
     def converged(self) -> bool:
         """Tell whether the stop is a convergence criterion (not a budget or a stall)."""
-        return self in (Status.FTOL, Status.GTOL, Status.XTOL, Status.STALL)
+        return self in (Status.FTOL, Status.GTOL, Status.XTOL, Status.NO_GAIN)
 
 
 @dataclasses.dataclass
@@ -72,7 +72,7 @@ RADIUS_MIN = 1e-6
 # converged as far as the finite differences can tell.  Measured on the 48-condition
 # diagnosis (2026-12-21): refits whose chi-square moved by less than 0.1 in 2 600 over 12 to
 # 17 fresh Jacobians, each spending a Jacobian on one step gaining ~1e-6 of it
-STALL_CYCLES = 2
+NO_GAIN_JACOBIANS = 2
 
 
 def _free_mask(x, g):
@@ -99,7 +99,7 @@ class _State:
     d_seen: np.ndarray | None = None   # the largest diagonal of J^T J seen, per coordinate
     refreshed: int = 0         # finite-difference Jacobians after the first
     cycle_cost: float | None = None    # the chi-square at the last fresh Jacobian
-    quiet: int = 0             # fresh Jacobians in a row that gained < ftol (``STALL_CYCLES``)
+    quiet: int = 0             # fresh Jacobians in a row gaining < ftol (``NO_GAIN_JACOBIANS``)
 
     def refresh(self, jac) -> None:
         """Recompute the Jacobian by finite differences at ``x``."""
@@ -107,12 +107,12 @@ class _State:
         self.nfev, self.njev = self.nfev + self.x.size, self.njev + 1
         self.cycle_cost = self.cost
 
-    def stalled(self, ftol: float) -> bool:
+    def gains_nothing(self, ftol: float) -> bool:
         """Tell whether the steps since the last fresh Jacobian, and before, gained < ftol."""
         if self.cycle_cost is None:
             return False
         self.quiet = self.quiet + 1 if self.cycle_cost - self.cost < ftol * self.cost else 0
-        return self.quiet >= STALL_CYCLES
+        return self.quiet >= NO_GAIN_JACOBIANS
 
 
 def least_squares_lm(fun, jac, x0, max_steps: int, *, jac0=None, ftol=FTOL, gtol=GTOL,
@@ -152,8 +152,8 @@ def least_squares_lm(fun, jac, x0, max_steps: int, *, jac0=None, ftol=FTOL, gtol
             if s.fresh or not may_refresh():
                 status = Status.XTOL
                 break
-            if s.stalled(ftol):
-                status = Status.STALL
+            if s.gains_nothing(ftol):
+                status = Status.NO_GAIN
                 break
             s.refresh(jac)
             s.refreshed += 1
@@ -167,8 +167,8 @@ def least_squares_lm(fun, jac, x0, max_steps: int, *, jac0=None, ftol=FTOL, gtol
         elif not s.fresh and may_refresh():
             # an updated Jacobian misled the step: refresh it before damping harder, unless
             # the fresh ones stopped paying
-            if s.stalled(ftol):
-                status = Status.STALL
+            if s.gains_nothing(ftol):
+                status = Status.NO_GAIN
                 break
             s.refresh(jac)
             s.refreshed += 1
