@@ -19,7 +19,7 @@
   <exec_depend>launch_ros</exec_depend>
 
   <!-- Python libraries: the runtime section of requirements.in, by their rosdep keys.
-       mcap, foxglove-sdk and emcee have no rosdep key (mcap comes with mcap-ros2-support's pip key);
+       mcap, foxglove-sdk, emcee and threadpoolctl have no rosdep key (mcap comes with mcap-ros2-support's pip key);
        the versions are those of requirements.lock, which docker/Dockerfile installs.
        tests/test_docker_deps.py checks this list against requirements.in. -->
   <exec_depend>python3-numpy</exec_depend>

@@ -37,7 +37,7 @@ ROSDEP_KEYS = {
     'numpy': 'python3-numpy', 'scipy': 'python3-scipy', 'numba': 'python3-numba',
     'mcap': None, 'mcap-ros2-support': 'mcap-ros2-support', 'pandas': 'python3-pandas',
     'matplotlib': 'python3-matplotlib', 'tqdm': 'python3-tqdm', 'foxglove-sdk': None,
-    'emcee': None, 'distributed': None, 'dask': None,
+    'emcee': None, 'distributed': None, 'dask': None, 'threadpoolctl': None,
     # imported by recording/mcap_writer.py; the mcap-ros2-support key installs them with mcap
     'lz4': None, 'zstandard': None,
 }

@@ -63,6 +63,8 @@ from typing import Any, Callable, Mapping
 import numpy as np
 from tqdm import tqdm
 
+from .blas_threads import one_blas_thread
+
 SUFFIX = '.pkl'
 LOCAL = 'local'
 SERIAL = 'none'
@@ -150,12 +152,17 @@ def _limit_numba_threads() -> None:
 
 
 def execute(fn, kwargs, task_id):
-    """Run one task with the global generators seeded from its id (what a worker runs)."""
+    """
+    Run one task with the global generators seeded from its id (what a worker runs).
+
+    BLAS on one thread, as dask's workers have it, so the serial run's rounding is theirs.
+    """
     _limit_numba_threads()
     seed = task_seed(task_id)
     np.random.seed(seed)
     random.seed(seed)
-    return fn(**kwargs)
+    with one_blas_thread():
+        return fn(**kwargs)
 
 
 def ship_by_value(module) -> None:

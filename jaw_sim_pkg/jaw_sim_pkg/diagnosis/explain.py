@@ -37,6 +37,7 @@ import enum
 
 import numpy as np
 
+from ..blas_threads import one_blas_thread
 from ..mechanisms import LIBRARY, Mechanism
 from . import locate as loc_mod
 from . import uncertainty
@@ -389,7 +390,18 @@ def calibrate_first(data, budget):
 
 def diagnose(data: list[ConditionData], mechanisms=None, budget=DEFAULT_BUDGET,
              progress=None, max_effects: int = MAX_EFFECTS) -> Diagnosis:
-    """Locate, explain and model the mismatch between the model and ``data``."""
+    """
+    Locate, explain and model the mismatch between the model and ``data``.
+
+    BLAS runs on one thread meanwhile (``blas_threads``): the answer must not depend on the
+    core count, and a multi-threaded product rounds otherwise.
+    """
+    with one_blas_thread():
+        return _diagnose(data, mechanisms, budget, progress, max_effects)
+
+
+def _diagnose(data, mechanisms, budget, progress, max_effects) -> Diagnosis:
+    """Calibration, selection, the final offsets' refit and the intervals (``diagnose``)."""
     mechanisms = list(LIBRARY.values()) if mechanisms is None else list(mechanisms)
     data, cal_fit = calibrate_first(data, budget)
     if progress and cal_fit is not None:
