@@ -3,9 +3,8 @@ One BLAS thread for the numerics whose answers must not depend on the machine's 
 
 OpenBLAS splits a matrix product over its threads, and the split changes the rounding: J^T J
 of a 20 000 x 25 Jacobian differs in its last bits between 1 and 2 threads (measured
-2026-12-21), and the finder's optimizer can carry such bits onto another path (a power-
-benchmark set's window residual came out 0.68 on dask, whose workers run BLAS on one thread,
-and 1.15 serially on the same code).  Dask's nanny starts every worker with
+2026-12-21), and the finder's optimizer can carry such bits onto another path (some fits'
+outcome hangs on floating-point noise, README).  Dask's nanny starts every worker with
 ``OPENBLAS_NUM_THREADS=1`` (``distributed.nanny.pre-spawn-environ``); the finder and every
 sweep task hold BLAS to the same one thread here, so a sweep gives the serial run's results
 and ``diagnose DIR`` gives what a sweep's worker gives, on any number of cores.  The finder's
