@@ -107,12 +107,21 @@ class _State:
         self.nfev, self.njev = self.nfev + self.x.size, self.njev + 1
         self.cycle_cost = self.cost
 
-    def gains_nothing(self, ftol: float) -> bool:
-        """Tell whether the steps since the last fresh Jacobian, and before, gained < ftol."""
-        if self.cycle_cost is None:
-            return False
-        self.quiet = self.quiet + 1 if self.cycle_cost - self.cost < ftol * self.cost else 0
-        return self.quiet >= NO_GAIN_JACOBIANS
+    def refresh_unless_no_gain(self, jac, ftol: float) -> bool:
+        """
+        Refresh the Jacobian within the loop (counted in ``refreshed``); return False instead.
+
+        False when the steps since the last fresh Jacobian gained less than ``ftol`` of the
+        chi-square, ``NO_GAIN_JACOBIANS`` times running.
+        """
+        if self.cycle_cost is not None:
+            gained = self.cycle_cost - self.cost >= ftol * self.cost
+            self.quiet = 0 if gained else self.quiet + 1
+            if self.quiet >= NO_GAIN_JACOBIANS:
+                return False
+        self.refresh(jac)
+        self.refreshed += 1
+        return True
 
 
 def least_squares_lm(fun, jac, x0, max_steps: int, *, jac0=None, ftol=FTOL, gtol=GTOL,
@@ -152,11 +161,9 @@ def least_squares_lm(fun, jac, x0, max_steps: int, *, jac0=None, ftol=FTOL, gtol
             if s.fresh or not may_refresh():
                 status = Status.XTOL
                 break
-            if s.gains_nothing(ftol):
+            if not s.refresh_unless_no_gain(jac, ftol):
                 status = Status.NO_GAIN
                 break
-            s.refresh(jac)
-            s.refreshed += 1
             continue
         r_new = fun(x_new)
         s.nfev += 1
@@ -167,11 +174,9 @@ def least_squares_lm(fun, jac, x0, max_steps: int, *, jac0=None, ftol=FTOL, gtol
         elif not s.fresh and may_refresh():
             # an updated Jacobian misled the step: refresh it before damping harder, unless
             # the fresh ones stopped paying
-            if s.gains_nothing(ftol):
+            if not s.refresh_unless_no_gain(jac, ftol):
                 status = Status.NO_GAIN
                 break
-            s.refresh(jac)
-            s.refreshed += 1
         elif _reject(s, step):
             status = Status.STALLED
             break
