@@ -1,5 +1,6 @@
 """
-A measurement, not a plug-in: why the random hold tremor defeats the finder (issue 12).
+A measurement, not a plug-in: why the random hold tremor defeats a finder that releases each
+condition from its held line (issue 12).
 
 The set of the table in examples/README.md (small protocol, seed 5, ``physiological_tremor.py``
 at 2.5 N or as given) is synthesized twice: with noise (for the noise floors), and without
@@ -7,7 +8,7 @@ noise or subject spread but with the same hold phases (for the means).  The nois
 are compared, in the noisy set's noise floors, with the finder's prediction at the true
 values, released
 
-* from the data's held line (what the finder does), and
+* from the data's held line (the release offsets at zero), and
 * from the muscles' bite, the nominal force (what the finder cannot know).
 
 It prints each condition's mean hold phase, its held line and both misfits.
@@ -16,12 +17,11 @@ It prints each condition's mean hold phase, its held line and both misfits.
 to the release alone (no hold tremor), both from the nominal bite.  This measures how far
 the expectation over phases is from the response at zero hold tremor (the nonlinearity).
 
-``--offsets`` then runs the diagnosis with the file alone and a prototype of a refit change
-(see examples/README.md).  It frees one release-force offset per condition, with a Gaussian
-prior of sd = the trials' held-force spread / sqrt(n), for a stochastic candidate only.  The
-prototype patches ``refit.Problem`` and ``predict.release_conditions`` in this process only.
+``--diagnose`` then runs the diagnosis with the file alone.  The tremor acts in the hold, so
+the refit frees a release offset per condition with the prior the tremor's draws imply
+(``refit.release_free``; examples/README.md, "A hook acting in the hold").
 
-    python examples/measure_tremor_held_line.py [--force 2.5] [--uniform 16] [--offsets]
+    python examples/measure_tremor_held_line.py [--force 2.5] [--uniform 16] [--diagnose]
                                                [--seed 5]
 """
 
@@ -36,7 +36,7 @@ from jaw_sim_pkg.diagnosis import explain, predict as P, refit
 from jaw_sim_pkg.diagnosis.dataset import group
 from jaw_sim_pkg.diagnosis.synth import Protocol, synthesize
 from jaw_sim_pkg.mechanisms import load_plugin
-from jaw_sim_pkg.mechanisms.hooks import is_stochastic, trial_rng
+from jaw_sim_pkg.mechanisms.hooks import trial_rng
 from jaw_sim_pkg.model.parameters import defaults
 
 FILE = pathlib.Path(__file__).with_name('physiological_tremor.py')
@@ -113,58 +113,19 @@ def uniform_phases(mech, vals, n):
               f'max {np.max(np.abs(d)) * 1e6:.2f} um; held line {a.release_force_n:.3f} N')
 
 
-def offsets_prototype(mech, vals):
-    """Diagnose the set with the file alone, per-condition release offsets freed (prototype)."""
-    key, stash = 'release_offset_n@', {}
-    apply_all, release = P.apply_all, P.release_conditions
-
-    def apply_all_(params, mechanisms, values):
-        stash['values'] = values or {}
-        return apply_all(params, mechanisms, values)
-
-    def release_(data, params):
-        v = stash.get('values', {})
-        return [dataclasses.replace(c, fstart_n=c.fstart_n + v.get(key + cd.condition.label,
-                                                                   0.0))
-                for c, cd in zip(release(data, params), data)]
-
-    init, start = refit.Problem.__init__, refit.Problem.start_unit
-
-    def init_(self, data, mechanisms=(), *a, **kw):
-        init(self, data, mechanisms, *a, **kw)
-        drawn = [m for m in self.mechanisms if is_stochastic(m, m.defaults(), data[0].condition)]
-        if not drawn:
-            return
-        extra = []
-        for cd in data:
-            if cd.fixture is None:
-                held = cd.force_n[:, (cd.t_s >= -3e-3) & (cd.t_s <= -1e-3)].mean(axis=1)
-                sd = max(held.std(ddof=1) / math.sqrt(held.size), 0.02)
-                extra.append(refit.FreeParameter(key + cd.condition.label, drawn[0].name,
-                                                 -6 * sd, 6 * sd, prior_sd=sd))
-        self.free += tuple(extra)
-        self.centre = np.concatenate([self.centre, np.zeros(len(extra))])
-
-    def start_(self, values=None, magnitude=0.5):
-        full = self.free
-        self.free = tuple(f for f in full if not f.name.startswith(key))
-        try:
-            u = start(self, values, magnitude)
-        finally:
-            self.free = full
-        return np.concatenate([u, np.full(len(full) - u.size, 0.5)])
-
-    P.apply_all, P.release_conditions = apply_all_, release_
-    refit.Problem.__init__, refit.Problem.start_unit = init_, start_
+def diagnose_with_file(mech, vals):
+    """Diagnose the set with the file alone: the refit's release offsets (refit.release_free)."""
     trials, _ = synthesize(mech.name, SEED, 0.8, SMALL, mech, settings=vals)
     d = explain.diagnose(group(trials), [mech])
     best = d.candidates[0]
     a = best.fit.values['tremor_force_n']
+    key = P.RELEASE_PREFIX
     offsets = ', '.join(f'{k[len(key):]} {v:+.2f} N' for k, v in best.fit.values.items()
                         if k.startswith(key))
-    print(f'with release offsets: {d.verdict}, {best.mechanism.name} dBIC {best.delta_bic:.1f}, '
-          f'tremor_force_n {a:.3f} +- {best.fit.uncertainty["tremor_force_n"]:.3f} N (hidden '
-          f'{vals["tremor_force_n"]:g}); offsets {offsets}')
+    print(f'diagnosed with the file: {d.verdict}, {best.mechanism.name} dBIC '
+          f'{best.delta_bic:.1f}, tremor_force_n {a:.3f} +- '
+          f'{best.fit.uncertainty["tremor_force_n"]:.3f} N (hidden {vals["tremor_force_n"]:g}); '
+          f'release offsets {offsets}')
 
 
 def main():
@@ -172,7 +133,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
     ap.add_argument('--force', type=float, default=2.5, help='tremor amplitude [N]')
     ap.add_argument('--uniform', type=int, default=0, help='even hold phases to average')
-    ap.add_argument('--offsets', action='store_true', help='diagnose with the prototype')
+    ap.add_argument('--diagnose', action='store_true', help='diagnose with the file')
     ap.add_argument('--seed', type=int, default=SEED, help='the set\'s seed')
     args = ap.parse_args()
     SEED = args.seed
@@ -181,8 +142,8 @@ def main():
     if args.uniform:
         uniform_phases(mech, vals, args.uniform)
     misfits(mech, vals)
-    if args.offsets:
-        offsets_prototype(mech, vals)
+    if args.diagnose:
+        diagnose_with_file(mech, vals)
 
 
 if __name__ == '__main__':

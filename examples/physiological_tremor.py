@@ -8,9 +8,10 @@ release it is locked to the release.  It draws from its generator, so the finder
 as the mean of 16 seeded draws per condition, hold phases included (examples/README.md).
 Called without a generator it returns its mean behaviour: no hold part.
 
-While held, the tremor's push is read by the strain gauge as bite force: the finder, which
-takes a condition's bite from the mean held force of its few trials, is released from the
-wrong bite.  This is why the set is not found (examples/README.md).
+While held, the tremor's push is read by the strain gauge as bite force, so a condition's
+held line is not the muscles' bite.  The hook acts in the hold, so the finder releases each
+condition from its held line plus a release offset, a random effect with the spread the
+tremor's draws imply (examples/README.md, "A hook acting in the hold").
 
     synth --mechanism physiological_tremor \
           --mechanism-file examples/physiological_tremor.py --seed 1 --out /tmp/tremor

@@ -275,6 +275,66 @@ def test_a_hold_push_moves_the_held_line_but_not_the_movement():
     assert np.max(np.abs(cd.mean('position_m') - bite.position_m)[moving]) < 1e-12
 
 
+class _FixedHoldPush(type(_example('physiological_tremor'))):
+    """The tremor with its hold phase fixed at -90 degrees: a deterministic hold push."""
+
+    stochastic = False
+
+    def hook_values(self, values, condition, trial=None, rng=None):
+        a = values['tremor_force_n']
+        return np.array([a, self.frequency_hz, a, -0.5 * math.pi])
+
+
+def test_a_deterministic_hold_push_is_released_from_the_muscles_bite():
+    """
+    The finder releases a condition from the muscles' bite its held line implies.
+
+    The push reads 2.3-2.4 N of bite in the hold that the muscles do not hold.  Released from
+    the held line, the prediction misses the movement; with the release offsets the refit
+    frees (their prior centred on minus the model's own hold push, within 0.01 N) it is the
+    data, and each offset is minus the push.
+    """
+    mech = _FixedHoldPush()
+    vals = {'tremor_force_n': 2.5}
+    data = _subject(synthesize(mech.name, 1, 0.5, NOISE_FREE, mech, settings=vals)[0])
+    prob = refit.Problem(data, [mech], defaults(), free=())
+    assert [prob.free[i].name for i, _ in prob.release] == [
+        predict_mod.release_name(cd) for cd in data]
+    r_held = prob.residuals(prob.start_unit(vals))[:prob.n_data]
+    assert np.max(np.abs(r_held)) > 20.0, np.max(np.abs(r_held))
+    f = refit.fit(data, [mech], start=defaults(), free=(), values=vals, budget=10)
+    assert np.max(np.abs(np.concatenate(f.blocks))) < 0.5
+    assert f.values['tremor_force_n'] == pytest.approx(2.5, abs=0.02)
+    for cd in data:
+        push = cd.release_force_n - cd.condition.fstart_n
+        assert 0.9 * 2.5 < push < 2.5          # the gauge reads most of the push
+        assert f.values[predict_mod.release_name(cd)] == pytest.approx(-push, abs=0.02)
+    # integrated out: the BIC counts the mechanism's size only, and a deterministic push
+    # costs no Occam factor
+    assert f.n_free == 1
+    assert f.prior_r[-1] == 0.0
+
+
+def test_release_offsets_only_with_a_hold_effect_and_null_at_zero_amplitude():
+    """No offsets for hooks that do not act held; at zero tremor the offsets cost nothing."""
+    data = _subject(synthesize('none', 2, 0.5, NOISE_FREE)[0])
+    hinge = refit.Problem(data, [_example('hinge_viscous_friction')], defaults(), free=())
+    assert hinge.release == [] and hinge.n_prior == 0
+    tremor = _example('physiological_tremor')
+    prob = refit.Problem(data, [tremor], defaults(), free=())
+    assert len(prob.release) == len(data)
+    r = prob.residuals(prob.start_unit({'tremor_force_n': 0.0}))
+    base = refit.Problem(data, None, defaults(), free=())
+    r0 = base.residuals(base.start_unit())
+    # the same prediction but for the integrated hold (the hooked kernel integrates 10 ms of
+    # the static bite, an equilibrium to the solver's tolerance): within 0.01 floors
+    assert np.max(np.abs(r[:prob.n_data] - r0)) < 0.01
+    assert np.max(np.abs(r[prob.n_data:])) < 1e-3       # the pushes: the same 1e-7 N
+    # with a tremor the offsets' prior widens with its amplitude and its Occam row grows
+    at = [prob.residuals(prob.start_unit({'tremor_force_n': a}))[-1] for a in (0.5, 1.0)]
+    assert 0.0 < at[0] < at[1]
+
+
 # --- the finder, given the example's file ---------------------------------------------------
 
 SMALL = Protocol(fstarts_n=(40.0, 100.0), mouth_openings_m=(0.0245, 0.0335),
@@ -283,7 +343,8 @@ SMALL = Protocol(fstarts_n=(40.0, 100.0), mouth_openings_m=(0.0245, 0.0335),
 
 @pytest.mark.parametrize('name, rel', [('hinge_viscous_friction', 0.15),
                                        ('opener_stretch_reflex', None),
-                                       ('strain_gauge_drift', 0.15)])
+                                       ('strain_gauge_drift', 0.15),
+                                       ('physiological_tremor', None)])
 def test_the_finder_names_the_hidden_example_given_its_file(name, rel):
     """
     Hidden at magnitude 0.8 in the small protocol, diagnosed with only its file as candidate.

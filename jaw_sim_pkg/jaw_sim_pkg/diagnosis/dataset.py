@@ -115,14 +115,24 @@ def fit_hold_line(trials: list[TrialRecord]) -> tuple[float, float]:
     -HOLD_GUARD_S]; a trial with fewer samples there (a bag that starts at the release)
     contributes its first sample as a level.
     """
+    return held_line([tr.t_s for tr in trials], [tr.force_n for tr in trials])
+
+
+def held_line(times, forces) -> tuple[float, float]:
+    """
+    ``fit_hold_line`` of traces given as arrays: per trace its times [s] and force [N].
+
+    The finder reads a model trial's held bite with it too (``predict``), so the model's
+    held line and the data's are one measurement.
+    """
     t_all, f_all = [], []
-    for tr in trials:
-        m = (tr.t_s >= -HOLD_FIT_S - HOLD_GUARD_S) & (tr.t_s <= -HOLD_GUARD_S)
+    for t_s, f_n in zip(times, forces):
+        m = (t_s >= -HOLD_FIT_S - HOLD_GUARD_S) & (t_s <= -HOLD_GUARD_S)
         if m.sum() >= 3:
-            t_all.append(tr.t_s[m])
-            f_all.append(tr.force_n[m])
+            t_all.append(t_s[m])
+            f_all.append(f_n[m])
     if not t_all:
-        return float(np.mean([tr.force_n[0] for tr in trials])), 0.0
+        return float(np.mean([f_n[0] for f_n in forces])), 0.0
     t, f = np.concatenate(t_all), np.concatenate(f_all)
     slope, level = np.polyfit(t, f, 1)
     return float(level), float(slope)

@@ -15,6 +15,12 @@ A subject's cocontraction (Fopeners) varies from trial to trial, so a condition'
 its few repeats has its own: ``values`` may hold a cocontraction offset per condition
 (``cocontraction_name``), added to the registry's ``opener_force`` for that condition's
 trials, as a trial's own Fopeners is in synthesis.
+
+A mechanism whose state hook acts while the bite is held (``hooks.acts_in_hold``: a tremor)
+moves the force the strain gauge reads in the hold away from the muscles' bite the trial is
+released from.  ``values`` then holds a release offset per condition (``release_name``,
+fitted by ``refit``): the condition is released from its held line plus the offset, and each
+``Prediction`` carries the hold push the model's own held line shows (``held_push_n``).
 """
 
 from __future__ import annotations
@@ -25,19 +31,21 @@ from collections.abc import Sequence
 import numpy as np
 
 from ..mechanisms.base import Mechanism, check_tables, fill_tables, table_times
-from ..mechanisms.hooks import (DRAWS, DRAWS_SEED, apply_sensors, batch_state_hook,
-                                check_hooked_trials, is_stochastic)
+from ..mechanisms.hooks import (DRAWS, DRAWS_SEED, acts_in_hold, apply_sensors,
+                                batch_state_hook, check_hooked_trials, is_stochastic)
 from ..model import SimulatedTrial, sensors, simulate_batch
 from ..model.conditions import FSTART_RANGE_N
 from ..model.parameters import INDEX, REGISTRY
 from ..model.simulate import resolve_kernel
-from .dataset import POST_IMPACT_S, PRE_S, SIGNALS, ConditionData, velocity
+from .dataset import POST_IMPACT_S, PRE_S, SIGNALS, ConditionData, held_line, velocity
 
 _GAIN, _OFFSET = INDEX['strain_gauge_gain'], INDEX['strain_gauge_offset']
 _TAU, _DELAY = INDEX['strain_gauge_time_constant'], INDEX['position_sensor_delay']
 _F_OPENER = INDEX['opener_force']
 _F_OPENER_RANGE = (REGISTRY['opener_force'].lower, REGISTRY['opener_force'].upper)
 COCONTRACTION_PREFIX = 'cocontraction_offset@'
+RELEASE_PREFIX = 'release_offset@'
+CONDITION_PREFIXES = (COCONTRACTION_PREFIX, RELEASE_PREFIX)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -54,6 +62,10 @@ class Prediction:
     position_m: np.ndarray    # lower-bar position [m]
     trial: SimulatedTrial | None   # the first draw's states (explain's residual regression)
     velocity_m_s: np.ndarray | None = None   # lower-bar velocity [m/s], when asked for
+    # with a mechanism acting in the hold: the model's held line at the release minus the
+    # static bite it was started from (true force [N]), the mean over the draws and their sd
+    held_push_n: float | None = None
+    held_push_sd_n: float | None = None
 
     def signal(self, name: str) -> np.ndarray:
         """Return the signal ``name`` (one of ``dataset.SIGNALS``), as ``ConditionData.mean``."""
@@ -70,9 +82,19 @@ def cocontraction_name(cd: ConditionData) -> str:
     return COCONTRACTION_PREFIX + cd.condition.label
 
 
+def release_name(cd: ConditionData) -> str:
+    """Return the name of a condition's release offset [N] in a prediction's values."""
+    return RELEASE_PREFIX + cd.condition.label
+
+
 def mechanism_values(values: dict | None) -> dict:
-    """Return ``values`` without the conditions' cocontraction offsets (the mechanisms')."""
-    return {k: v for k, v in (values or {}).items() if not k.startswith(COCONTRACTION_PREFIX)}
+    """Return ``values`` without the conditions' offsets (the mechanisms' own values)."""
+    return {k: v for k, v in (values or {}).items() if not k.startswith(CONDITION_PREFIXES)}
+
+
+def holds(mechanisms) -> bool:
+    """Tell whether any of the mechanisms acts while the bite is held (``acts_in_hold``)."""
+    return any(acts_in_hold(m) for m in as_list(mechanisms))
 
 
 def cocontraction_offsets(data: list[ConditionData], values: dict | None) -> np.ndarray:
@@ -167,12 +189,19 @@ def finder_kernel() -> str:
     return resolve_kernel(default=KERNEL)
 
 
-def release_conditions(data: list[ConditionData], params) -> list:
-    """Each condition at the true bite force its recordings were released at."""
+def release_conditions(data: list[ConditionData], params, values: dict | None = None) -> list:
+    """
+    Each condition at the true bite force its recordings were released at.
+
+    That is the held line's, plus the condition's release offset where ``values`` has one
+    (a mechanism acting in the hold: the muscles' bite is not what the gauge read).
+    """
     lo, hi = FSTART_RANGE_N
+    v = values or {}
     out = []
     for cd in data:
-        f = float(np.clip(true_force(cd.release_force_n, params), lo, hi))
+        f = true_force(cd.release_force_n, params) + float(v.get(release_name(cd), 0.0))
+        f = float(np.clip(f, lo, hi))
         out.append(dataclasses.replace(cd.condition, fstart_n=f))
     return out
 
@@ -245,7 +274,7 @@ def _run_points(data, ps, vals, mechs, k: int, seed, t_max: float, n_sub: int) -
     for p, all_values in zip(ps, vals):
         values = mechanism_values(all_values)
         offsets.append(np.repeat(cocontraction_offsets(data, all_values), k))
-        cs = release_conditions(data, p)
+        cs = release_conditions(data, p, all_values)
         hooks += [h for h in mechanism_hooks(mechs, values, cs) or [None] * len(cs)
                   for _ in range(k)]
         cs = [c for c in cs for _ in range(k)]
@@ -260,7 +289,9 @@ def _run_points(data, ps, vals, mechs, k: int, seed, t_max: float, n_sub: int) -
     P[:, _F_OPENER] = np.where(offset != 0.0,
                                np.clip(P[:, _F_OPENER] + offset, *_F_OPENER_RANGE),
                                P[:, _F_OPENER])
-    trials = simulate_batch(conds, P, static_s=PRE_S + 2e-3 if k == 1 else SYNTH_HOLD_S,
+    # a random or held effect starts as it did in the data: synthesis's hold
+    hold_s = SYNTH_HOLD_S if k > 1 or holds(mechs) else PRE_S + 2e-3
+    trials = simulate_batch(conds, P, static_s=hold_s,
                             t_max_s=t_max, after_impact_s=AFTER_IMPACT_S, n_sub=n_sub,
                             aux_hooks=hooks if any(h is not None for h in hooks) else None,
                             kernel=finder_kernel(), state_hook=state_hook,
@@ -346,10 +377,14 @@ def _same_values(a: dict | None, b: dict | None) -> bool:
 def _condition_row(cd: ConditionData, draws, p, mechs, values: dict, dt: float, signals,
                    first: int, seed) -> Prediction:
     """One condition's predicted signals on its grid: the mean over its draws (often one)."""
-    force, position = [], []
+    force, position, pushes = [], [], []
+    in_hold = holds(mechs)
     for i, tr in enumerate(draws):
         f_true = tr['f_output_n'].copy()
         held = tr.t < 0.0
+        if in_hold:
+            # the bite the model's strain gauge would read, as the data's is read
+            pushes.append(held_line([tr.t[held]], [f_true[held]])[0] - f_true[0])
         # before the release the bite is the subject's (the data's held line), in true force
         f_true[held] = true_force(cd.hold_force(tr.t[held]), p)
         f_s, x_s = sensor_view(tr.t, f_true, tr['lower_bar_position_m'], p, dt)
@@ -361,4 +396,7 @@ def _condition_row(cd: ConditionData, draws, p, mechs, values: dict, dt: float, 
     x_grid = position[0] if one else np.mean(position, axis=0)
     return Prediction(force_n=force[0] if one else np.mean(force, axis=0), position_m=x_grid,
                       trial=draws[0],
-                      velocity_m_s=velocity(x_grid, dt) if 'velocity_m_s' in signals else None)
+                      velocity_m_s=velocity(x_grid, dt) if 'velocity_m_s' in signals else None,
+                      held_push_n=float(np.mean(pushes)) if pushes else None,
+                      held_push_sd_n=(float(np.std(pushes, ddof=1)) if len(pushes) > 1
+                                      else 0.0) if pushes else None)

@@ -40,8 +40,9 @@ from ..model.conditions import ConditionError
 from ..model.parameters import INDEX, REGISTRY, defaults
 from .dataset import ConditionData, velocity
 from .optimize import least_squares_lm
-from .predict import (PREDICT_N_SUB, Prediction, as_list, cocontraction_name, predict,
-                      predict_many, sensor_view)
+from .predict import (PREDICT_N_SUB, Prediction, as_list, cocontraction_name, holds,
+                      mechanism_values, predict, predict_many, release_name, sensor_view,
+                      trial_draws)
 
 FIT_SIGNALS = ('force_n', 'position_m')
 DECIMATE = 5                # every 5th sample (0.5 ms at 10 kHz)
@@ -165,6 +166,59 @@ def condition_free(data: list[ConditionData]) -> tuple[FreeParameter, ...]:
                                COCONTRACTION_BOUND_N,
                                prior_sd=COCONTRACTION_TRIAL_SD_N / np.sqrt(max(cd.n, 1)))
                  for cd in data if cd.fixture is None)
+
+
+# A mechanism acting while the bite is held (``hooks.acts_in_hold``: a tremor, a drift of the
+# drive) pushes the mandible then, and the strain gauge reads the push as bite: a condition's
+# held line is the muscles' bite plus the mean push of its trials, and the release takes the
+# push away.  The finder releases a condition from its held line plus a release offset
+# ``eps_c``, a random effect with the prior the mechanism itself implies:
+#
+#     eps_c ~ N(-push_c, s_c^2),   s_c^2 = floor^2 + sd_push_c^2 (1 / n_c + 1 / K)
+#
+# where push_c and sd_push_c are the mean and spread over the prediction's K draws of the hold
+# push the model's own held line shows (``Prediction.held_push_n``), n_c the condition's
+# trials (the data's mean push differs from the expectation by sd / sqrt(n_c), the draws'
+# by sd / sqrt(K)) and floor the held line's own precision.  A deterministic push (sd 0) is
+# then subtracted: the model is released from the muscles' bite that its held line implies.
+# A random one (a tremor's phase) leaves each condition's bite uncertain by as much as the
+# mechanism says, and no more: at zero amplitude the offsets are pinned at 0.
+#
+# The offsets are integrated out, not counted as parameters (Laplace's approximation of the
+# marginal likelihood): the BIC does not charge them, and the prior rows carry their Occam
+# factor, sum_c log((1 + s_c^2 g_c) / (1 + floor^2 g_c)), g_c the condition's sum of squared
+# residual sensitivities to its release force (noise units per N).  The row is zero for a
+# deterministic push, so such a mechanism is judged as one without the hold.
+RELEASE_BOUND_N = 10.0
+RELEASE_SD_FLOOR_N = 0.01   # the held line's level: 0.05 N noise over 5 ms of 2-9 trials
+RELEASE_SENSITIVITY_STEP_N = 0.1
+
+
+def release_free(data: list[ConditionData], mechanisms) -> tuple[FreeParameter, ...]:
+    """Return the conditions' release offsets [N] if a mechanism acts in the hold, else ()."""
+    if not holds(mechanisms):
+        return ()
+    return tuple(FreeParameter(release_name(cd), 'release', -RELEASE_BOUND_N, RELEASE_BOUND_N)
+                 for cd in data if cd.fixture is None)
+
+
+def release_sensitivity(data: list[ConditionData]) -> np.ndarray:
+    """
+    Each condition's g_c: its fitted residuals' sum of squared sensitivities to the release.
+
+    Noise units per N, by a forward difference of ``RELEASE_SENSITIVITY_STEP_N`` at the
+    registry (with the data's calibration, no mechanism); it depends little on the
+    parameters.  Cached on the conditions.
+    """
+    key = 'release_sensitivity'
+    if not all(key in cd.__dict__.get('_cache', {}) for cd in data):
+        p = start_vector(data)
+        h = RELEASE_SENSITIVITY_STEP_N
+        step = {release_name(cd): h for cd in data}
+        pr0, pr1 = predict_many(data, [(p, {}), (p, step)], signals=FIT_SIGNALS)
+        for cd, b0, b1 in zip(data, residual_blocks(data, pr0), residual_blocks(data, pr1)):
+            cd.__dict__.setdefault('_cache', {})[key] = float(np.sum(((b1 - b0) / h) ** 2))
+    return np.array([cd.__dict__['_cache'][key] for cd in data])
 
 
 def baseline_free(data: list[ConditionData]) -> tuple[FreeParameter, ...]:
@@ -334,9 +388,16 @@ class Problem:
         self.predict = predict if predictor is None else predictor
         self.mechanisms = as_list(mechanisms)
         self.base = start_vector(data, start)
-        self.free = tuple(with_calibration_priors(
-            baseline_free(data) if free is None else free, data)) + tuple(
-            mechanism_free(self.mechanisms))
+        given = baseline_free(data) if free is None else free
+        # the release offsets belong to the mechanisms: added here, never taken from ``free``
+        given = tuple(f for f in given if f.role != 'release')
+        self.free = tuple(with_calibration_priors(given, data)) + tuple(
+            mechanism_free(self.mechanisms)) + release_free(data, self.mechanisms)
+        # the release offsets: free index -> condition index (their prior rows follow the
+        # static priors, in this order, then the row of their Occam factor)
+        cond_of = {release_name(cd): c for c, cd in enumerate(data)}
+        self.release = [(i, cond_of[f.name]) for i, f in enumerate(self.free)
+                        if f.role == 'release']
         # priors are centred on the registry (or the calibration trials), never on the
         # start of a refit, so every refit of one set has the same posterior
         centre = start_vector(data)
@@ -348,6 +409,7 @@ class Problem:
         self.with_prior = [i for i, (f, c) in enumerate(zip(self.free, self.centre))
                            if f.prior_sd is not None and np.isfinite(c)]
         self.n_data = _n_res(data)
+        self.n_prior = len(self.with_prior) + (len(self.release) + 1 if self.release else 0)
         self._condition_rows = self._rows_of_conditions(data)
         self.n_failed = 0
         # a refit from another fit's optimum starts there, not at FreeParameter.start
@@ -355,15 +417,21 @@ class Problem:
         self._cache = {}
 
     def _rows_of_conditions(self, data) -> dict:
-        """Free index of each cocontraction offset -> (its condition's data rows, prior row)."""
+        """
+        Free index of each condition's offset -> (its role, its condition's rows, prior row).
+
+        The cocontraction offsets (role ``condition``) and the release offsets (``release``).
+        """
         starts, i0 = {}, 0
         for cd in data:
             size = int(fit_mask(cd).sum()) * len(FIT_SIGNALS)
-            starts[cocontraction_name(cd)] = slice(i0, i0 + size)
+            starts[cocontraction_name(cd)] = starts[release_name(cd)] = slice(i0, i0 + size)
             i0 += size
         prior_row = {i: self.n_data + k for k, i in enumerate(self.with_prior)}
-        return {i: (starts[f.name], prior_row.get(i)) for i, f in enumerate(self.free)
-                if f.role == 'condition' and f.name in starts}
+        first = self.n_data + len(self.with_prior)
+        prior_row.update({i: first + k for k, (i, _) in enumerate(self.release)})
+        return {i: (f.role, starts[f.name], prior_row.get(i)) for i, f in enumerate(self.free)
+                if f.role in ('condition', 'release') and f.name in starts}
 
     def unpack(self, u):
         """(registry vector, mechanism values) at the [0, 1] coordinates ``u``."""
@@ -377,27 +445,53 @@ class Problem:
                 vals[f.name] = x            # a mechanism's, or a condition's offset
         return p, vals
 
-    def priors(self, u) -> np.ndarray:
-        """Prior residuals of the free parameters that have one."""
-        return np.array([self.free[i].prior_residual(self.free[i].from_unit(float(u[i])),
-                                                     self.centre[i])
-                         for i in self.with_prior])
+    def priors(self, u, prediction=None) -> np.ndarray:
+        """
+        Prior residuals: the free parameters' that have one, then the release offsets'.
+
+        The release offsets' rows (``release_free``) need the ``prediction`` at ``u`` (its
+        hold pushes); without one (a failed prediction) they are zero.
+        """
+        static = [self.free[i].prior_residual(self.free[i].from_unit(float(u[i])),
+                                              self.centre[i]) for i in self.with_prior]
+        if not self.release:
+            return np.array(static)
+        return np.concatenate([static, self._release_priors(u, prediction)])
+
+    def _release_priors(self, u, prediction) -> np.ndarray:
+        """Return the release offsets' rows (eps_c + push_c) / s_c, then their Occam factor's."""
+        out = np.zeros(len(self.release) + 1)
+        if prediction is None:
+            return out
+        k = trial_draws(self.mechanisms, mechanism_values(self.unpack(u)[1]), self.data)
+        g = release_sensitivity(self.data)
+        occam = 0.0
+        floor2 = RELEASE_SD_FLOOR_N ** 2
+        for j, (i, c) in enumerate(self.release):
+            pr, n = prediction[c], max(self.data[c].n, 1)
+            push = pr.held_push_n or 0.0
+            s2 = floor2 + (pr.held_push_sd_n or 0.0) ** 2 * (1.0 / n + (1.0 / k if k > 1 else 0))
+            out[j] = (self.free[i].from_unit(float(u[i])) + push) / math.sqrt(s2)
+            occam += math.log((1.0 + s2 * g[c]) / (1.0 + floor2 * g[c]))
+        out[-1] = math.sqrt(max(occam, 0.0))
+        return out
 
     def residuals(self, u) -> np.ndarray:
         """Return the data residuals, then the prior residuals, at ``u`` (cached)."""
         key = np.asarray(u).tobytes()
         if key not in self._cache:
             p, vals = self.unpack(u)
+            pred = None
             try:
-                r = residual_vector(self.data, self.predict(self.data, p, self.mechanisms, vals,
-                                                            signals=FIT_SIGNALS,
-                                                            n_sub=self.n_sub))
+                pred = self.predict(self.data, p, self.mechanisms, vals, signals=FIT_SIGNALS,
+                                    n_sub=self.n_sub)
+                r = residual_vector(self.data, pred)
                 if not np.all(np.isfinite(r)):
                     raise RuntimeError('non-finite prediction')
             except (ConditionError, RuntimeError, FloatingPointError):
                 self.n_failed += 1
-                r = np.full(self.n_data, FAILED_RESIDUAL)
-            self._cache[key] = np.concatenate([r, self.priors(u)])
+                r, pred = np.full(self.n_data, FAILED_RESIDUAL), None
+            self._cache[key] = np.concatenate([r, self.priors(u, pred)])
         return self._cache[key]
 
     def residuals_many(self, us) -> list[np.ndarray]:
@@ -415,7 +509,7 @@ class Problem:
                 for i, pred in zip(todo, preds):
                     r = residual_vector(self.data, pred)
                     if np.all(np.isfinite(r)):
-                        self._cache[keys[i]] = np.concatenate([r, self.priors(us[i])])
+                        self._cache[keys[i]] = np.concatenate([r, self.priors(us[i], pred)])
         return [self.residuals(u) for u in us]
 
     def fd_jacobian(self, u, columns) -> np.ndarray:
@@ -438,14 +532,19 @@ class Problem:
             v[i] = u[i] + h
             points.append(v)
             steps.append(v[i] - u[i])
-        if grouped:
-            # the cocontraction offsets, each acting on its own condition only: all stepped
-            # at once, each column read from its condition's rows and its prior's row
+        # the conditions' offsets, each acting on its own condition only: those of one role
+        # stepped at once, each column read from its condition's rows and its prior's row
+        # (the release offsets' Occam row depends on them only through the hold pushes'
+        # spread, which the bite hardly moves: left at zero)
+        roles = sorted({self._condition_rows[i][0] for i in grouped})
+        group_points = []
+        for role in roles:
             v = u.copy()
             for i in grouped:
-                v[i] = u[i] + (DIFF_STEP if u[i] + DIFF_STEP <= 1.0 else -DIFF_STEP)
-            points.append(v)
-        rs = self.residuals_many(points)
+                if self._condition_rows[i][0] == role:
+                    v[i] = u[i] + (DIFF_STEP if u[i] + DIFF_STEP <= 1.0 else -DIFF_STEP)
+            group_points.append(v)
+        rs = self.residuals_many(points + group_points)
         jac = np.zeros((r0.size, len(columns)))
         k = 0
         for j, i in enumerate(columns):
@@ -453,16 +552,39 @@ class Problem:
                 continue
             jac[:, j] = (rs[k] - r0) / steps[k]
             k += 1
-        if grouped:
-            d = rs[-1] - r0
+        for role, v, r1 in zip(roles, group_points, rs[len(points):]):
+            d = r1 - r0
             for j, i in enumerate(columns):
-                if i in grouped:
-                    rows, prior_row = self._condition_rows[i]
+                if i in grouped and self._condition_rows[i][0] == role:
+                    _, rows, prior_row = self._condition_rows[i]
                     h = v[i] - u[i]
                     jac[rows, j] = d[rows] / h
                     if prior_row is not None:
                         jac[prior_row, j] = d[prior_row] / h
         return jac
+
+    def centred_release(self, u) -> np.ndarray:
+        """
+        Return ``u`` with release offsets left at 0 moved to their prior's centre, -push_c.
+
+        One prediction at ``u``: a fit started from the held line with a push of a few N
+        (offsets 0, prior rows of some 200 sd) needs a dozen steps just to subtract it.
+        """
+        u = np.array(u, dtype=np.float64)
+        zero = [(i, c) for i, c in self.release if self.free[i].from_unit(float(u[i])) == 0.0]
+        if not zero:
+            return u
+        p, vals = self.unpack(u)
+        try:
+            pred = self.predict(self.data, p, self.mechanisms, vals, signals=FIT_SIGNALS,
+                                n_sub=self.n_sub)
+        except (ConditionError, RuntimeError, FloatingPointError):
+            return u
+        for i, c in zip(*zip(*zero)):
+            f = self.free[i]
+            x = float(np.clip(-(pred[c].held_push_n or 0.0), f.lower, f.upper))
+            u[i] = np.clip(f.to_unit(x), 1e-6, 1 - 1e-6)
+        return u
 
     def start_unit(self, values: dict | None = None, magnitude: float = 0.5) -> np.ndarray:
         """[0, 1] start: the base vector, mechanisms at ``values`` or mid-range."""
@@ -470,7 +592,7 @@ class Problem:
         for f in self.free:
             if f.role in ('subject', 'calibration'):
                 x = self.base[INDEX[f.name]] if f.start is None or self.started else f.start
-            elif f.role == 'condition':
+            elif f.role in ('condition', 'release'):
                 x = (values or {}).get(f.name, 0.0)
             elif values and f.name in values:
                 x = values[f.name]
@@ -487,11 +609,12 @@ class Problem:
         blocks = residual_blocks(self.data, prediction)
         r = np.concatenate(blocks)
         chi2 = float(r @ r)
-        pr = self.priors(u)
+        pr = self.priors(u, prediction)
         unc = uncertainty(self.free, u, jac, chi2, r.size)
-        return FitResult(p, self.mechanisms, vals, chi2, float(pr @ pr), r.size, len(self.free),
-                         prediction, nfev, unc, self.free, np.asarray(u), jac, blocks,
-                         self.n_failed, pr)
+        # the release offsets are integrated out (``release_free``): not counted
+        return FitResult(p, self.mechanisms, vals, chi2, float(pr @ pr), r.size,
+                         len(self.free) - len(self.release), prediction, nfev, unc, self.free,
+                         np.asarray(u), jac, blocks, self.n_failed, pr)
 
 
 # what calibration trials measure: the device and its sensors, not the mandible
@@ -546,7 +669,7 @@ def _reused_jacobian(prob: Problem, u0, reuse: FitResult | None):
     """
     if reuse is None or reuse.jac is None:
         return None
-    if reuse.jac.shape[0] != prob.n_data + len(prob.priors(u0)):
+    if reuse.jac.shape[0] != prob.n_data + prob.n_prior:
         return None
     old = {f.name: i for i, f in enumerate(reuse.free)}
     jac = np.empty((reuse.jac.shape[0], len(prob.free)))
@@ -579,6 +702,7 @@ def fit(data: list[ConditionData], mechanism=None, start=None, budget: int = DEF
     u0 = prob.start_unit(values) if start_unit is None else np.clip(start_unit, 1e-6, 1 - 1e-6)
     if start is None and start_unit is None:
         u0 = staged_start(Problem(data, mechanism, start, free, COARSE_N_SUB), u0, budget)
+    u0 = prob.centred_release(u0)
     idle = idle_parameters(prob, u0)
     active = np.array([i for i in range(u0.size) if i not in idle], dtype=int)
 
@@ -619,7 +743,7 @@ def idle_parameters(prob: Problem, u0: np.ndarray) -> list[int]:
     r0 = prob.residuals(u0)
     out = []
     for i, f in enumerate(prob.free):
-        if f.role in ('subject', 'calibration', 'condition'):
+        if f.role in ('subject', 'calibration', 'condition', 'release'):
             continue
         u = u0.copy()
         u[i] = u[i] + 0.1 if u[i] < 0.85 else u[i] - 0.1
@@ -644,7 +768,8 @@ def staged_start(prob: Problem, u0: np.ndarray, budget: int) -> np.ndarray:
     if not any(f.name in GRID_START for f in prob.free):
         return u0
     # the conditions' offsets are small corrections of the optimum, not of the basin
-    held = [i for i, f in enumerate(prob.free) if f.name in GRID_START or f.role == 'condition']
+    held = [i for i, f in enumerate(prob.free)
+            if f.name in GRID_START or f.role in ('condition', 'release')]
     move = np.array([i for i in range(len(prob.free)) if i not in held])
 
     def fun(v):

@@ -28,6 +28,7 @@ import numpy as np
 
 from ..model import layout as L
 from ..model import state_hook as kernel_hook
+from ..model.conditions import Condition
 from ..model.equilibrium import static_state
 from ..model.parameters import defaults
 from ..model.dynamics import evaluate
@@ -339,3 +340,48 @@ def probe_hooks(mech, values, condition, who):
     """Make the probe calls of the state, per-trial and sensor hooks (``base.probe``)."""
     probe_state_hook(mech, values, condition, who)
     probe_sensor(mech, values, condition, who)
+
+
+# --- does a state hook act while the bite is held? ---------------------------------------
+
+# times before the release the hook is asked at [s]: the finder's and synthesis's holds
+HOLD_PROBE_S = (-9.5e-3, -8e-3, -6e-3, -4e-3, -2e-3, -5e-4, -1e-4)
+HOLD_PROBE_DRAWS = 4        # trial generators asked besides the mean behaviour (rng None)
+# outputs that act while held: the bar's force does not (the solenoid holds the bar)
+_HOLD_OUTPUTS = tuple(i for i, o in enumerate(kernel_hook.OUTPUTS) if o != 'bar_force_n')
+
+
+def acts_in_hold(mech) -> bool:
+    """
+    Return whether the mechanism's state hook acts on the mandible or the muscles when held.
+
+    Asked at mid-range values, at the static bite of a typical condition, at
+    ``HOLD_PROBE_S`` with and without trial generators.  A hook that acts in the hold moves
+    the bite the strain gauge reads before the release away from the muscles' bite the trial
+    is released from: the finder then releases each condition from the muscles' bite that
+    its held line implies (``refit.release_free``).  Cached on the instance, per
+    ``hook_values`` (a test may replace it).
+    """
+    fn = raw_state_hook(mech)
+    if fn is None:
+        return False
+    hv = mech.hook_values
+    key = getattr(hv, '__func__', hv)
+    cache = mech.__dict__.setdefault('_acts_in_hold', {})
+    if key not in cache:
+        py = getattr(fn, 'py_func', fn)
+        cond = Condition(70.0, 0.0245, 0.0037)
+        t0, y, m = _probe_points(cond)[0]
+        values = mech.defaults()
+        qs = [hook_values(mech, values, cond)] + [
+            hook_values(mech, values, cond, i, np.random.default_rng([DRAWS_SEED, i]))
+            for i in range(HOLD_PROBE_DRAWS)]
+        acts = False
+        for q in qs:
+            for t in HOLD_PROBE_S:
+                out = _call_hook(py, t, y, m, q, f'mechanism {mech.name}',
+                                 f'probe call at t = {t * 1e3:g} ms')
+                if any(out[i] != kernel_hook.OUTPUT_DEFAULTS[i] for i in _HOLD_OUTPUTS):
+                    acts = True
+        cache[key] = acts
+    return cache[key]
