@@ -62,7 +62,10 @@ PAIRS = [('unloading_reflex', 'hyoid_mobility'), ('force_history', 'viscoelastic
          ('unloading_reflex', 'viscoelastic_suspension')]
 PLUGINS = ['examples/tongue_pressure.py', 'examples/closer_drive_drift.py',
            'examples/opener_late_reflex.py', 'examples/bar_friction_step.py',
-           'tests/plugins/contact_pulse.py']
+           'tests/plugins/contact_pulse.py',
+           # the hooks that see the state, the sensors and the trial (issue 12)
+           'examples/hinge_viscous_friction.py', 'examples/opener_stretch_reflex.py',
+           'examples/physiological_tremor.py', 'examples/strain_gauge_drift.py']
 
 
 def runs_of(family: str, seeds: int, items: int | None = None) -> list[dict]:
@@ -153,11 +156,16 @@ def run_one(spec: dict, proto: Protocol) -> dict:
                 sizes.append({'name': k, 'truth': v, 'fitted': f.values[k], 'sd': sd})
     ratios = [c.window_rms / c.window_floor for c in d.accepted if c.window_floor > 0]
     oracle = oracle_gain(d, [h for h in hidden if h['name'] in LIBRARY])
+    # what the final model leaves: chi-square per residual, rms per signal in noise units
+    final = d.final if d.final is not None else d.baseline
     return {**spec, 'verdict': d.verdict, 'named': named, 'truth': truth, 'oracle_dbic': oracle,
             'identified': bool(truth) and set(truth) <= set(named)
             and not (set(named) - set(truth)) & PHYSIOLOGY,
             'wrong_physiology': sorted((set(named) - set(truth)) & PHYSIOLOGY),
             'covered': covered, 'n_values': n_values, 'sizes': sizes, 'window_ratios': ratios,
+            'final_chi2_per_residual': final.chi2 / final.n_residuals,
+            'discrepancy': explain.discrepancy(d.data, final),
+            'remaining': d.remaining.as_dict() if d.remaining is not None else None,
             'seconds': time.time() - t0}
 
 
@@ -166,8 +174,8 @@ def oracle_gain(d: explain.Diagnosis, hidden: list[dict]) -> float:
     What the least identifiable hidden library mechanism adds to the truth (nan if none).
 
     The hidden mechanisms are refitted together from their true values (the subject's from the
-    finder's baseline and from the registry, the better kept); then each is dropped in turn and the rest refitted from there.  The smallest BIC
-    cost of a drop says whether every hidden effect can be identified at all in this protocol
+    finder's baseline and from the registry, the better kept); then each is dropped in turn
+    and the rest refitted from there.  The smallest BIC cost of a drop says whether every hidden effect can be identified at all in this protocol
     and noise (under ``explain.MIN_DELTA_BIC`` no finder may name it), as against the finder's
     search failing to reach the truth's basin.  For one effect it is the truth's gain over the
     baseline.

@@ -1,6 +1,5 @@
 """
-A measurement, not a plug-in: why the random hold tremor defeats a finder that releases each
-condition from its held line (issue 12).
+A measurement, not a plug-in: why a random hold tremor needs release offsets (issue 12).
 
 The set of the table in examples/README.md (small protocol, seed 5, ``physiological_tremor.py``
 at 2.5 N or as given) is synthesized twice: with noise (for the noise floors), and without

@@ -21,7 +21,8 @@ Explain a misfit: forward selection of candidate mechanisms, then backward elimi
    final model brings that window to the noise, else nothing is named. The best accepted
    candidate joins the model only if it beats every rival by ``MIN_MARGIN_BIC`` (a BIC
    difference of 10 is "very strong" evidence, Kass and Raftery 1995); otherwise its look-
-   alikes are listed and selection stops.
+   alikes are listed and selection stops.  A provisional acceptance is confirmed only if the
+   final model also leaves no located misfit anywhere (``confirmed``).
 4. *Backward elimination*: with two or more accepted, each is dropped in turn and the rest
    refitted; one whose removal costs less than ``MIN_DELTA_BIC`` goes.
 
@@ -340,10 +341,21 @@ def look_alikes(cands: list[Candidate]) -> list[str]:
 
 
 def confirmed(data, final: FitResult, c: Candidate) -> bool:
-    """Tell whether the final model brings a provisional candidate's window to the noise."""
+    """
+    Tell whether the final model confirms a provisional candidate.
+
+    It must bring the candidate's window to the noise, and leave no misfit that stands out
+    of the noise anywhere else (``locate`` finds none).  A provisional acceptance assumes
+    another effect acts in its window; a final model that still leaves a located misfit has
+    not found it, and the provisional one may be a look-alike of what is missing: an opener
+    stretch reflex (a plug-in, not in the library) was named a short-range stiffness, its
+    window at 0.86 x the floor, while the final model left chi2 / N = 30 and a located
+    misfit (``bench/finder_power.py``, family f, set 6006).  Every correctly named set of
+    the benchmark's families a, b and d left none (chi2 / N 0.43-0.69).
+    """
     w, fl = loc_mod.window_rms(data, final.prediction, c.location)
     c.window_rms, c.window_floor = w, fl
-    return bool(w <= WINDOW_FACTOR * fl)
+    return bool(w <= WINDOW_FACTOR * fl) and loc_mod.locate(data, final.prediction) is None
 
 
 def eliminate(data, current: FitResult, accepted: list, budget) -> tuple:
