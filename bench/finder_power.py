@@ -175,8 +175,9 @@ def oracle_gain(d: explain.Diagnosis, hidden: list[dict]) -> float:
 
     The hidden mechanisms are refitted together from their true values (the subject's from the
     finder's baseline and from the registry, the better kept); then each is dropped in turn
-    and the rest refitted from there.  The smallest BIC cost of a drop says whether every hidden effect can be identified at all in this protocol
-    and noise (under ``explain.MIN_DELTA_BIC`` no finder may name it), as against the finder's
+    and the rest refitted from there.  The smallest BIC cost of a drop says whether every
+    hidden effect can be identified at all in this protocol and noise (under
+    ``explain.MIN_DELTA_BIC`` no finder may name it), as against the finder's
     search failing to reach the truth's basin.  For one effect it is the truth's gain over the
     baseline.
     """
