@@ -249,6 +249,7 @@ def predict_many(data: list[ConditionData], points, mechanism=None, signals=SIGN
     seed = None if k == 1 else DRAWS_SEED
     ps = [apply_all(params, mechs, mechanism_values(all_values)) for params, all_values in points]
     vals = [all_values for _, all_values in points]
+    in_hold = holds(mechs)
     run = (data, tuple(mechs), k, n_sub)
     source = kernel_twins(ps, vals)
     unique = sorted(set(source))
@@ -258,17 +259,18 @@ def predict_many(data: list[ConditionData], points, mechanism=None, signals=SIGN
     runs = {j: _LAST_RUN.trials for j in remembered}
     if todo:
         trials = _run_points(data, [ps[j] for j in todo], [vals[j] for j in todo], mechs, k,
-                             seed, t_max, n_sub)
+                             seed, t_max, n_sub, in_hold)
         n = len(data) * k
         runs.update({j: trials[b * n:(b + 1) * n] for b, j in enumerate(todo)})
         if len(todo) == 1 and k == 1:     # k draws would hold k times the memory
             _LAST_RUN.remember(*run, ps[todo[0]], vals[todo[0]], runs[todo[0]])
     return [[_condition_row(cd, runs[source[j]][c * k:(c + 1) * k], p, mechs,
-                            mechanism_values(vals[j]), dt, signals, c * k, seed)
+                            mechanism_values(vals[j]), dt, signals, c * k, seed, in_hold)
              for c, cd in enumerate(data)] for j, p in enumerate(ps)]
 
 
-def _run_points(data, ps, vals, mechs, k: int, seed, t_max: float, n_sub: int) -> list:
+def _run_points(data, ps, vals, mechs, k: int, seed, t_max: float, n_sub: int,
+                in_hold: bool) -> list:
     """Integrate every condition at each point (``k`` draws each): the trials, point-major."""
     conds, hooks, hook_q, offsets = [], [], [], []
     for p, all_values in zip(ps, vals):
@@ -290,7 +292,7 @@ def _run_points(data, ps, vals, mechs, k: int, seed, t_max: float, n_sub: int) -
                                np.clip(P[:, _F_OPENER] + offset, *_F_OPENER_RANGE),
                                P[:, _F_OPENER])
     # a random or held effect starts as it did in the data: synthesis's hold
-    hold_s = SYNTH_HOLD_S if k > 1 or holds(mechs) else PRE_S + 2e-3
+    hold_s = SYNTH_HOLD_S if k > 1 or in_hold else PRE_S + 2e-3
     trials = simulate_batch(conds, P, static_s=hold_s,
                             t_max_s=t_max, after_impact_s=AFTER_IMPACT_S, n_sub=n_sub,
                             aux_hooks=hooks if any(h is not None for h in hooks) else None,
@@ -375,10 +377,9 @@ def _same_values(a: dict | None, b: dict | None) -> bool:
 
 
 def _condition_row(cd: ConditionData, draws, p, mechs, values: dict, dt: float, signals,
-                   first: int, seed) -> Prediction:
+                   first: int, seed, in_hold: bool) -> Prediction:
     """One condition's predicted signals on its grid: the mean over its draws (often one)."""
     force, position, pushes = [], [], []
-    in_hold = holds(mechs)
     for i, tr in enumerate(draws):
         f_true = tr['f_output_n'].copy()
         held = tr.t < 0.0
@@ -398,5 +399,5 @@ def _condition_row(cd: ConditionData, draws, p, mechs, values: dict, dt: float, 
                       trial=draws[0],
                       velocity_m_s=velocity(x_grid, dt) if 'velocity_m_s' in signals else None,
                       held_push_n=float(np.mean(pushes)) if pushes else None,
-                      held_push_sd_n=(float(np.std(pushes, ddof=1)) if len(pushes) > 1
-                                      else 0.0) if pushes else None)
+                      held_push_sd_n=float(np.std(pushes, ddof=1)) if len(pushes) > 1
+                      else 0.0 if pushes else None)

@@ -40,9 +40,9 @@ from ..model.conditions import ConditionError
 from ..model.parameters import INDEX, REGISTRY, defaults
 from .dataset import ConditionData, velocity
 from .optimize import least_squares_lm
-from .predict import (PREDICT_N_SUB, Prediction, as_list, cocontraction_name, holds,
-                      mechanism_values, predict, predict_many, release_name, sensor_view,
-                      trial_draws)
+from ..mechanisms.hooks import DRAWS
+from .predict import (PREDICT_N_SUB, Prediction, as_list, cocontraction_name, holds, predict,
+                      predict_many, release_name, sensor_view)
 
 FIT_SIGNALS = ('force_n', 'position_m')
 DECIMATE = 5                # every 5th sample (0.5 ms at 10 kHz)
@@ -463,18 +463,23 @@ class Problem:
         out = np.zeros(len(self.release) + 1)
         if prediction is None:
             return out
-        k = trial_draws(self.mechanisms, mechanism_values(self.unpack(u)[1]), self.data)
         g = release_sensitivity(self.data)
         occam = 0.0
         floor2 = RELEASE_SD_FLOOR_N ** 2
         for j, (i, c) in enumerate(self.release):
             pr, n = prediction[c], max(self.data[c].n, 1)
             push = pr.held_push_n or 0.0
-            s2 = floor2 + (pr.held_push_sd_n or 0.0) ** 2 * (1.0 / n + (1.0 / k if k > 1 else 0))
+            # a spread comes from the K = DRAWS draws of a stochastic prediction (one draw: 0)
+            s2 = floor2 + (pr.held_push_sd_n or 0.0) ** 2 * (1.0 / n + 1.0 / DRAWS)
             out[j] = (self.free[i].from_unit(float(u[i])) + push) / math.sqrt(s2)
             occam += math.log((1.0 + s2 * g[c]) / (1.0 + floor2 * g[c]))
         out[-1] = math.sqrt(max(occam, 0.0))
         return out
+
+    def _fit_prediction(self, p, vals) -> list[Prediction]:
+        """Predict the fitted signals at registry vector ``p`` and values ``vals``."""
+        return self.predict(self.data, p, self.mechanisms, vals, signals=FIT_SIGNALS,
+                            n_sub=self.n_sub)
 
     def residuals(self, u) -> np.ndarray:
         """Return the data residuals, then the prior residuals, at ``u`` (cached)."""
@@ -483,8 +488,7 @@ class Problem:
             p, vals = self.unpack(u)
             pred = None
             try:
-                pred = self.predict(self.data, p, self.mechanisms, vals, signals=FIT_SIGNALS,
-                                    n_sub=self.n_sub)
+                pred = self._fit_prediction(p, vals)
                 r = residual_vector(self.data, pred)
                 if not np.all(np.isfinite(r)):
                     raise RuntimeError('non-finite prediction')
@@ -574,10 +578,8 @@ class Problem:
         zero = [(i, c) for i, c in self.release if self.free[i].from_unit(float(u[i])) == 0.0]
         if not zero:
             return u
-        p, vals = self.unpack(u)
         try:
-            pred = self.predict(self.data, p, self.mechanisms, vals, signals=FIT_SIGNALS,
-                                n_sub=self.n_sub)
+            pred = self._fit_prediction(*self.unpack(u))
         except (ConditionError, RuntimeError, FloatingPointError):
             return u
         for i, c in zip(*zip(*zero)):

@@ -371,17 +371,14 @@ def acts_in_hold(mech) -> bool:
     if key not in cache:
         py = getattr(fn, 'py_func', fn)
         cond = Condition(70.0, 0.0245, 0.0037)
-        t0, y, m = _probe_points(cond)[0]
+        _, y, m = _probe_points(cond)[0]
         values = mech.defaults()
         qs = [hook_values(mech, values, cond)] + [
             hook_values(mech, values, cond, i, np.random.default_rng([DRAWS_SEED, i]))
             for i in range(HOLD_PROBE_DRAWS)]
-        acts = False
-        for q in qs:
-            for t in HOLD_PROBE_S:
-                out = _call_hook(py, t, y, m, q, f'mechanism {mech.name}',
-                                 f'probe call at t = {t * 1e3:g} ms')
-                if any(out[i] != kernel_hook.OUTPUT_DEFAULTS[i] for i in _HOLD_OUTPUTS):
-                    acts = True
-        cache[key] = acts
+        outs = (_call_hook(py, t, y, m, q, f'mechanism {mech.name}',
+                           f'probe call at t = {t * 1e3:g} ms')
+                for q in qs for t in HOLD_PROBE_S)
+        cache[key] = any(out[i] != kernel_hook.OUTPUT_DEFAULTS[i]
+                         for out in outs for i in _HOLD_OUTPUTS)
     return cache[key]
