@@ -12,7 +12,9 @@ Families (each with its own table):
 
 Per set: what was hidden (the answer key), what the finder said (verdict, accepted
 mechanisms in order), the residual in each accepted mechanism's window over its noise floor,
-and whether each hidden value lies within the reported 1 sd (coverage).  Summary per family:
+and whether each hidden value lies within the reported 1 sd (coverage); in the JSON also each
+round's candidates (screened and refitted BIC gain, refitted or not, the screening start the
+refit began from: what the selection's rules rest on).  Summary per family:
 identification rate (every hidden effect named, nothing else physiological), confident wrong
 physiological names, false alarms, coverage, time per set.  Not a test: minutes to hours.
 
@@ -45,6 +47,7 @@ from jaw_sim_pkg.analysis.bags import read_trials
 from jaw_sim_pkg.diagnosis import explain
 from jaw_sim_pkg.diagnosis.dataset import group
 from jaw_sim_pkg.diagnosis.refit import fit
+from jaw_sim_pkg.diagnosis.report import round_entry
 from jaw_sim_pkg.diagnosis.synth import Protocol, synthesize
 from jaw_sim_pkg.diagnosis.variants import VARIANTS
 from jaw_sim_pkg.mechanisms import LIBRARY, load_plugin
@@ -166,7 +169,7 @@ def run_one(spec: dict, proto: Protocol) -> dict:
             'final_chi2_per_residual': final.chi2 / final.n_residuals,
             'discrepancy': explain.discrepancy(d.data, final),
             'remaining': d.remaining.as_dict() if d.remaining is not None else None,
-            'seconds': time.time() - t0}
+            'rounds': [[round_entry(c) for c in r] for r in d.rounds], 'seconds': time.time() - t0}
 
 
 def oracle_gain(d: explain.Diagnosis, hidden: list[dict]) -> float:

@@ -22,7 +22,7 @@ import pytest
 
 from jaw_sim_pkg.diagnosis import explain
 from jaw_sim_pkg.diagnosis.dataset import group
-from jaw_sim_pkg.diagnosis.refit import FIT_SIGNALS, fit_mask
+from jaw_sim_pkg.diagnosis.refit import FIT_SIGNALS, Problem, fit_mask, idle_parameters
 from jaw_sim_pkg.diagnosis.synth import Protocol, synthesize
 from jaw_sim_pkg.mechanisms.base import Mechanism, MechanismParameter
 
@@ -76,3 +76,19 @@ def test_twins_12_or_more_bic_apart_name_the_better(data):
     assert d.verdict == 'missing_physics', [(c.mechanism.name, c.delta_bic)
                                             for c in d.candidates]
     assert d.chosen.mechanism.name == 'opening_force'
+
+
+def test_idle_parameters_from_the_start_jacobian_as_from_their_probes(data):
+    """A computed Jacobian column saves the probe of an acting parameter, never an idle one's."""
+    prob = Problem(data, [_twin(2)])
+    u0 = prob.start_unit()
+    acting = [i for i, f in enumerate(prob.free) if f.name == 'opening_force_n']
+    mech = [i for i, f in enumerate(prob.free) if f.role == 'opening_force_2_idle']
+    probed = idle_parameters(prob, u0)
+    fresh = Problem(data, [_twin(2)])      # its own cache of model runs
+    columns = dict(zip(mech, fresh.fd_jacobian(u0, mech).T))
+    runs = len(fresh._cache)
+    assert idle_parameters(fresh, u0, columns) == probed
+    # the two idle parameters are probed (their columns are zero), the acting one is not
+    assert len(fresh._cache) - runs == 2
+    assert sorted(probed) == sorted(set(mech) - set(acting)) and len(probed) == 2

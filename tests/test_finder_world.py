@@ -96,6 +96,12 @@ def test_a_variant_truth_model_plus_a_reflex_names_the_reflex():
     assert d.verdict == 'missing_physics' and names[0] == 'unloading_reflex', (
         d.verdict, names, [(c.mechanism.name, c.delta_bic) for c in d.candidates])
     assert not (set(names) - {'unloading_reflex'}) & PHYSIOLOGY
+    # the reflex leaves nothing located, so the later rounds refit only candidates that
+    # screened positive (``explain.top_k_round``), not the best four whatever their gain
+    assert d.remaining is None and len(d.rounds) >= 2
+    assert all(c.refitted == (c.screened_delta_bic > explain.MIN_SCREENED_GAIN)
+               for r in d.rounds[1:] for c in r), [
+        [(c.mechanism.name, c.screened_delta_bic, c.refitted) for c in r] for r in d.rounds]
     cal = {f.name: d.final.value_of(f.name) for f in d.final.free if f.role == 'calibration'}
     truth = V.apply(defaults(), {'device_constants': 1.6})
     from jaw_sim_pkg.model.parameters import INDEX

@@ -113,7 +113,7 @@ def diagnose_main(argv=None) -> int:
                     help='add a plug-in mechanism (repeatable)')
     ap.add_argument('--list-mechanisms', action='store_true')
     ap.add_argument('--budget', type=int, default=None,
-                    help='trust-region iterations per refit (default 12)')
+                    help='optimizer steps per refit (default 40: refit.DEFAULT_BUDGET)')
     ap.add_argument('--no-progress', action='store_true')
     a = ap.parse_args(argv)
     try:

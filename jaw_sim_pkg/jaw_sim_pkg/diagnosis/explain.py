@@ -10,8 +10,9 @@ Explain a misfit: forward selection of candidate mechanisms, then backward elimi
    (``SCREEN_BUDGET`` steps, everything free) from the current optimum, on its Jacobian
    (Broyden-updated, never recomputed), from the mechanism's null values (so a screened
    candidate never ends worse than the model it extends) and a grid of magnitudes; the best
-   ``TOP_K``, and every one with a positive screened gain, are refitted in full from there, to
-   convergence. A refitted candidate is *accepted* when (a) its BIC gain reaches
+   ``TOP_K`` (in the first round, and in later ones while the current model leaves a located
+   misfit: ``top_k_round``), and every one with a positive screened gain, are refitted in full
+   from there, to convergence. A refitted candidate is *accepted* when (a) its BIC gain reaches
    ``MIN_DELTA_BIC``, (b) the residual where its refit improved the fit (``locate.footprint``)
    comes within ``WINDOW_FACTOR`` of the noise floor there, and (c) it predicts held-out
    conditions better than the current model (leave-one-condition-out, linearized: ``cv_gain`` >
@@ -53,7 +54,7 @@ MIN_DELTA_BIC = 10.0
 MIN_MARGIN_BIC = 10.0
 MIN_CV_GAIN = 0.0
 CORRELATION = 4            # residuals per independent sample (as FitResult.bic)
-TOP_K = 4                  # refitted in full per round whatever their screened gain
+TOP_K = 4                  # refitted in full whatever their screened gain (``top_k_round``)
 MIN_SCREENED_GAIN = 0.0    # ... and every candidate whose screened BIC gain is above this
 MAX_EFFECTS = 3
 SCREEN_BUDGET = 8          # optimizer steps per screening start
@@ -89,6 +90,7 @@ class Candidate:
     refitted: bool = True
     provisional: bool = False   # accepted before its window came to the noise (see judge)
     at_bound: list = dataclasses.field(default_factory=list)   # sizes at their upper bound
+    screen_start: str = ''      # the screening start the refit began from (``Screen.start``)
 
 
 @dataclasses.dataclass
@@ -119,6 +121,7 @@ class Screen:
     mechanism: Mechanism
     delta_bic: float
     fit: FitResult     # the screening's short fit (its Jacobian starts the refit)
+    start: str = ''    # the start it came from: 'null', 'current@MAG' or 'registry@MAG'
 
     @property
     def start_unit(self) -> np.ndarray:
@@ -168,20 +171,21 @@ def screen(data, current: FitResult, mech: Mechanism) -> Screen:
     starts = []
     null = mech.null_values(current.params)
     if null is not None:
-        starts.append((current.params, {**current.values, **null}))
+        starts.append(('null', current.params, {**current.values, **null}))
     registry = start_vector(data)
-    for params, mags in ((current.params, SCREEN_MAGNITUDES), (registry, REGISTRY_MAGNITUDES)):
+    for label, params, mags in (('current', current.params, SCREEN_MAGNITUDES),
+                                ('registry', registry, REGISTRY_MAGNITUDES)):
         for mag in mags:
             prob = Problem(data, mechs, params, base)
             _, vals = prob.unpack(prob.start_unit(current.values, magnitude=mag))
-            starts.append((params, {**current.values, **vals}))
-    best = None
-    for params, values in starts:
+            starts.append((f'{label}@{mag:g}', params, {**current.values, **vals}))
+    best, best_label = None, ''
+    for label, params, values in starts:
         f = fit(data, mechs, start=params, budget=SCREEN_BUDGET, free=base,
                 values=values, reuse=current, final_jacobian=False, max_refresh=0)
         if best is None or f.chi2 + f.prior_chi2 < best.chi2 + best.prior_chi2:
-            best = f
-    return Screen(mech, float(current.bic() - best.bic()), best)
+            best, best_label = f, label
+    return Screen(mech, float(current.bic() - best.bic()), best, best_label)
 
 
 def loco_chi2(f: FitResult) -> float:
@@ -295,6 +299,20 @@ def refit_candidate(data, current: FitResult, s: Screen, budget) -> FitResult:
                reuse=s.fit)
 
 
+def top_k_round(data, current: FitResult, round_: int) -> bool:
+    """
+    Tell whether the round refits its best ``TOP_K`` screened candidates whatever their gain.
+
+    In the first round always: the baseline may misfit badly, its linearization with it, and
+    four candidates that screened at -4.6 to -3.3 ended at +15.6 to +28.8 once refitted
+    (power benchmark, 2026-12-21; one of them the set's name).  In a later round only while
+    the current model still leaves a located misfit (``locate``): there the same net caught
+    nothing in 72 refits of 36 sets (the best ended at +4.5, below ``MIN_DELTA_BIC``), at a
+    third of the round's time; candidates that screen positive are refitted in every round.
+    """
+    return round_ == 1 or loc_mod.locate(data, current.prediction) is not None
+
+
 def select_round(data, current: FitResult, remaining, budget, round_, progress=None):
     """Screen every remaining candidate, refit the promising ones in full; best first."""
     screens = []
@@ -304,17 +322,19 @@ def select_round(data, current: FitResult, remaining, budget, round_, progress=N
             progress(m.name)
     screens.sort(key=lambda s: -s.delta_bic)
     cv_current = loco_chi2(current)
+    top_k = TOP_K if top_k_round(data, current, round_) else 0
     out = []
     for k, s in enumerate(screens):
         # the screening ranks, it does not judge: a large effect's linearization can
         # understate its gain several-fold, so every candidate with any screened gain is
         # refitted in full before names and margins are decided
-        if k < TOP_K or s.delta_bic > MIN_SCREENED_GAIN:
+        if k < top_k or s.delta_bic > MIN_SCREENED_GAIN:
             f = refit_candidate(data, current, s, budget)
             out.append(judge(data, current, f, s.mechanism, round_, cv_current, s.delta_bic))
         else:
             out.append(Candidate(s.mechanism, None, np.nan, np.nan, s.delta_bic, False, None,
                                  float('nan'), s.delta_bic, round_, refitted=False))
+        out[-1].screen_start = s.start
     out.sort(key=lambda c: (not c.accepted, -c.delta_bic))
     return out
 

@@ -668,11 +668,12 @@ def _reused_jacobian(prob: Problem, u0, reuse: FitResult | None):
     Its columns where the free parameters are the same, new ones by finite differences at
     ``u0``.  None without a usable Jacobian (other rows: other priors).  The optimizer refreshes it
     when a step on it fails, so it only has to point the first steps the right way.
+    Returns (Jacobian or None, indices of the columns computed at ``u0``).
     """
     if reuse is None or reuse.jac is None:
-        return None
+        return None, []
     if reuse.jac.shape[0] != prob.n_data + prob.n_prior:
-        return None
+        return None, []
     old = {f.name: i for i, f in enumerate(reuse.free)}
     jac = np.empty((reuse.jac.shape[0], len(prob.free)))
     new = []
@@ -683,7 +684,7 @@ def _reused_jacobian(prob: Problem, u0, reuse: FitResult | None):
             new.append(i)
     if new:
         jac[:, new] = prob.fd_jacobian(u0, np.array(new))
-    return jac
+    return jac, new
 
 
 def fit(data: list[ConditionData], mechanism=None, start=None, budget: int = DEFAULT_BUDGET,
@@ -705,7 +706,8 @@ def fit(data: list[ConditionData], mechanism=None, start=None, budget: int = DEF
     if start is None and start_unit is None:
         u0 = staged_start(Problem(data, mechanism, start, free, COARSE_N_SUB), u0, budget)
     u0 = prob.centred_release(u0)
-    idle = idle_parameters(prob, u0)
+    j0, fresh = _reused_jacobian(prob, u0, reuse)
+    idle = idle_parameters(prob, u0, {i: j0[:, i] for i in fresh})
     active = np.array([i for i in range(u0.size) if i not in idle], dtype=int)
 
     def fun(v):
@@ -718,7 +720,6 @@ def fit(data: list[ConditionData], mechanism=None, start=None, budget: int = DEF
         u[active] = v
         return prob.fd_jacobian(u, active)
 
-    j0 = _reused_jacobian(prob, u0, reuse)
     res = least_squares_lm(fun, jac, u0[active], max(2, budget),
                            jac0=None if j0 is None else j0[:, active],
                            final_jacobian=final_jacobian, max_refresh=max_refresh)
@@ -735,17 +736,22 @@ def fit(data: list[ConditionData], mechanism=None, start=None, budget: int = DEF
     return out
 
 
-def idle_parameters(prob: Problem, u0: np.ndarray) -> list[int]:
+def idle_parameters(prob: Problem, u0: np.ndarray, columns: dict | None = None) -> list[int]:
     """
     Return the indices of mechanism parameters that change no residual at ``u0``.
 
     A parameter that does not act (a plug-in's unused one) leaves its Jacobian column zero;
     trust-region steps then stall.  It is held at its start; the BIC still charges it.
+    ``columns``: finite-difference Jacobian columns at ``u0`` already computed, by index; a
+    parameter whose column is not all zero acts, and needs no probe of its own (a screening
+    start saves a model run per mechanism parameter).
     """
     r0 = prob.residuals(u0)
     out = []
     for i, f in enumerate(prob.free):
         if f.role in ('subject', 'calibration', 'condition', 'release'):
+            continue
+        if columns and i in columns and np.any(columns[i] != 0.0):
             continue
         u = u0.copy()
         u[i] = u[i] + 0.1 if u[i] < 0.85 else u[i] - 0.1

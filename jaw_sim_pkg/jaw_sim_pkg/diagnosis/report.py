@@ -55,7 +55,7 @@ def as_dict(d: Diagnosis) -> dict:
         'remaining': d.remaining.as_dict() if d.remaining is not None else None,
         'discrepancy': _discrepancy(d),
         'calibration': _calibration(d),
-        'rounds': [[_round_entry(c) for c in r] for r in d.rounds],
+        'rounds': [[round_entry(c) for c in r] for r in d.rounds],
         # why each fit's optimizer stopped (``diagnosis.optimize.Status``): a budget spent
         # (MAX_STEPS) is not convergence, and its chi-square is an upper bound of the optimum's
         'optimizer': {'baseline': d.baseline.status,
@@ -119,12 +119,13 @@ def _candidate(c) -> dict:
             'values': mechanism_values(c.fit.values if c.fit is not None else {})}
 
 
-def _round_entry(c) -> dict:
+def round_entry(c) -> dict:
     """One candidate of one selection round (the report's ``rounds``)."""
     return {'mechanism': c.mechanism.name, 'kind': c.mechanism.kind,
             'delta_bic': _finite(c.delta_bic), 'screened_delta_bic':
             _finite(c.screened_delta_bic), 'cv_gain': _finite(c.cv_gain),
             'refitted': c.refitted, 'accepted': bool(c.accepted),
+            'provisional': bool(c.provisional), 'screen_start': c.screen_start,
             'optimizer': c.fit.status if c.fit is not None else None,
             'at_bound': list(c.at_bound)}
 
