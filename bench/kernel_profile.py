@@ -71,7 +71,7 @@ class Counts:
 def _counting(c: Counts):
     """Swap the integrator's pieces for counting wrappers around the compiled ones."""
     saved = {k: getattr(integrator, k) for k in ('f', 'jacobian', 'radau_step', '_newton_matrix',
-                                                 '_lu_solve')}
+                                                 '_lu_solve', '_solve_collocation')}
     saved_sim = {k: getattr(sim, k) for k in ('record', 'advance')}
     in_jac = [False]
 
@@ -106,6 +106,9 @@ def _counting(c: Counts):
 
     integrator.f, integrator.jacobian, integrator.radau_step = f, jacobian, radau_step
     integrator._newton_matrix, integrator._lu_solve = newton_matrix, lu_solve
+    # the Newton iterations are a compiled function of their own: its Python body calls the
+    # counting wrappers (as ``bench/flops.py``)
+    integrator._solve_collocation = saved['_solve_collocation'].py_func
     sim.record, sim.advance = record, integrator.advance.py_func
     try:
         yield c

@@ -66,6 +66,24 @@ def test_python_rhs_refuses_ablations():
         python_rhs.PythonRhs(p, aux)
 
 
+def test_the_kernel_profile_counts_the_compiled_kernels_integration():
+    """
+    bench/kernel_profile.py's counts come from the kernel's own integration, in Python.
+
+    Its Newton iterations are counted where they run (``integrator._solve_collocation``, a
+    compiled function of its own, swapped for its Python body): two stage right-hand sides
+    and one LU solve per iteration.  Before that swap the counting run stopped at a typing
+    error.
+    """
+    profile = _load('kernel_profile')
+    cond = Condition(100.0, 0.0335, 0.0037)
+    c = profile.count([cond], defaults())
+    assert c.steps > 0 and c.jacobians > 0 and c.rows > 0
+    assert c.newton >= c.steps            # at least one iteration a step
+    assert c.rhs_stage == 2 * c.newton
+    assert c.rhs_jacobian <= c.jacobians * (L.N_STATE + 1)
+
+
 def test_the_flop_count_runs_the_compiled_kernels_integration():
     """
     bench/flops.py's counting run is the kernel's own integration, in Python, counted.
