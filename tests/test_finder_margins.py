@@ -22,7 +22,9 @@ import pytest
 
 from jaw_sim_pkg.diagnosis import explain
 from jaw_sim_pkg.diagnosis.dataset import group
-from jaw_sim_pkg.diagnosis.refit import FIT_SIGNALS, Problem, fit_mask, idle_parameters
+from jaw_sim_pkg.diagnosis import refit as refit_module
+from jaw_sim_pkg.diagnosis.refit import (FIT_SIGNALS, Problem, fit, fit_many, fit_mask,
+                                         idle_parameters)
 from jaw_sim_pkg.diagnosis.synth import Protocol, synthesize
 from jaw_sim_pkg.mechanisms.base import Mechanism, MechanismParameter
 
@@ -92,3 +94,24 @@ def test_idle_parameters_from_the_start_jacobian_as_from_their_probes(data):
     # the two idle parameters are probed (their columns are zero), the acting one is not
     assert len(fresh._cache) - runs == 2
     assert sorted(probed) == sorted(set(mech) - set(acting)) and len(probed) == 2
+
+
+def test_fits_from_several_starts_in_lockstep_are_the_fits_from_each_alone(data, monkeypatch):
+    """``refit.fit_many``: each start's FitResult bitwise ``fit``'s, the steps batched."""
+    mech = [OpeningForce()]
+    starts = [(None, {'opening_force_n': v}) for v in (0.5, 3.0, 8.0)]
+    kw = dict(budget=8, final_jacobian=False, max_refresh=0)
+    alone = [fit(data, mech, start=s, values=v, **kw) for s, v in starts]
+    sizes = []
+    real = refit_module.predict_many
+
+    def counting(data_, points, *a, **k):
+        sizes.append(len(points))
+        return real(data_, points, *a, **k)
+    monkeypatch.setattr(refit_module, 'predict_many', counting)
+    together = fit_many(data, mech, starts, **kw)
+    for one, other in zip(alone, together):
+        assert np.array_equal(one.unit_x, other.unit_x) and one.chi2 == other.chi2
+        assert one.prior_chi2 == other.prior_chi2 and np.array_equal(one.jac, other.jac)
+    # the three starts' steps in one batch each (the larger ones: their start Jacobians)
+    assert sizes.count(3) >= 2, sizes

@@ -5,7 +5,7 @@ the unit box, says why it stopped, and spends fewer Jacobians than steps."""
 import numpy as np
 import pytest
 
-from jaw_sim_pkg.diagnosis.optimize import Status, least_squares_lm
+from jaw_sim_pkg.diagnosis.optimize import Status, least_squares_lm, least_squares_lm_many
 
 
 def _fd(fun, h=1e-7):
@@ -151,3 +151,29 @@ def test_a_decreasing_fit_is_not_stopped_for_no_gain():
     # the curved valley gains a lot between its fresh Jacobians until it converges
     res = least_squares_lm(_rosenbrock, _fd(_rosenbrock), np.array([0.05, 0.9]), 200)
     assert res.status is not Status.NO_GAIN
+
+
+def test_runs_in_lockstep_take_exactly_the_steps_they_take_alone():
+    """``least_squares_lm_many``: each run bitwise as alone, their residuals asked together."""
+    rng = np.random.default_rng(5)
+    a = rng.normal(size=(30, 4))
+    y = np.tanh(a @ rng.uniform(0.2, 0.8, 4))
+
+    def fun(x):
+        return np.tanh(a @ x) - y
+    starts = [(np.full(4, 0.5), 100, {}), (np.array([0.05, 0.9, 0.3, 0.7]), 100, {}),
+              (np.array([0.05, 0.9]), 200, {'max_refresh': 0})]     # two problems, one batch
+    funs = [fun, fun, _rosenbrock]
+    alone = [least_squares_lm(f, _fd(f), x0, n, **kw) for f, (x0, n, kw) in zip(funs, starts)]
+    batches = []
+
+    def fun_many(asked):
+        batches.append(len(asked))
+        return [funs[k](x) for k, x in asked]
+    together = least_squares_lm_many(starts, fun_many, lambda k, x: _fd(funs[k])(x))
+    for one, other in zip(alone, together):
+        assert np.array_equal(one.x, other.x) and one.cost == other.cost
+        assert (one.nsteps, one.njev, one.nfev, one.status) == \
+            (other.nsteps, other.njev, other.nfev, other.status)
+    # the residuals of the runs still going were asked in one call per round
+    assert max(batches) == 3 and sum(batches) == sum(r.nsteps + 1 for r in alone)

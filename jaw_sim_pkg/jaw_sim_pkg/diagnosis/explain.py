@@ -45,8 +45,7 @@ from . import locate as loc_mod
 from . import uncertainty
 from .dataset import ConditionData
 from .refit import (DEFAULT_BUDGET, FIT_SIGNALS, FitResult, Problem, condition_free, fit,
-                    fit_mask, noise_scale, residual_vector,
-                    start_vector)
+                    fit_many, fit_mask, noise_scale, residual_vector, start_vector)
 from .refit import calibrate as refit_calibrate
 
 WINDOW_FACTOR = 1.5
@@ -150,8 +149,10 @@ def screen(data, current: FitResult, mech: Mechanism) -> Screen:
 
     The optimizer (``optimize.least_squares_lm``) starts from the current model's Jacobian
     (only the candidate's columns are new) and never recomputes it, so a screening costs about
-    a dozen model runs a start. The starts: the mechanism's null values (the current optimum
-    itself, so a screened candidate never ends worse than the model it extends), and its
+    a dozen model runs a start; the starts run in lockstep (``refit.fit_many``: each step of
+    all of them one batch of the kernel, each start's fit bitwise as alone).  The starts: the
+    mechanism's null values (the current optimum itself, so a screened candidate never ends
+    worse than the model it extends), and its
     physiological range at low, middle and high magnitude (``SCREEN_MAGNITUDES``), where a
     parameter idle at the null (a time constant of a zero force) acts.  A grid, because a
     size's chi-square is not one valley: a hidden short-range stiffness of 98 was reached from
@@ -179,10 +180,12 @@ def screen(data, current: FitResult, mech: Mechanism) -> Screen:
             prob = Problem(data, mechs, params, base)
             _, vals = prob.unpack(prob.start_unit(current.values, magnitude=mag))
             starts.append((f'{label}@{mag:g}', params, {**current.values, **vals}))
+    # the starts run in lockstep, each step of all of them one batch of the kernel
+    fits = fit_many(data, mechs, [(params, values) for _, params, values in starts],
+                    budget=SCREEN_BUDGET, free=base, reuse=current, final_jacobian=False,
+                    max_refresh=0)
     best, best_label = None, ''
-    for label, params, values in starts:
-        f = fit(data, mechs, start=params, budget=SCREEN_BUDGET, free=base,
-                values=values, reuse=current, final_jacobian=False, max_refresh=0)
+    for (label, _, _), f in zip(starts, fits):
         if best is None or f.chi2 + f.prior_chi2 < best.chi2 + best.prior_chi2:
             best, best_label = f, label
     return Screen(mech, float(current.bic() - best.bic()), best, best_label)

@@ -21,6 +21,10 @@ decrease actually reached between fresh Jacobians stays below ``ftol`` of the ch
 ``NO_GAIN_JACOBIANS`` times running (MINPACK's actual-reduction test, per Jacobian: a residual
 rough at the scale of the finite-difference step promises gains that no step realizes).  A fit
 that runs out of steps says so (``status``).
+
+The solver is a generator (``lm_run``) that asks for residuals and Jacobians: one run is
+driven by ``least_squares_lm``, several in lockstep by ``least_squares_lm_many``, which
+evaluates the residuals they ask for in a round together (one batch of the model).
 """
 
 from __future__ import annotations
@@ -101,51 +105,96 @@ class _State:
     cycle_cost: float | None = None    # the chi-square at the last fresh Jacobian
     quiet: int = 0             # fresh Jacobians in a row gaining < ftol (``NO_GAIN_JACOBIANS``)
 
-    def refresh(self, jac) -> None:
-        """Recompute the Jacobian by finite differences at ``x``."""
-        self.J, self.fresh = jac(self.x), True
+    def refresh(self, jac_at_x) -> None:
+        """Take the finite-difference Jacobian at ``x``."""
+        self.J, self.fresh = jac_at_x, True
         self.nfev, self.njev = self.nfev + self.x.size, self.njev + 1
         self.cycle_cost = self.cost
 
-    def refresh_unless_no_gain(self, jac, ftol: float) -> bool:
+    def no_gain(self, ftol: float) -> bool:
         """
-        Refresh the Jacobian within the loop (counted in ``refreshed``); return False instead.
+        Before a refresh within the loop: tell whether the fresh Jacobians stopped paying.
 
-        False when the steps since the last fresh Jacobian gained less than ``ftol`` of the
-        chi-square, ``NO_GAIN_JACOBIANS`` times running.
+        True when the steps since the last fresh Jacobian gained less than ``ftol`` of the
+        chi-square, ``NO_GAIN_JACOBIANS`` times running; otherwise the refresh that follows
+        is counted in ``refreshed``.
         """
         if self.cycle_cost is not None:
             gained = self.cycle_cost - self.cost >= ftol * self.cost
             self.quiet = 0 if gained else self.quiet + 1
             if self.quiet >= NO_GAIN_JACOBIANS:
-                return False
-        self.refresh(jac)
+                return True
         self.refreshed += 1
-        return True
+        return False
 
 
-def least_squares_lm(fun, jac, x0, max_steps: int, *, jac0=None, ftol=FTOL, gtol=GTOL,
-                     xtol=XTOL, lam0=1e-3, radius0=0.2,
-                     final_jacobian=True, max_refresh=None) -> Result:
+def least_squares_lm(fun, jac, x0, max_steps: int, **options) -> Result:
     """
     Minimize ``sum(fun(x)**2)`` over the unit box from ``x0``.
 
     ``fun(x)`` returns the residual vector; ``jac(x)`` its finite-difference Jacobian
-    (rows x len(x)); ``jac0`` an approximation at ``x0`` to start from (a fit extending
-    another one's optimum reuses its Jacobian), refreshed when it first fails.
-    ``max_steps`` bounds the trial steps (each one residual evaluation).  Without
-    ``final_jacobian`` the returned Jacobian may be the last Broyden update (``jac_fresh``
-    says which): a short fit that only starts another one needs no fresh one.  ``max_refresh``
-    caps the finite-difference Jacobians after the first (None: as many as steps fail on an
-    updated one); at the cap a failed step only raises the damping.
+    (rows x len(x)).  ``max_steps`` bounds the trial steps (each one residual evaluation).
+    The options (``lm_run``): ``jac0``, an approximation at ``x0`` to start from (a fit
+    extending another one's optimum reuses its Jacobian), refreshed when it first fails;
+    without ``final_jacobian`` the returned Jacobian may be the last Broyden update
+    (``jac_fresh`` says which): a short fit that only starts another one needs no fresh one;
+    ``max_refresh`` caps the finite-difference Jacobians after the first (None: as many as
+    steps fail on an updated one), at the cap a failed step only raises the damping;
+    ``ftol``, ``gtol``, ``xtol``, ``lam0``, ``radius0``.
+    """
+    run = lm_run(x0, max_steps, **options)
+    request = next(run)
+    try:
+        while True:
+            kind, x = request
+            request = run.send(fun(x) if kind == 'fun' else jac(x))
+    except StopIteration as done:
+        return done.value
+
+
+def least_squares_lm_many(starts, fun_many, jac) -> list[Result]:
+    """
+    Run several ``least_squares_lm`` minimizations in lockstep; their results, in order.
+
+    ``starts``: (x0, max_steps, options) per run.  Each round, the residuals every unfinished
+    run asks for are evaluated together, ``fun_many([(k, x), ...])`` returning their residual
+    vectors in order (one batch of the model for all of them); ``jac(k, x)`` gives run k's
+    Jacobian.  Each run takes exactly the steps it takes alone, so a run's result is
+    bitwise ``least_squares_lm``'s whenever ``fun_many`` gives what ``fun`` would.
+    """
+    runs = [lm_run(x0, n, **options) for x0, n, options in starts]
+    requests = {k: next(run) for k, run in enumerate(runs)}
+    results = [None] * len(runs)
+    while requests:
+        asked = [(k, x) for k, (kind, x) in requests.items() if kind == 'fun']
+        answers = dict(zip([k for k, _ in asked], fun_many(asked) if asked else []))
+        for k, (kind, x) in requests.items():
+            if kind == 'jac':
+                answers[k] = jac(k, x)
+        for k, answer in answers.items():
+            try:
+                requests[k] = runs[k].send(answer)
+            except StopIteration as done:
+                results[k] = done.value
+                del requests[k]
+    return results
+
+
+def lm_run(x0, max_steps: int, *, jac0=None, ftol=FTOL, gtol=GTOL, xtol=XTOL, lam0=1e-3,
+           radius0=0.2, final_jacobian=True, max_refresh=None):
+    """
+    Run the solver of ``least_squares_lm`` as a generator: it yields what it needs.
+
+    ``('fun', x)`` asks for the residual vector at x, ``('jac', x)`` for the
+    finite-difference Jacobian there; the generator returns the ``Result``.
     """
     x = np.clip(np.asarray(x0, dtype=np.float64), 0.0, 1.0)
-    r = fun(x)
+    r = yield ('fun', x)
     s = _State(x, r, float(r @ r), lam=lam0, radius=radius0)
     if jac0 is not None and jac0.shape == (r.size, x.size) and np.all(np.isfinite(jac0)):
         s.J = np.array(jac0, dtype=np.float64)
     else:
-        s.refresh(jac)
+        s.refresh((yield ('jac', s.x)))
     may_refresh = (lambda: max_refresh is None or s.refreshed < max_refresh)
     status = Status.MAX_STEPS
     steps = 0
@@ -161,11 +210,12 @@ def least_squares_lm(fun, jac, x0, max_steps: int, *, jac0=None, ftol=FTOL, gtol
             if s.fresh or not may_refresh():
                 status = Status.XTOL
                 break
-            if not s.refresh_unless_no_gain(jac, ftol):
+            if s.no_gain(ftol):
                 status = Status.NO_GAIN
                 break
+            s.refresh((yield ('jac', s.x)))
             continue
-        r_new = fun(x_new)
+        r_new = yield ('fun', x_new)
         s.nfev += 1
         steps += 1
         cost_new = float(r_new @ r_new)
@@ -174,14 +224,15 @@ def least_squares_lm(fun, jac, x0, max_steps: int, *, jac0=None, ftol=FTOL, gtol
         elif not s.fresh and may_refresh():
             # an updated Jacobian misled the step: refresh it before damping harder, unless
             # the fresh ones stopped paying
-            if not s.refresh_unless_no_gain(jac, ftol):
+            if s.no_gain(ftol):
                 status = Status.NO_GAIN
                 break
+            s.refresh((yield ('jac', s.x)))
         elif _reject(s, step):
             status = Status.STALLED
             break
     if not s.fresh and final_jacobian:
-        s.refresh(jac)
+        s.refresh((yield ('jac', s.x)))
     return Result(s.x, s.r, s.J, s.cost, s.nfev, s.njev, steps, status,
                   s.fresh or final_jacobian)
 

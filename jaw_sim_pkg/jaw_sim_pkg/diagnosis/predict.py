@@ -253,17 +253,19 @@ def predict_many(data: list[ConditionData], points, mechanism=None, signals=SIGN
     run = (data, tuple(mechs), k, n_sub)
     source = kernel_twins(ps, vals)
     unique = sorted(set(source))
-    # the last single-point run: a Jacobian at the point a step has just evaluated shares it
-    remembered = [j for j in unique if _LAST_RUN.matches(*run, ps[j], vals[j])]
-    todo = [j for j in unique if j not in remembered]
-    runs = {j: _LAST_RUN.trials for j in remembered}
+    # the last runs: a Jacobian at the point a step has just evaluated shares it
+    runs = {j: _LAST_RUN.find(*run, ps[j], vals[j]) for j in unique}
+    todo = [j for j in unique if runs[j] is None]
     if todo:
         trials = _run_points(data, [ps[j] for j in todo], [vals[j] for j in todo], mechs, k,
                              seed, t_max, n_sub, in_hold)
         n = len(data) * k
         runs.update({j: trials[b * n:(b + 1) * n] for b, j in enumerate(todo)})
-        if len(todo) == 1 and k == 1:     # k draws would hold k times the memory
-            _LAST_RUN.remember(*run, ps[todo[0]], vals[todo[0]], runs[todo[0]])
+        # not k draws (k times the memory), nor a Jacobian's batch (its columns are not
+        # evaluated again)
+        if k == 1 and len(todo) <= _RecentRuns.BATCH:
+            for j in todo:
+                _LAST_RUN.remember(*run, ps[j], vals[j], runs[j])
     return [[_condition_row(cd, runs[source[j]][c * k:(c + 1) * k], p, mechs,
                             mechanism_values(vals[j]), dt, signals, c * k, seed, in_hold)
              for c, cd in enumerate(data)] for j, p in enumerate(ps)]
@@ -334,35 +336,47 @@ def kernel_twins(ps: list[np.ndarray], values: list[dict | None]) -> list[int]:
     return out
 
 
-class _LastRun:
+class _RecentRuns:
     """
-    The trials of the last single-point kernel run, and what they were run for.
+    The trials of the last few kernel runs of single points or small batches, and their keys.
 
     A fit evaluates a step at one point, then (often) its Jacobian there: the Jacobian's
-    sensor-only columns are that run again.  The trials are the kernel's output, read only.
-    The data and mechanisms are compared by identity (held here, so no id is reused).
+    sensor-only columns are that run again.  Fits run in lockstep (``refit.fit_many``)
+    evaluate their steps as one small batch, and each then predicts its end point in full:
+    that is a run of the last rounds.  The trials are the kernel's output, read only; at most
+    ``CAPACITY`` points are kept, of batches of at most ``BATCH`` (a point's trials are
+    ~10 MB, and a point of a batch holds its batch's output: some 100 MB in all).  Data and
+    mechanisms are compared by identity (held here, so no id is reused).
     """
 
-    def __init__(self):
-        self.data, self.data_ids, self.mechs = None, (), ()
-        self.k, self.n_sub, self.p, self.values, self.trials = 0, 0, None, None, None
+    CAPACITY = 10
+    BATCH = 6
 
-    def matches(self, data, mechs, k, n_sub, p, values) -> bool:
-        """Tell whether the remembered run is the one ``p`` and ``values`` would integrate."""
-        return (data is self.data and tuple(map(id, data)) == self.data_ids
-                and len(mechs) == len(self.mechs)
-                and all(a is b for a, b in zip(mechs, self.mechs))
-                and (k, n_sub) == (self.k, self.n_sub) and _same_values(self.values, values)
-                and np.array_equal(self.p, kinetic_key(p)))
+    def __init__(self):
+        self.entries = []           # (data, data ids, mechs, k, n_sub, p key, values, trials)
+
+    def find(self, data, mechs, k, n_sub, p, values):
+        """Return the remembered trials of the run ``p`` and ``values`` would integrate."""
+        ids = tuple(map(id, data))
+        key = None
+        for e in reversed(self.entries):
+            if not (data is e[0] and ids == e[1] and len(mechs) == len(e[2])
+                    and all(a is b for a, b in zip(mechs, e[2])) and (k, n_sub) == e[3:5]
+                    and _same_values(e[6], values)):
+                continue
+            key = kinetic_key(p) if key is None else key
+            if np.array_equal(e[5], key):
+                return e[7]
+        return None
 
     def remember(self, data, mechs, k, n_sub, p, values, trials) -> None:
-        """Keep the run of ``p`` (the last one only: a point's trials are ~10 MB)."""
-        self.data, self.data_ids, self.mechs = data, tuple(map(id, data)), mechs
-        self.k, self.n_sub, self.p, self.values = k, n_sub, kinetic_key(p), dict(values or {})
-        self.trials = trials
+        """Keep the run of ``p``, dropping the oldest beyond ``CAPACITY``."""
+        self.entries.append((data, tuple(map(id, data)), mechs, k, n_sub, kinetic_key(p),
+                             dict(values or {}), trials))
+        del self.entries[:-self.CAPACITY]
 
 
-_LAST_RUN = _LastRun()
+_LAST_RUN = _RecentRuns()
 
 
 def _same_values(a: dict | None, b: dict | None) -> bool:

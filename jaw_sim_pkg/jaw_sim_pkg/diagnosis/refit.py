@@ -39,7 +39,7 @@ from ..model.calibration_trial import simulate_calibration
 from ..model.conditions import ConditionError
 from ..model.parameters import INDEX, REGISTRY, defaults
 from .dataset import ConditionData, velocity
-from .optimize import least_squares_lm
+from .optimize import least_squares_lm, least_squares_lm_many
 from ..mechanisms.hooks import DRAWS
 from .predict import (PREDICT_N_SUB, Prediction, as_list, cocontraction_name, holds, predict,
                       predict_many, release_name, sensor_view)
@@ -500,21 +500,7 @@ class Problem:
 
     def residuals_many(self, us) -> list[np.ndarray]:
         """``residuals`` at several points, the uncached ones in one batch of the kernel."""
-        keys = [np.asarray(u).tobytes() for u in us]
-        todo = [i for i, k in enumerate(keys) if k not in self._cache]
-        if len(todo) > 1 and self.predict is predict:
-            points = [self.unpack(us[i]) for i in todo]
-            try:
-                preds = predict_many(self.data, points, self.mechanisms, signals=FIT_SIGNALS,
-                                     n_sub=self.n_sub)
-            except (ConditionError, RuntimeError, FloatingPointError):
-                preds = None    # one point fails the batch: each alone, failures counted
-            if preds is not None:
-                for i, pred in zip(todo, preds):
-                    r = residual_vector(self.data, pred)
-                    if np.all(np.isfinite(r)):
-                        self._cache[keys[i]] = np.concatenate([r, self.priors(us[i], pred)])
-        return [self.residuals(u) for u in us]
+        return residuals_batch([(self, u) for u in us])
 
     def fd_jacobian(self, u, columns) -> np.ndarray:
         """
@@ -619,6 +605,34 @@ class Problem:
                          np.asarray(u), jac, blocks, self.n_failed, pr)
 
 
+def residuals_batch(items) -> list[np.ndarray]:
+    """
+    ``Problem.residuals`` at (problem, u) pairs, the uncached ones in one batch of the kernel.
+
+    The problems must share their data, mechanisms and step (several starts of one fit);
+    each keeps its own cache and failure count, as if it had been asked alone.
+    """
+    keys = [np.asarray(u).tobytes() for _, u in items]
+    todo = [i for i, ((prob, _), k) in enumerate(zip(items, keys)) if k not in prob._cache]
+    first = items[0][0] if items else None
+    if len(todo) > 1 and all(prob.predict is predict and prob.data is first.data
+                             and prob.mechanisms == first.mechanisms
+                             and prob.n_sub == first.n_sub for prob, _ in items):
+        points = [items[i][0].unpack(items[i][1]) for i in todo]
+        try:
+            preds = predict_many(first.data, points, first.mechanisms, signals=FIT_SIGNALS,
+                                 n_sub=first.n_sub)
+        except (ConditionError, RuntimeError, FloatingPointError):
+            preds = None    # one point fails the batch: each alone, failures counted
+        if preds is not None:
+            for i, pred in zip(todo, preds):
+                prob, u = items[i]
+                r = residual_vector(prob.data, pred)
+                if np.all(np.isfinite(r)):
+                    prob._cache[keys[i]] = np.concatenate([r, prob.priors(u, pred)])
+    return [prob.residuals(u) for prob, u in items]
+
+
 # what calibration trials measure: the device and its sensors, not the mandible
 CALIBRATED = ('device_offset_force', 'device_magnet_time_constant', 'device_vibration_amplitude',
               'device_vibration_frequency', 'device_vibration_time_constant',
@@ -701,39 +715,79 @@ def fit(data: list[ConditionData], mechanism=None, start=None, budget: int = DEF
     good to start another fit from but not for intervals (``FitResult.jac_fresh``);
     ``max_refresh`` caps the optimizer's Jacobian refreshes (``optimize.least_squares_lm``).
     """
-    prob = Problem(data, mechanism, start, free)
-    u0 = prob.start_unit(values) if start_unit is None else np.clip(start_unit, 1e-6, 1 - 1e-6)
-    if start is None and start_unit is None:
-        u0 = staged_start(Problem(data, mechanism, start, free, COARSE_N_SUB), u0, budget)
-    u0 = prob.centred_release(u0)
-    j0, fresh = _reused_jacobian(prob, u0, reuse)
-    idle = idle_parameters(prob, u0, {i: j0[:, i] for i in fresh})
-    active = np.array([i for i in range(u0.size) if i not in idle], dtype=int)
+    run = _FitRun(data, mechanism, start, free, budget, start_unit, values, reuse)
+    return run.finish(least_squares_lm(run.fun, run.jac, run.x0, max(2, budget),
+                                       jac0=run.jac0, final_jacobian=final_jacobian,
+                                       max_refresh=max_refresh))
 
-    def fun(v):
-        u = u0.copy()
-        u[active] = v
-        return prob.residuals(u)
 
-    def jac(v):
-        u = u0.copy()
-        u[active] = v
-        return prob.fd_jacobian(u, active)
+def fit_many(data: list[ConditionData], mechanism, starts, budget: int = DEFAULT_BUDGET,
+             free=None, reuse: FitResult | None = None, final_jacobian: bool = True,
+             max_refresh: int | None = None) -> list[FitResult]:
+    """
+    ``fit`` from several starts, (registry vector, values) each, run in lockstep.
 
-    res = least_squares_lm(fun, jac, u0[active], max(2, budget),
-                           jac0=None if j0 is None else j0[:, active],
-                           final_jacobian=final_jacobian, max_refresh=max_refresh)
-    u = u0.copy()
-    u[active] = res.x
-    # a fit must never end worse than its start (the start nests what it extends)
-    if float(res.fun @ res.fun) > float(prob.residuals(u0) @ prob.residuals(u0)):
-        return prob.result(u0, res.nfev, None)
-    jac = np.zeros((res.jac.shape[0], u0.size))
-    jac[:, active] = res.jac
-    out = prob.result(u, res.nfev, jac)
-    out.status = res.status.name
-    out.jac_fresh = res.jac_fresh
-    return out
+    Each step of every start is one point of a single batch of the kernel (a batch of five
+    costs about 30 ms a point where one point alone costs 36-42 ms on two threads), and each
+    fit's result is bitwise the one ``fit`` gives from that start alone.
+    """
+    runs = [_FitRun(data, mechanism, start, free, budget, None, values, reuse)
+            for start, values in starts]
+
+    def fun_many(asked):
+        return residuals_batch([(runs[k].prob, runs[k].full(x)) for k, x in asked])
+
+    results = least_squares_lm_many(
+        [(r.x0, max(2, budget), dict(jac0=r.jac0, final_jacobian=final_jacobian,
+                                     max_refresh=max_refresh)) for r in runs],
+        fun_many, lambda k, x: runs[k].jac(x))
+    return [r.finish(res) for r, res in zip(runs, results)]
+
+
+class _FitRun:
+    """One fit's problem, start and active coordinates, before and after its optimizer."""
+
+    def __init__(self, data, mechanism, start, free, budget, start_unit, values, reuse):
+        prob = Problem(data, mechanism, start, free)
+        u0 = (prob.start_unit(values) if start_unit is None
+              else np.clip(start_unit, 1e-6, 1 - 1e-6))
+        if start is None and start_unit is None:
+            u0 = staged_start(Problem(data, mechanism, start, free, COARSE_N_SUB), u0, budget)
+        u0 = prob.centred_release(u0)
+        j0, fresh = _reused_jacobian(prob, u0, reuse)
+        idle = idle_parameters(prob, u0, {i: j0[:, i] for i in fresh})
+        self.prob, self.u0 = prob, u0
+        self.active = np.array([i for i in range(u0.size) if i not in idle], dtype=int)
+        self.x0 = u0[self.active]
+        self.jac0 = None if j0 is None else j0[:, self.active]
+
+    def full(self, v) -> np.ndarray:
+        """Return the full [0, 1] coordinates with the active ones at ``v``."""
+        u = self.u0.copy()
+        u[self.active] = v
+        return u
+
+    def fun(self, v) -> np.ndarray:
+        """Return the residuals with the active coordinates at ``v``."""
+        return self.prob.residuals(self.full(v))
+
+    def jac(self, v) -> np.ndarray:
+        """Return the finite-difference Jacobian in the active coordinates at ``v``."""
+        return self.prob.fd_jacobian(self.full(v), self.active)
+
+    def finish(self, res) -> FitResult:
+        """Return the FitResult at the optimizer's end (never worse than the start)."""
+        prob, u0 = self.prob, self.u0
+        u = self.full(res.x)
+        # a fit must never end worse than its start (the start nests what it extends)
+        if float(res.fun @ res.fun) > float(prob.residuals(u0) @ prob.residuals(u0)):
+            return prob.result(u0, res.nfev, None)
+        jac = np.zeros((res.jac.shape[0], u0.size))
+        jac[:, self.active] = res.jac
+        out = prob.result(u, res.nfev, jac)
+        out.status = res.status.name
+        out.jac_fresh = res.jac_fresh
+        return out
 
 
 def idle_parameters(prob: Problem, u0: np.ndarray, columns: dict | None = None) -> list[int]:
