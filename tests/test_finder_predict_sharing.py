@@ -4,7 +4,7 @@ Kernel runs the finder's predictions share (diagnosis/predict.py).
 Points that differ only in parameters the sensors read (``SENSOR_ONLY_SLOTS``: the strain
 gauge's time constant, the position sensor's delay) integrate the same trials, so a Jacobian's
 columns of those cost no model run: within one batch (``kernel_twins``) and against the last
-single-point run (``_LAST_RUN``).  Sharing must never change a prediction: every test compares
+runs (``_RECENT_RUNS``).  Sharing must never change a prediction: every test compares
 bitwise against predictions made separately.
 """
 
@@ -79,7 +79,7 @@ def test_points_differing_in_sensor_slots_share_one_run_and_predict_as_apart(dat
               (_with(p, position_sensor_delay=1e-4), REFLEX_VALUES),
               (_with(p, strain_gauge_gain=1.01), REFLEX_VALUES),       # the release force moves
               (p, {**REFLEX_VALUES, 'reflex_depth': 0.6})]
-    predict._LAST_RUN.__init__()
+    predict._RECENT_RUNS.__init__()
     together = predict.predict_many(data, points, REFLEX)
     assert counted['trials'] == 3 * len(data)          # points 0-2 share one run
     apart = [predict.predict(data, pp, REFLEX, vals) for pp, vals in points]
@@ -92,7 +92,7 @@ def test_points_differing_in_sensor_slots_share_one_run_and_predict_as_apart(dat
 
 def test_the_last_run_is_shared_only_by_its_own_data_and_mechanisms(data, counted):
     p = defaults()
-    predict._LAST_RUN.__init__()
+    predict._RECENT_RUNS.__init__()
     first = predict.predict(data, p, REFLEX, REFLEX_VALUES)
     n_one = counted['trials']
     assert n_one == len(data)

@@ -105,10 +105,11 @@ class _State:
     cycle_cost: float | None = None    # the chi-square at the last fresh Jacobian
     quiet: int = 0             # fresh Jacobians in a row gaining < ftol (``NO_GAIN_JACOBIANS``)
 
-    def refresh(self, jac_at_x) -> None:
-        """Take the finite-difference Jacobian at ``x``."""
+    def refresh(self, jac_at_x, in_loop: bool = False) -> None:
+        """Take the finite-difference Jacobian at ``x`` (``in_loop``: counted in ``refreshed``)."""
         self.J, self.fresh = jac_at_x, True
         self.nfev, self.njev = self.nfev + self.x.size, self.njev + 1
+        self.refreshed += int(in_loop)
         self.cycle_cost = self.cost
 
     def no_gain(self, ftol: float) -> bool:
@@ -116,16 +117,12 @@ class _State:
         Before a refresh within the loop: tell whether the fresh Jacobians stopped paying.
 
         True when the steps since the last fresh Jacobian gained less than ``ftol`` of the
-        chi-square, ``NO_GAIN_JACOBIANS`` times running; otherwise the refresh that follows
-        is counted in ``refreshed``.
+        chi-square, ``NO_GAIN_JACOBIANS`` times running (the count of such Jacobians is kept).
         """
         if self.cycle_cost is not None:
             gained = self.cycle_cost - self.cost >= ftol * self.cost
             self.quiet = 0 if gained else self.quiet + 1
-            if self.quiet >= NO_GAIN_JACOBIANS:
-                return True
-        self.refreshed += 1
-        return False
+        return self.quiet >= NO_GAIN_JACOBIANS
 
 
 def least_squares_lm(fun, jac, x0, max_steps: int, **options) -> Result:
@@ -213,7 +210,7 @@ def lm_run(x0, max_steps: int, *, jac0=None, ftol=FTOL, gtol=GTOL, xtol=XTOL, la
             if s.no_gain(ftol):
                 status = Status.NO_GAIN
                 break
-            s.refresh((yield ('jac', s.x)))
+            s.refresh((yield ('jac', s.x)), in_loop=True)
             continue
         r_new = yield ('fun', x_new)
         s.nfev += 1
@@ -227,7 +224,7 @@ def lm_run(x0, max_steps: int, *, jac0=None, ftol=FTOL, gtol=GTOL, xtol=XTOL, la
             if s.no_gain(ftol):
                 status = Status.NO_GAIN
                 break
-            s.refresh((yield ('jac', s.x)))
+            s.refresh((yield ('jac', s.x)), in_loop=True)
         elif _reject(s, step):
             status = Status.STALLED
             break

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Sequence
+from typing import NamedTuple
 
 import numpy as np
 
@@ -254,7 +255,7 @@ def predict_many(data: list[ConditionData], points, mechanism=None, signals=SIGN
     source = kernel_twins(ps, vals)
     unique = sorted(set(source))
     # the last runs: a Jacobian at the point a step has just evaluated shares it
-    runs = {j: _LAST_RUN.find(*run, ps[j], vals[j]) for j in unique}
+    runs = {j: _RECENT_RUNS.find(*run, ps[j], vals[j]) for j in unique}
     todo = [j for j in unique if runs[j] is None]
     if todo:
         trials = _run_points(data, [ps[j] for j in todo], [vals[j] for j in todo], mechs, k,
@@ -265,7 +266,7 @@ def predict_many(data: list[ConditionData], points, mechanism=None, signals=SIGN
         # evaluated again)
         if k == 1 and len(todo) <= _RecentRuns.BATCH:
             for j in todo:
-                _LAST_RUN.remember(*run, ps[j], vals[j], runs[j])
+                _RECENT_RUNS.remember(*run, ps[j], vals[j], runs[j])
     return [[_condition_row(cd, runs[source[j]][c * k:(c + 1) * k], p, mechs,
                             mechanism_values(vals[j]), dt, signals, c * k, seed, in_hold)
              for c, cd in enumerate(data)] for j, p in enumerate(ps)]
@@ -336,6 +337,19 @@ def kernel_twins(ps: list[np.ndarray], values: list[dict | None]) -> list[int]:
     return out
 
 
+class _Run(NamedTuple):
+    """One remembered kernel run (``_RecentRuns``): what it was run for, and its trials."""
+
+    data: list
+    data_ids: tuple
+    mechs: tuple
+    k: int
+    n_sub: int
+    p_key: np.ndarray
+    values: dict
+    trials: list
+
+
 class _RecentRuns:
     """
     The trials of the last few kernel runs of single points or small batches, and their keys.
@@ -353,30 +367,30 @@ class _RecentRuns:
     BATCH = 6
 
     def __init__(self):
-        self.entries = []           # (data, data ids, mechs, k, n_sub, p key, values, trials)
+        self.entries: list[_Run] = []      # oldest first
 
     def find(self, data, mechs, k, n_sub, p, values):
         """Return the remembered trials of the run ``p`` and ``values`` would integrate."""
         ids = tuple(map(id, data))
         key = None
         for e in reversed(self.entries):
-            if not (data is e[0] and ids == e[1] and len(mechs) == len(e[2])
-                    and all(a is b for a, b in zip(mechs, e[2])) and (k, n_sub) == e[3:5]
-                    and _same_values(e[6], values)):
+            if not (data is e.data and ids == e.data_ids and len(mechs) == len(e.mechs)
+                    and all(a is b for a, b in zip(mechs, e.mechs))
+                    and (k, n_sub) == (e.k, e.n_sub) and _same_values(e.values, values)):
                 continue
             key = kinetic_key(p) if key is None else key
-            if np.array_equal(e[5], key):
-                return e[7]
+            if np.array_equal(e.p_key, key):
+                return e.trials
         return None
 
     def remember(self, data, mechs, k, n_sub, p, values, trials) -> None:
         """Keep the run of ``p``, dropping the oldest beyond ``CAPACITY``."""
-        self.entries.append((data, tuple(map(id, data)), mechs, k, n_sub, kinetic_key(p),
-                             dict(values or {}), trials))
+        self.entries.append(_Run(data, tuple(map(id, data)), mechs, k, n_sub, kinetic_key(p),
+                                 dict(values or {}), trials))
         del self.entries[:-self.CAPACITY]
 
 
-_LAST_RUN = _RecentRuns()
+_RECENT_RUNS = _RecentRuns()
 
 
 def _same_values(a: dict | None, b: dict | None) -> bool:
