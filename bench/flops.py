@@ -5,11 +5,11 @@ Three parts:
 
 * ``RHS_COST``: the cost of one evaluation of ``model.dynamics.rhs`` on the paper's model
   path, counted by hand from the source (table below);
-* ``count_evaluations``: a counting run of the very same integration (``simulate._run``,
-  ``integrator.advance``, ``radau_step``, ``jacobian``) with their pure-Python bodies
-  (numba's ``py_func``) and a counting wrapper around the compiled rhs (``integrator.f``)
-  and output rows (``integrator.record``); it is checked to give the same impact velocities
-  as the compiled run;
+* ``count_evaluations``: a counting run of the very same integration (``simulate._run``
+  and the integrator's containers from their pure-Python bodies, ``model.interpreted``)
+  with a counting wrapper around the compiled rhs (``integrator.f``) and output rows
+  (``integrator.record``); it is checked to give the same impact velocities as the
+  compiled run;
 * ``machine_rates``: the single-core rate of this machine for multiply/add (a BLAS dot
   product, and a numba multiply-add loop without SIMD reductions) and the time per call of
   exp, pow and sin in a numba loop.
@@ -64,7 +64,8 @@ import time
 import numba
 import numpy as np
 
-from jaw_sim_pkg.model import integrator, layout as L
+from jaw_sim_pkg.model import layout as L
+from jaw_sim_pkg.model.interpreted import interpreted
 from jaw_sim_pkg.model.equilibrium import static_state
 from jaw_sim_pkg.model.parameters import defaults
 
@@ -115,52 +116,51 @@ class Counts:
 
 @contextlib.contextmanager
 def _counting(counts: Counts):
-    """Swap the integrator's kernels for their Python bodies around a counting rhs."""
-    f_c, record_c = integrator.f, sim_mod.record
-    step_c, jac_c, adv_c = integrator.radau_step, integrator.jacobian, sim_mod.advance
-    newton_c = integrator._solve_collocation
+    """Run the kernel from its Python bodies (``model.interpreted``) around a counting rhs."""
     n_jac = [0, 0]          # Jacobians, and the rhs evaluations they took
 
-    def f(t, y, p, aux, dy, obs, tmp):
-        if aux[L.RELEASED] > 0.5:
-            counts.rhs_released += 1
-        else:
-            counts.rhs_held += 1
-        f_c(t, y, p, aux, dy, obs, tmp)
+    def f(f_c):
+        def counted(t, y, p, aux, dy, obs, tmp):
+            if aux[L.RELEASED] > 0.5:
+                counts.rhs_released += 1
+            else:
+                counts.rhs_held += 1
+            f_c(t, y, p, aux, dy, obs, tmp)
+        return counted
 
-    def record(t, y, p, aux, ws, obs):
-        if aux[L.RELEASED] > 0.5:
-            counts.evaluate_released += 1
-        else:
-            counts.evaluate_held += 1
-        record_c(t, y, p, aux, ws, obs)
+    def record(record_c):
+        def counted(t, y, p, aux, ws, obs):
+            if aux[L.RELEASED] > 0.5:
+                counts.evaluate_released += 1
+            else:
+                counts.evaluate_held += 1
+            record_c(t, y, p, aux, ws, obs)
+        return counted
 
-    def jacobian(t, y, p, aux, ws):
-        n_jac[0] += 1
-        before = counts.rhs
-        jac_c.py_func(t, y, p, aux, ws)
-        n_jac[1] += counts.rhs - before
+    def jacobian(jac_py):
+        def counted(t, y, p, aux, ws):
+            n_jac[0] += 1
+            before = counts.rhs
+            jac_py(t, y, p, aux, ws)
+            n_jac[1] += counts.rhs - before
+        return counted
 
-    def radau_step(t, y, h, p, aux, y_new, ws):
-        counts.radau_steps += 1
-        before, jac_before = counts.rhs, n_jac[1]
-        ok = step_c.py_func(t, y, h, p, aux, y_new, ws)
-        # 2 rhs per Newton iteration; the rest were the Jacobians'
-        counts.newton_iterations += (counts.rhs - before - (n_jac[1] - jac_before)) // 2
-        return ok
+    def radau_step(step_py):
+        def counted(t, y, h, p, aux, y_new, ws):
+            counts.radau_steps += 1
+            before, jac_before = counts.rhs, n_jac[1]
+            ok = step_py(t, y, h, p, aux, y_new, ws)
+            # 2 rhs per Newton iteration; the rest were the Jacobians'
+            counts.newton_iterations += (counts.rhs - before - (n_jac[1] - jac_before)) // 2
+            return ok
+        return counted
 
-    integrator.f, integrator.jacobian = f, jacobian
-    integrator.radau_step = radau_step
-    # the Newton iterations too: compiled, they would call the compiled rhs, not ``f`` above
-    integrator._solve_collocation = newton_c.py_func
-    sim_mod.record, sim_mod.advance = record, integrator.advance.py_func
     try:
-        yield counts
+        with interpreted({'f': f, 'record': record, 'jacobian': jacobian,
+                          'radau_step': radau_step}):
+            yield counts
     finally:
         counts.jacobians += n_jac[0]
-        integrator.f, integrator.jacobian, integrator.radau_step = f_c, jac_c, step_c
-        integrator._solve_collocation = newton_c
-        sim_mod.record, sim_mod.advance = record_c, adv_c
 
 
 def count_evaluations(conditions, params=None, *, static_s=0.005, after_impact_s=0.0,

@@ -40,6 +40,7 @@ import numba
 import numpy as np
 
 from jaw_sim_pkg.model import integrator, layout as L
+from jaw_sim_pkg.model.interpreted import interpreted
 from jaw_sim_pkg.model.conditions import experiment_grid
 from jaw_sim_pkg.model.equilibrium import static_state
 from jaw_sim_pkg.model.parameters import defaults
@@ -69,54 +70,40 @@ class Counts:
 
 @contextlib.contextmanager
 def _counting(c: Counts):
-    """Swap the integrator's pieces for counting wrappers around the compiled ones."""
-    saved = {k: getattr(integrator, k) for k in ('f', 'jacobian', 'radau_step', '_newton_matrix',
-                                                 '_lu_solve', '_solve_collocation')}
-    saved_sim = {k: getattr(sim, k) for k in ('record', 'advance')}
+    """Run the kernel from its Python bodies (``model.interpreted``), its pieces counted."""
     in_jac = [False]
 
-    def f(t, y, p, aux, dy, obs, tmp):
-        if in_jac[0]:
-            c.rhs_jacobian += 1
-        else:
-            c.rhs_stage += 1
-        saved['f'](t, y, p, aux, dy, obs, tmp)
+    def f(f_c):
+        def counted(t, y, p, aux, dy, obs, tmp):
+            if in_jac[0]:
+                c.rhs_jacobian += 1
+            else:
+                c.rhs_stage += 1
+            f_c(t, y, p, aux, dy, obs, tmp)
+        return counted
 
-    def jacobian(t, y, p, aux, ws):
-        c.jacobians += 1
-        in_jac[0] = True
-        saved['jacobian'].py_func(t, y, p, aux, ws)
-        in_jac[0] = False
+    def jacobian(jac_py):
+        def counted(t, y, p, aux, ws):
+            c.jacobians += 1
+            in_jac[0] = True
+            jac_py(t, y, p, aux, ws)
+            in_jac[0] = False
+        return counted
 
-    def radau_step(*a):
-        c.steps += 1
-        return saved['radau_step'].py_func(*a)
+    def counter(field):
+        def wrap(piece):
+            def counted(*a):
+                setattr(c, field, getattr(c, field) + 1)
+                return piece(*a)
+            return counted
+        return wrap
 
-    def newton_matrix(*a):
-        c.lu_factor += 1
-        return saved['_newton_matrix'](*a)
-
-    def lu_solve(*a):
-        c.lu_solve += 1
-        return saved['_lu_solve'](*a)
-
-    def record(*a):
-        c.rows += 1
-        return saved_sim['record'](*a)
-
-    integrator.f, integrator.jacobian, integrator.radau_step = f, jacobian, radau_step
-    integrator._newton_matrix, integrator._lu_solve = newton_matrix, lu_solve
-    # the Newton iterations are a compiled function of their own: its Python body calls the
-    # counting wrappers (as ``bench/flops.py``)
-    integrator._solve_collocation = saved['_solve_collocation'].py_func
-    sim.record, sim.advance = record, integrator.advance.py_func
     try:
-        yield c
+        with interpreted({'f': f, 'jacobian': jacobian, 'radau_step': counter('steps'),
+                          '_newton_matrix': counter('lu_factor'),
+                          '_lu_solve': counter('lu_solve'), 'record': counter('rows')}):
+            yield c
     finally:
-        for k, v in saved.items():
-            setattr(integrator, k, v)
-        for k, v in saved_sim.items():
-            setattr(sim, k, v)
         c.newton = c.lu_solve
 
 

@@ -18,6 +18,7 @@ import time
 
 from ..mechanisms import LIBRARY, PluginError, load_plugin
 from ..model.conditions import FSTARTS_N, MOUTH_OPENINGS_M, TRAVELS_M
+from .optimize import DEFAULT_BUDGET
 from .variants import VARIANTS, parse as parse_variants
 
 
@@ -113,7 +114,7 @@ def diagnose_main(argv=None) -> int:
                     help='add a plug-in mechanism (repeatable)')
     ap.add_argument('--list-mechanisms', action='store_true')
     ap.add_argument('--budget', type=int, default=None,
-                    help='optimizer steps per refit (default 40: refit.DEFAULT_BUDGET)')
+                    help=f'optimizer steps per refit (default {DEFAULT_BUDGET})')
     ap.add_argument('--no-progress', action='store_true')
     a = ap.parse_args(argv)
     try:
@@ -131,7 +132,6 @@ def diagnose_main(argv=None) -> int:
     from ..analysis.bags import BagError, read_trials
     from .dataset import group
     from .explain import diagnose
-    from .refit import DEFAULT_BUDGET
     from .report import write
     t0 = time.time()
     try:

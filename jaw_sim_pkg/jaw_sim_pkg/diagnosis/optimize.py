@@ -34,6 +34,11 @@ import enum
 
 import numpy as np
 
+# Steps per fit, the default of every fit (``refit.fit``) and of ``diagnose --budget``: each
+# step is one model evaluation, the Jacobian is Broyden-updated between its batched
+# finite-difference refreshes, and a fit stops at convergence (``Status``) or after this many
+DEFAULT_BUDGET = 40
+
 
 class Status(enum.Enum):
     """Why the solver stopped."""

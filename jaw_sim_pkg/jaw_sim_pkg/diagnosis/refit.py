@@ -39,7 +39,7 @@ from ..model.calibration_trial import simulate_calibration
 from ..model.conditions import ConditionError
 from ..model.parameters import INDEX, REGISTRY, defaults
 from .dataset import ConditionData, velocity
-from .optimize import least_squares_lm, least_squares_lm_many
+from .optimize import DEFAULT_BUDGET, least_squares_lm, least_squares_lm_many
 from ..mechanisms.hooks import DRAWS
 from .predict import (PREDICT_N_SUB, Prediction, as_list, cocontraction_name, holds, predict,
                       predict_many, release_name, sensor_view)
@@ -48,10 +48,6 @@ FIT_SIGNALS = ('force_n', 'position_m')
 DECIMATE = 5                # every 5th sample (0.5 ms at 10 kHz)
 SE_FLOOR = {'force_n': 0.05, 'position_m': 0.5e-6, 'velocity_m_s': 0.002}
 FIT_FROM_S = 0.0            # residuals from the release on
-# Optimizer steps per fit (``optimize.least_squares_lm``): each step is one model evaluation,
-# the Jacobian is Broyden-updated between its batched finite-difference refreshes, and a fit
-# stops at convergence (``optimize.Status``) or after this many steps
-DEFAULT_BUDGET = 40
 # Internal Radau steps per sample: the prediction's (``predict.PREDICT_N_SUB``); the coarse start
 # (``staged_start``), which only has to land in the right basin, takes one.
 FIT_N_SUB = PREDICT_N_SUB

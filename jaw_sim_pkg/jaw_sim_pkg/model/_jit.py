@@ -4,11 +4,21 @@ The one place that decides how model kernels are compiled (numba, cached on disk
 numba's on-disk cache only notices changes to the file of the cached function itself, not
 to the kernels it calls from other files.  The cache therefore lives in a folder keyed by a
 hash of all this package's sources: any edit to any kernel gives a fresh cache.
+
+A kernel whose results must not depend on the process that runs it is compiled into that
+cache by a child process (``compiled_by_child``), so that every process runs the cached
+code: on this numba (0.68.1, llvmlite 0.50) the code a process compiles for itself is not the
+code it writes to the cache (see there).
 """
 
+import contextlib
+import fcntl
 import hashlib
 import os
 import pathlib
+import subprocess
+import sys
+import warnings
 
 import numba
 
@@ -20,3 +30,67 @@ numba.config.CACHE_DIR = str(_ROOT / 'jaw_sim_pkg' / 'numba' / _KEY[:16])
 njit = numba.njit(cache=True, nogil=True, error_model='numpy')
 njit_parallel = numba.njit(cache=True, nogil=True, parallel=True, error_model='numpy')
 njit_inline = numba.njit(cache=True, nogil=True, error_model='numpy', inline='always')
+
+
+# set in the child that ``compiled_by_child`` starts: it compiles in-process, for the cache
+CHILD_ENV = 'JAW_SIM_COMPILING_FOR_CACHE'
+CHILD_TIMEOUT_S = 1800
+
+
+def compiled_by_child(name: str, statement: str) -> bool:
+    """
+    Have a kernel in numba's cache, compiled by a child process if it is not there yet.
+
+    Why: the SIMD kernel (``simd._run``) that a process compiled for itself ran about 2 x
+    slower than the same kernel loaded from the cache by the next process (206 against 105
+    ms for 144 trials), and, with its fastmath flags (contraction to FMA and reciprocals:
+    each alone does it), gave other numbers: 191 242 of 443 548 output values differed, by
+    up to 9e-10, enough to change the finder's verdict on a borderline set (a compound
+    variant set: `unexplained` in the process that compiled, `missing_physics` in every
+    later one).  Loaded from the cache, the numbers are the same in every process, whoever
+    wrote the cache (2026-12-22).  So the first process to need the kernel has a child run
+    ``statement`` (which compiles it, in the same environment, into the same cache) and then
+    loads it.  A marker ``<name>.ready`` in the cache folder says it is there; a lock file
+    makes concurrent first processes wait for one child.
+
+    Returns whether the kernel now comes from the cache; False (with a warning) when the
+    child failed or the cache folder cannot be written, and the caller compiles in-process
+    as before.  In the child itself, and with ``NUMBA_DISABLE_JIT``, returns True at once.
+    """
+    if os.environ.get(CHILD_ENV) or numba.config.DISABLE_JIT:
+        return True
+    folder = pathlib.Path(numba.config.CACHE_DIR)
+    ready = folder / f'{name}.ready'
+    if ready.exists():
+        return True
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with _locked(folder / f'{name}.lock'):
+            if ready.exists():        # another process's child compiled it meanwhile
+                return True
+            r = subprocess.run([sys.executable, '-c', statement], capture_output=True,
+                               text=True, env={**os.environ, CHILD_ENV: name},
+                               timeout=CHILD_TIMEOUT_S)
+            if r.returncode != 0:
+                last = (r.stderr.strip().splitlines() or ['no output'])[-1]
+                warnings.warn(f'{name}: compiling into the cache in a child process failed '
+                              f'({last}); compiled in this process instead', RuntimeWarning,
+                              stacklevel=2)
+                return False
+            ready.write_text(statement + '\n')
+            return True
+    except (OSError, subprocess.SubprocessError) as e:
+        warnings.warn(f'{name}: numba\'s cache folder {folder} cannot be used ({e}); '
+                      f'compiled in this process instead', RuntimeWarning, stacklevel=2)
+        return False
+
+
+@contextlib.contextmanager
+def _locked(path: pathlib.Path):
+    """Hold an exclusive lock on ``path`` (created if missing) for the block."""
+    with open(path, 'a') as f:
+        fcntl.flock(f, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)

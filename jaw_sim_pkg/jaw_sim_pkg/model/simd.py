@@ -30,6 +30,8 @@ the kernel tests for nan).  Select it with ``simulate_batch(..., kernel='simd')`
 
 from __future__ import annotations
 
+import os
+import warnings
 from concurrent.futures import ThreadPoolExecutor
 
 import numba
@@ -37,7 +39,7 @@ import numpy as np
 
 from . import layout as L
 from . import simd_rhs as R
-from ._jit import njit, njit_inline
+from ._jit import CHILD_ENV, compiled_by_child, njit, njit_inline
 from .integrator import (_A11, _A12, _A21, _A22, _C1, _C2, _DIVERGENCE_RATE, _NEWTON_ATOL,
                          _NEWTON_MAXITER, _NEWTON_RTOL, _P11, _P12, _P21, _P22,
                          _REFRESH_ITERATIONS, _SCALE, _STALE_RATE, SPLIT_LEVELS, _lu_solve,
@@ -629,6 +631,7 @@ def run_batch(P, AUX, Y, dt_s, n_sub, n_static, after_impact_s, t_max_s, OUT, SU
     turn, one vector per thread: a trial's lanes see only its own numbers, so the result is
     the same for any split, thread count or batch.
     """
+    _load_from_cache()
     trials = np.arange(P.shape[0]) if trials is None else np.asarray(trials, dtype=np.int64)
     general = R.needs_general(P[trials], AUX[trials])
     n_threads = max(1, numba.get_num_threads())
@@ -656,6 +659,40 @@ def run_batch(P, AUX, Y, dt_s, n_sub, n_static, after_impact_s, t_max_s, OUT, SU
     else:       # _run drops the GIL; each part writes only its own trials' rows
         with ThreadPoolExecutor(min(n_threads, len(parts))) as pool:
             list(pool.map(one, parts))
+    _warn_if_compiled_here()
+
+
+# the compiled kernel comes from numba's cache, put there by a child process: the code a
+# process compiles for itself runs slower and rounds otherwise (``_jit.compiled_by_child``)
+_CACHE_STATEMENT = 'from jaw_sim_pkg.model.simd import compile_for_cache; compile_for_cache()'
+_CACHE_STATE = {'asked': False, 'warned': False}
+
+
+def _load_from_cache() -> None:
+    """Before the first batch of the process: have ``_run`` in the cache (once)."""
+    if not _CACHE_STATE['asked']:
+        _CACHE_STATE['asked'] = True
+        compiled_by_child('simd_run', _CACHE_STATEMENT)
+
+
+def _warn_if_compiled_here() -> None:
+    """Say once if ``_run`` was compiled in this process after all (its numbers may differ)."""
+    if (_CACHE_STATE['warned'] or os.environ.get(CHILD_ENV) or numba.config.DISABLE_JIT
+            or not _run.stats.cache_misses):
+        return
+    _CACHE_STATE['warned'] = True
+    warnings.warn('the SIMD kernel was compiled in this process, not loaded from numba\'s '
+                  f'cache ({numba.config.CACHE_DIR}): it runs slower, and its results may '
+                  'differ in the last digits (about 1e-9) from a run that loads it',
+                  RuntimeWarning, stacklevel=3)
+
+
+def compile_for_cache() -> None:
+    """Compile ``_run`` into numba's cache with one short trial (the child's statement)."""
+    from .conditions import Condition
+    from .parameters import defaults
+    simulate_batch([Condition(40.0, 0.0245, 0.0037)], defaults()[None, :], static_s=0.002,
+                   t_max_s=0.02, after_impact_s=0.0, kernel='simd')
 
 
 def simulate_batch_simd(conditions, params=None, **kw):
