@@ -9,6 +9,9 @@ Families (each with its own table):
   d  a variant plus an effect
   e  sets recorded by ``experiment`` (the rig's lockstep, offline) with nothing hidden
   f  out-of-library plug-ins (``examples/``, ``tests/plugins/``) hidden, their files not given
+  g  an independent implementation: several variants at once (issue 11's first measurement:
+     another tendon law, a damped suspension, other device and end-stop constants, tendon
+     rest lengths +20 %), with nothing hidden and with one effect
 
 Per set: what was hidden (the answer key), what the finder said (verdict, accepted
 mechanisms in order), the residual in each accepted mechanism's window over its noise floor,
@@ -18,7 +21,7 @@ refit began from: what the selection's rules rest on).  Summary per family:
 identification rate (every hidden effect named, nothing else physiological), confident wrong
 physiological names, false alarms, coverage, time per set.  Not a test: minutes to hours.
 
-    python bench/finder_power.py [--families a,b,c,d,e,f] [--seeds 2] [--items N]
+    python bench/finder_power.py [--families a,b,c,d,e,f,g] [--seeds 2] [--items N]
                                  [--protocol small|standard] [--out bench/out/finder.json]
                                  [--scheduler ADDRESS|local|none] [--workers 2]
 
@@ -49,7 +52,7 @@ from jaw_sim_pkg.diagnosis.dataset import group
 from jaw_sim_pkg.diagnosis.refit import fit
 from jaw_sim_pkg.diagnosis.report import round_entry
 from jaw_sim_pkg.diagnosis.synth import Protocol, synthesize
-from jaw_sim_pkg.diagnosis.variants import VARIANTS
+from jaw_sim_pkg.diagnosis.variants import INDEPENDENT_IMPLEMENTATION, VARIANTS
 from jaw_sim_pkg.mechanisms import LIBRARY, load_plugin
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -63,6 +66,7 @@ PHYSIOLOGY = {m.name for m in LIBRARY.values() if m.kind == 'physiology'}
 PAIRS = [('unloading_reflex', 'hyoid_mobility'), ('force_history', 'viscoelastic_suspension'),
          ('activation_dynamics', 'short_range_stiffness'),
          ('unloading_reflex', 'viscoelastic_suspension')]
+IMPLEMENTATION_EFFECTS = (None, 'unloading_reflex', 'hyoid_mobility')
 PLUGINS = ['examples/tongue_pressure.py', 'examples/closer_drive_drift.py',
            'examples/opener_late_reflex.py', 'examples/bar_friction_step.py',
            'tests/plugins/contact_pulse.py',
@@ -103,6 +107,12 @@ def runs_of(family: str, seeds: int, items: int | None = None) -> list[dict]:
             for s in range(seeds):
                 out.append({'mechanisms': [], 'plugin': p,
                             'magnitudes': [float(rng.uniform(0.5, 1.0))]})
+    elif family == 'g':
+        variants = {v: VARIANTS[v].default for v in INDEPENDENT_IMPLEMENTATION}
+        for m in IMPLEMENTATION_EFFECTS:
+            for s in range(seeds):
+                out.append({'mechanisms': [m] if m else [], 'variants': dict(variants),
+                            **({'magnitudes': [float(rng.uniform(0.5, 1.0))]} if m else {})})
     if items is not None:
         out = out[:items * seeds]
     for k, r in enumerate(out):
@@ -219,7 +229,8 @@ def _upper95(k, n):
 
 FAMILY_TITLES = {'a': 'single effects', 'b': 'two effects at once',
                  'c': 'variant truth models, nothing hidden', 'd': 'a variant plus an effect',
-                 'e': 'experiment sets, nothing hidden', 'f': 'out-of-library plug-ins'}
+                 'e': 'experiment sets, nothing hidden', 'f': 'out-of-library plug-ins',
+                 'g': 'an independent implementation (five variants at once)'}
 
 
 def _oracle_cell(r: dict) -> str:
@@ -281,7 +292,7 @@ def report(results: list[dict]) -> str:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[1])
-    ap.add_argument('--families', default='a,b,c,d,e,f')
+    ap.add_argument('--families', default='a,b,c,d,e,f,g')
     ap.add_argument('--seeds', type=int, default=2, help='sets per item of each family')
     ap.add_argument('--items', type=int, default=None,
                     help='at most this many items (effects, pairs, variants...) per family')

@@ -81,6 +81,21 @@ def test_two_candidates_explaining_a_misfit_equally_well_name_neither():
     assert explain.choose([cand('force_history', 60.0, accepted=False)]) is None
 
 
+def test_a_rival_stretched_to_its_bound_lets_the_best_join_provisionally():
+    """A stretched rival is never named and mimics what else is missing: the search goes on."""
+    def cand(name, d_bic, accepted=True, at_bound=()):
+        return explain.Candidate(LIBRARY[name], None, 1.0, 1.0, d_bic, accepted,
+                                 at_bound=list(at_bound))
+    best = cand('unloading_reflex', 171.8)
+    stretched = cand('activation_dynamics', 237.6, accepted=False,
+                     at_bound=['deactivation_depth'])
+    assert explain.choose([best, stretched]) is best and best.provisional
+    # beside a rival that is not stretched, the margin rule still holds
+    best = cand('unloading_reflex', 171.8)
+    plain = cand('hyoid_mobility', 165.0, accepted=False)
+    assert explain.choose([best, stretched, plain]) is None and not best.provisional
+
+
 def test_null_set_gives_match():
     d, _ = _diagnose('none', seed=5)
     assert d.verdict == 'match'

@@ -109,6 +109,23 @@ def test_a_variant_truth_model_plus_a_reflex_names_the_reflex():
                                                        rel=0.1)
 
 
+def test_an_independent_implementation_plus_a_reflex_names_the_reflex():
+    """
+    Five variants at once (issue 11's independent implementation) under a hidden reflex.
+
+    In the reflex's round an activation dynamics stretched to its deactivation bound gained
+    more (237.6 against 171.8); such a rival no longer stops the search (``explain.choose``),
+    and the final model, with the reflex and the damped suspension, confirms both.
+    """
+    variants = {v: V.VARIANTS[v].default for v in V.INDEPENDENT_IMPLEMENTATION}
+    d, _ = _diagnose('unloading_reflex', 8101, variants=variants)
+    names = [c.mechanism.name for c in d.accepted]
+    assert d.verdict == 'missing_physics' and 'unloading_reflex' in names, (
+        d.verdict, names, d.look_alikes)
+    assert not (set(names) - {'unloading_reflex'}) & PHYSIOLOGY
+    assert d.remaining is None
+
+
 @pytest.mark.parametrize('variant', ['tendon_law', 'masses'])
 def test_variant_truth_models_get_no_physiological_name(variant):
     d, _ = _diagnose('none', 3, variants={variant: V.VARIANTS[variant].default})

@@ -22,7 +22,8 @@ Explain a misfit: forward selection of candidate mechanisms, then backward elimi
    final model brings that window to the noise, else nothing is named. The best accepted
    candidate joins the model only if it beats every rival by ``MIN_MARGIN_BIC`` (a BIC
    difference of 10 is "very strong" evidence, Kass and Raftery 1995); otherwise its look-
-   alikes are listed and selection stops.  A provisional acceptance is confirmed only if the
+   alikes are listed and selection stops.  Rivals stretched to a bound do not stop it: the
+   best then joins provisionally (``choose``).  A provisional acceptance is confirmed only if the
    final model also leaves no located misfit anywhere (``confirmed``).
 4. *Backward elimination*: with two or more accepted, each is dropped in turn and the rest
    refitted; one whose removal costs less than ``MIN_DELTA_BIC`` goes.
@@ -343,14 +344,28 @@ def select_round(data, current: FitResult, remaining, budget, round_, progress=N
 
 
 def choose(cands: list[Candidate]) -> Candidate | None:
-    """Return the best accepted candidate if it beats all others by MIN_MARGIN_BIC, else None."""
+    """
+    Return the best accepted candidate if it beats all others by MIN_MARGIN_BIC, else None.
+
+    Rivals stretched to an upper bound (``at_upper_bound``) are the exception: they are never
+    named, and they gain by mimicking what else is missing, so they do not stop the search.
+    The best accepted candidate then joins the model *provisionally*: the final model must
+    bring its window to the noise and leave no located misfit (``confirmed``), or nothing is
+    named.  An independent implementation (five variants at once, ``bench/finder_power.py``
+    family g) with a hidden reflex: in round 2 the reflex gained 171.8 with its window at
+    1.43 x the floor, an activation dynamics stretched to its deactivation bound 237.6, and
+    the search stopped with the misfit of the missing tendon law unexplained.
+    """
     if not cands or not cands[0].accepted:
         return None
     best = cands[0]
-    rivals = [c.delta_bic for c in cands[1:]]
-    if rivals and best.delta_bic - max(rivals) < MIN_MARGIN_BIC:
-        return None
-    return best
+    close = [c for c in cands[1:] if best.delta_bic - c.delta_bic < MIN_MARGIN_BIC]
+    if not close:
+        return best
+    if all(c.at_bound for c in close) and not best.at_bound:
+        best.provisional = True
+        return best
+    return None
 
 
 def look_alikes(cands: list[Candidate]) -> list[str]:

@@ -85,6 +85,11 @@ VARIANTS = {v.name: v for v in (
             'amplifier of this bandwidth (the paper: ideal)', _gauge),
 )}
 
+# issue 11's independent implementation of the paper differed from this model in all of these
+# at once (its device and suspension set to this registry's values took most of its misfit)
+INDEPENDENT_IMPLEMENTATION = ('tendon_law', 'suspension_damping', 'device_constants',
+                              'end_stop', 'tendon_rest_lengths')
+
 
 class VariantError(ValueError):
     """A --variant that does not exist or whose value is outside its range."""
