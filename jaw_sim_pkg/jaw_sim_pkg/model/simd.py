@@ -664,8 +664,8 @@ def run_batch(P, AUX, Y, dt_s, n_sub, n_static, after_impact_s, t_max_s, OUT, SU
 
 # the compiled kernel comes from numba's cache, put there by a child process: the code a
 # process compiles for itself runs slower and rounds otherwise (``_jit.compiled_by_child``)
-_CACHE_STATEMENT = 'from jaw_sim_pkg.model.simd import compile_for_cache; compile_for_cache()'
-_CACHE_STATE = {'asked': False, 'warned': False}
+_CACHE_STATEMENT = 'from jaw_sim_pkg.model.simulate import warm_kernels; warm_kernels()'
+_CACHE_STATE = {'asked': False, 'checked': False}
 
 
 def _load_from_cache() -> None:
@@ -676,23 +676,16 @@ def _load_from_cache() -> None:
 
 
 def _warn_if_compiled_here() -> None:
-    """Say once if ``_run`` was compiled in this process after all (its numbers may differ)."""
-    if (_CACHE_STATE['warned'] or os.environ.get(CHILD_ENV) or numba.config.DISABLE_JIT
-            or not _run.stats.cache_misses):
+    """After the first batch: say if ``_run`` was compiled in this process after all."""
+    if _CACHE_STATE['checked']:
         return
-    _CACHE_STATE['warned'] = True
+    _CACHE_STATE['checked'] = True      # one signature: compiled, if at all, in the first
+    if os.environ.get(CHILD_ENV) or numba.config.DISABLE_JIT or not _run.stats.cache_misses:
+        return
     warnings.warn('the SIMD kernel was compiled in this process, not loaded from numba\'s '
                   f'cache ({numba.config.CACHE_DIR}): it runs slower, and its results may '
                   'differ in the last digits (about 1e-9) from a run that loads it',
                   RuntimeWarning, stacklevel=3)
-
-
-def compile_for_cache() -> None:
-    """Compile ``_run`` into numba's cache with one short trial (the child's statement)."""
-    from .conditions import Condition
-    from .parameters import defaults
-    simulate_batch([Condition(40.0, 0.0245, 0.0037)], defaults()[None, :], static_s=0.002,
-                   t_max_s=0.02, after_impact_s=0.0, kernel='simd')
 
 
 def simulate_batch_simd(conditions, params=None, **kw):

@@ -270,7 +270,8 @@ def warm_kernels() -> float:
     In a fresh checkout numba compiles the SIMD kernel on its first call, about a minute and
     more than two on a loaded machine: `make test` runs this before pytest, so that the
     compilation does not land inside the first test that simulates (each test has 120 s).
-    Returns the wall seconds it took.
+    It is also what the child runs that compiles the SIMD kernel into the cache
+    (``simd._load_from_cache``).  Returns the wall seconds it took.
     """
     t0 = time.perf_counter()
     for kernel in ('scalar', 'simd'):
