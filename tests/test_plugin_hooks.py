@@ -402,6 +402,8 @@ BAD = [
     (dict(extra='    def hook_values(self, values, condition, trial=None, rng=None):\n'
           '        return np.array([np.nan])\n'), 'hook_values returned NaN or infinite'),
     (dict(extra="    stochastic = 'yes'\n"), "stochastic must be True, False or None"),
+    (dict(extra="    sensor_in_calibration = 'yes'\n"), "sensor_in_calibration must be True or "
+     "False, not 'yes'"),
     (dict(extra='    def hook_values(self, values, condition, trial=None, rng=None):\n'
           '        return np.ones((2, 2))\n'), 'hook_values returned shape (2, 2)'),
     (dict(extra='    def sensor(self, values, condition, t_s, force_n, position_m, trial=None,'
@@ -434,7 +436,7 @@ def test_a_bad_hook_is_refused_with_one_line_naming_it(tmp_path, kwargs, expect)
     assert expect in msg and str(f) in msg and 'p_hook' in msg and '\n' not in msg, msg
 
 
-@pytest.mark.parametrize('kwargs, expect', [BAD[2], BAD[7], BAD[11]])
+@pytest.mark.parametrize('kwargs, expect', [BAD[2], BAD[7], BAD[12]])
 def test_the_command_line_exits_2_on_a_bad_hook(tmp_path, kwargs, expect):
     f = _plugin(tmp_path, **kwargs)
     cli.assert_refused_in_one_line(cli.list_mechanisms(f), expect)

@@ -42,12 +42,12 @@ import numpy as np
 
 from ..blas_threads import one_blas_thread
 from ..mechanisms import LIBRARY, Mechanism
+from . import instrument
 from . import locate as loc_mod
 from . import uncertainty
 from .dataset import ConditionData
 from .refit import (DEFAULT_BUDGET, FIT_SIGNALS, FitResult, Problem, condition_free, fit,
                     fit_many, fit_mask, noise_scale, residual_vector, start_vector)
-from .refit import calibrate as refit_calibrate
 
 WINDOW_FACTOR = 1.5
 MIN_DELTA_BIC = 10.0
@@ -63,6 +63,7 @@ REGISTRY_MAGNITUDES = (0.5,)   # ... and from the registry's subject (``screen``
 LOCO_DAMPING = 0.01        # Marquardt damping of the leave-one-condition-out steps
 PROVISIONAL_SHARE = 0.5    # window RMS after / before for a provisional acceptance
 AT_BOUND_UNIT = 1e-3       # within this share of the range of the upper bound: at it
+CALIBRATION_TRIALS = 'calibration trials'   # ``Diagnosis.detected_by``: located in them
 
 
 class Verdict(enum.StrEnum):
@@ -112,6 +113,7 @@ class Diagnosis:
     look_alikes: list = dataclasses.field(default_factory=list)
     removed: list = dataclasses.field(default_factory=list)    # dropped by elimination
     calibration: FitResult | None = None   # the device fitted to calibration trials
+    calibration_stage: object = None       # ``instrument.CalibrationStage`` (None: no trials)
 
 
 @dataclasses.dataclass
@@ -417,13 +419,15 @@ def eliminate(data, current: FitResult, accepted: list, budget) -> tuple:
     return current, accepted, removed
 
 
-def calibrate_first(data, budget):
+def calibrate_first(data, budget, candidates=()):
     """
     Split off calibration trials, fit the device to them, centre the subject's priors there.
 
-    Returns (subject conditions, calibration FitResult or None).  The subject conditions get
-    the calibrated constants with their SDs (``ConditionData.calibration_prior``): the
-    subject's fit starts from them and is held to them by priors of that width.
+    Returns (subject conditions, ``instrument.CalibrationStage`` or None).  The subject
+    conditions get the calibrated constants with their SDs (``ConditionData.
+    calibration_prior``), and a sensor effect's among ``candidates`` that the calibration
+    trials call for (``instrument.stage``): the subject's fit starts from them and is held to
+    them by priors of that width.
     """
     cal = [cd for cd in data if cd.fixture is not None]
     subject = [cd for cd in data if cd.fixture is None]
@@ -431,11 +435,16 @@ def calibrate_first(data, budget):
         raise ValueError('the recordings hold calibration trials only: no subject to diagnose')
     if not cal:
         return subject, None
-    cal_fit = refit_calibrate(cal, budget)
-    prior = {f.name: (cal_fit.value_of(f.name), cal_fit.uncertainty.get(f.name, np.nan))
-             for f in cal_fit.free}
-    prior = {k: v for k, v in prior.items() if np.isfinite(v[1])}
-    return [dataclasses.replace(cd, calibration_prior=prior) for cd in subject], cal_fit
+    st = instrument.stage(cal, candidates, budget, MIN_DELTA_BIC, WINDOW_FACTOR, MIN_MARGIN_BIC)
+    prior = st.prior()
+    return [dataclasses.replace(cd, calibration_prior=prior) for cd in subject], st
+
+
+def instrument_candidate(st, fit_: FitResult) -> Candidate:
+    """Return the sensor effect the calibration trials called for, accepted (round 0)."""
+    c = st.chosen
+    return Candidate(c.mechanism, fit_, c.window_rms, c.window_floor, c.delta_bic, True,
+                     st.location, round=0, screen_start=CALIBRATION_TRIALS)
 
 
 def diagnose(data: list[ConditionData], mechanisms=None, budget=DEFAULT_BUDGET,
@@ -453,11 +462,16 @@ def diagnose(data: list[ConditionData], mechanisms=None, budget=DEFAULT_BUDGET,
 def _diagnose(data, mechanisms, budget, progress, max_effects) -> Diagnosis:
     """Calibration, selection, the final offsets' refit and the intervals (``diagnose``)."""
     mechanisms = list(LIBRARY.values()) if mechanisms is None else list(mechanisms)
-    data, cal_fit = calibrate_first(data, budget)
-    if progress and cal_fit is not None:
+    pool = candidates_of(mechanisms)
+    data, st = calibrate_first(data, budget, pool)
+    if progress and st is not None:
         progress('calibration')
-    d = _select(data, candidates_of(mechanisms), budget, progress, max_effects)
-    d.calibration = cal_fit
+    d = _select(data, [m for m in pool if st is None or m is not st.mechanism], budget,
+                progress, max_effects, st)
+    d.calibration = None if st is None else st.fit
+    d.calibration_stage = st
+    if st is not None and st.unexplained:
+        d = calibration_unexplained(d, st)
     if d.accepted:
         d.final = with_cocontraction(data, d.final, budget)
     # the reported intervals: trials and subjects are the independent units, not samples
@@ -487,14 +501,65 @@ def with_cocontraction(data, f: FitResult, budget) -> FitResult:
     return g if g.chi2 + g.prior_chi2 < f.chi2 + f.prior_chi2 and g.jac is not None else f
 
 
-def _select(data, pool, budget, progress, max_effects) -> Diagnosis:
-    """Baseline, detection, forward selection and elimination on the subject's conditions."""
-    baseline = fit(data, None, budget=budget)
+def calibration_unexplained(d: Diagnosis, st) -> Diagnosis:
+    """
+    Return ``d`` unexplained: its calibration trials leave a misfit no sensor effect removes.
+
+    Whatever the subject's selection found may stand for the instrument's error (it bends
+    every subject parameter), so its names become look-alikes.
+    """
+    where = st.location
+    names = [c.mechanism.name for c in d.accepted] + st.look_alikes()
+    desc = ('The device and its sensors, fitted to the calibration trials alone (no subject), '
+            'leave it: the instrument does something their model lacks.  Calibrate it, or '
+            'give the sensor effect you suspect as a plug-in whose sensor hook acts on '
+            'calibration trials')
+    return dataclasses.replace(d, verdict=Verdict.UNEXPLAINED, location=where, chosen=None,
+                               accepted=[], final=d.baseline, remaining=where,
+                               description=desc, detected_by=CALIBRATION_TRIALS,
+                               look_alikes=d.look_alikes + [n for n in names
+                                                            if n not in d.look_alikes])
+
+
+def located_in_calibration(d: Diagnosis) -> bool:
+    """Tell whether the diagnosis's misfit was located in its calibration trials."""
+    st = d.calibration_stage
+    return d.detected_by == CALIBRATION_TRIALS and st is not None and st.misfit is not None
+
+
+def calibration_view(d: Diagnosis) -> Diagnosis:
+    """
+    Return the diagnosis as its calibration trials show it (for the figures and the report).
+
+    Their data, the device alone's fit as the baseline, the fit with the accepted sensor
+    effect (if any) after it.
+    """
+    st = d.calibration_stage
+    named = st.chosen is not None
+    return dataclasses.replace(d, data=st.data, baseline=st.device, location=st.misfit,
+                               candidates=[], accepted=d.accepted[:1] if named else [],
+                               chosen=d.accepted[0] if named else None,
+                               final=st.fit if named else None, detected_by='locator')
+
+
+def _select(data, pool, budget, progress, max_effects, st=None) -> Diagnosis:
+    """
+    Baseline, detection, forward selection and elimination on the subject's conditions.
+
+    A sensor effect the calibration trials called for (``st.mechanism``) is in every model,
+    the baseline's included, from the values those trials gave; it is accepted first (round
+    0) and never eliminated: the subject's recordings cannot see it apart from the subject.
+    """
+    sensing = [] if st is None or st.mechanism is None else [st.mechanism]
+    baseline = fit(data, sensing or None, budget=budget,
+                   values=st.fit.values if sensing else None)
     if progress:
         progress('baseline')
     location = loc_mod.locate(data, baseline.prediction)
-    how = 'locator' if location is not None else 'likelihood'
-    current, accepted, rounds, alikes = baseline, [], [], []
+    how = (CALIBRATION_TRIALS if sensing else 'locator' if location is not None
+           else 'likelihood')
+    current, rounds, alikes = baseline, [], []
+    accepted = [instrument_candidate(st, baseline)] if sensing else []
     while len(accepted) < max_effects:
         remaining = [m for m in pool if m not in current.mechanisms]
         if not remaining:
@@ -510,7 +575,10 @@ def _select(data, pool, budget, progress, max_effects) -> Diagnosis:
             break
         accepted.append(best)
         current = best.fit
-    current, accepted, removed = eliminate(data, current, accepted, budget)
+    if sensing:
+        accepted[0].fit = baseline
+    current, selected, removed = eliminate(data, current, accepted[len(sensing):], budget)
+    accepted = accepted[:len(sensing)] + selected
     unconfirmed = [c for c in accepted if c.provisional and not confirmed(data, current, c)]
     if unconfirmed:
         # the final model polished (another budget from its optimum, on its Jacobian) before
@@ -521,8 +589,8 @@ def _select(data, pool, budget, progress, max_effects) -> Diagnosis:
     if unconfirmed:
         # the final model leaves a provisionally accepted mechanism's window above the noise:
         # what it explains is partial, so nothing is named with confidence
-        alikes = alikes or [c.mechanism.name for c in accepted]
-        accepted, current = [], baseline
+        alikes = alikes or [c.mechanism.name for c in accepted[len(sensing):]]
+        accepted, current = accepted[:len(sensing)], baseline
     first = rounds[0] if rounds else []
     remaining_loc = loc_mod.locate(data, current.prediction)
     if accepted:

@@ -16,6 +16,7 @@ import numpy as np
 
 from . import locate as loc_mod
 from .dataset import POST_IMPACT_S, SIGNAL_WORDS
+from .explain import calibration_view, located_in_calibration
 from .refit import noise_scale
 
 # signal -> (unit shown, factor from SI)
@@ -45,6 +46,11 @@ def after_fit(d):
         best = max(refitted, key=lambda c: c.delta_bic)
         return f'+ {best.mechanism.name} (best candidate, not named)', best.fit
     return None, None
+
+
+def label_of(cd) -> str:
+    """Return a condition's label, a calibration trial's marked as such."""
+    return cd.condition.label if cd.fixture is None else f'calibration {cd.condition.label}'
 
 
 def signal_of(d) -> str:
@@ -140,7 +146,7 @@ def overlay(d, path: pathlib.Path) -> pathlib.Path:
         _fit_y(res, t, [smoothed_z(cd, d.baseline.prediction[i], signal)]
                + ([smoothed_z(cd, after.prediction[i], signal)] if after else []),
                lo * 1e3, hi * 1e3, at_least=(-4, 4))
-        top.set_title(cd.condition.label, fontsize=11)
+        top.set_title(label_of(cd), fontsize=11)
         top.set_ylabel(f'{word} [{unit}]')
         zoom.set_ylabel(f'{word} [{unit}], zoom')
         res.set_ylabel('residual / noise floor')
@@ -225,7 +231,7 @@ def residual_map(d, path: pathlib.Path) -> tuple:
     vmax = max(6.0, float(np.ceil(np.percentile(finite, 99.5)))) if finite.size else 6.0
     norm = SymLogNorm(linthresh=loc_mod.Z_THRESHOLD, linscale=1.0, vmin=-vmax, vmax=vmax)
     n = len(d.data)
-    labels = [cd.condition.label for cd in d.data]
+    labels = [label_of(cd) for cd in d.data]
     worst = set(d.location.conditions) if d.location is not None else set()
     fig, axs = plt.subplots(1, len(panels), figsize=(6.5 * len(panels), max(4.0, 0.34 * n + 2)),
                             squeeze=False)
@@ -238,15 +244,15 @@ def residual_map(d, path: pathlib.Path) -> tuple:
         ax.plot([cd.impact_s * 1e3 for cd in d.data], range(n), '|', color='k', ms=9, mew=1.5)
         if d.location is not None:
             t0, t1 = d.location.t_start_s * 1e3, d.location.t_end_s * 1e3
-            for row, label in enumerate(labels):
-                if label in worst:
+            for row, cd in enumerate(d.data):
+                if cd.condition.label in worst:
                     ax.add_patch(Rectangle((t0, row - 0.5), t1 - t0, 1.0, fill=False,
                                            ec='k', lw=1.4))
             ax.axvline(t0, color='k', lw=0.6, ls='--')
             ax.axvline(t1, color='k', lw=0.6, ls='--')
         ax.set_yticks(range(n), labels, fontsize=9)
-        for tick in ax.get_yticklabels():
-            if tick.get_text() in worst:
+        for tick, cd in zip(ax.get_yticklabels(), d.data):
+            if cd.condition.label in worst:
                 tick.set_fontweight('bold')
         ax.set_title(f'{SIGNAL_WORDS[signal]} residual / noise floor: {title}', fontsize=11)
         ax.set_xlabel('time after release [ms]', fontsize=10)
@@ -307,7 +313,13 @@ def post_impact_note(d, stats: dict) -> str:
 
 
 def write_all(d, out_dir: pathlib.Path) -> tuple:
-    """Write overlay.png and residual_map.png into ``out_dir``; return (paths, notes)."""
+    """
+    Write overlay.png and residual_map.png into ``out_dir``; return (paths, notes).
+
+    A misfit located in the calibration trials is drawn on them (``explain.calibration_view``).
+    """
+    if located_in_calibration(d):
+        d = calibration_view(d)
     out_dir.mkdir(parents=True, exist_ok=True)
     p1 = overlay(d, out_dir / 'overlay.png')
     p2, stats = residual_map(d, out_dir / 'residual_map.png')

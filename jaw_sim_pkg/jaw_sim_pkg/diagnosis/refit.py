@@ -40,7 +40,7 @@ from ..model.conditions import ConditionError
 from ..model.parameters import INDEX, REGISTRY, defaults
 from .dataset import ConditionData, velocity
 from .optimize import DEFAULT_BUDGET, least_squares_lm, least_squares_lm_many
-from ..mechanisms.hooks import DRAWS
+from ..mechanisms.hooks import DRAWS, apply_sensors, in_calibration
 from .predict import (PREDICT_N_SUB, Prediction, as_list, cocontraction_name, holds, predict,
                       predict_many, release_name, sensor_view)
 
@@ -230,7 +230,8 @@ def start_vector(data: list[ConditionData], start=None) -> np.ndarray:
         p[INDEX[name]] = v
     if start is None:
         for name, (v, _) in (data[0].calibration_prior if data else {}).items():
-            p[INDEX[name]] = v
+            if name in INDEX:       # not a sensor effect's parameter (``mechanism_free``)
+                p[INDEX[name]] = v
     return p
 
 
@@ -257,10 +258,21 @@ def with_calibration_priors(free, data) -> tuple:
     return tuple(out)
 
 
-def mechanism_free(mechanisms) -> list[FreeParameter]:
-    """Free parameters of mechanisms: their bounds, flat priors."""
-    return [FreeParameter(q.name, m.name, q.lower, q.upper)
+def mechanism_free(mechanisms, data=None) -> list[FreeParameter]:
+    """
+    Free parameters of mechanisms: their bounds, flat priors.
+
+    A sensor effect the calibration trials determined (its values in the ``data``'s
+    ``calibration_prior``) is held to them as the device's constants are
+    (``with_calibration_priors``); a registry slot a mechanism sets is not one of those.
+    """
+    free = [FreeParameter(q.name, m.name, q.lower, q.upper)
             for m in as_list(mechanisms) for q in m.parameters]
+    if not data:
+        return free
+    held = {f.name: f for f in with_calibration_priors(
+        [f for f in free if f.name not in INDEX], data)}
+    return [held.get(f.name, f) for f in free]
 
 
 # The trial-to-trial variance is pooled over this window before it scales the residuals: from
@@ -388,7 +400,7 @@ class Problem:
         # the release offsets belong to the mechanisms: added here, never taken from ``free``
         given = tuple(f for f in given if f.role != 'release')
         self.free = tuple(with_calibration_priors(given, data)) + tuple(
-            mechanism_free(self.mechanisms)) + release_free(data, self.mechanisms)
+            mechanism_free(self.mechanisms, data)) + release_free(data, self.mechanisms)
         # the release offsets: free index -> condition index (their prior rows follow the
         # static priors, in this order, then the row of their Occam factor)
         cond_of = {release_name(cd): c for c, cd in enumerate(data)}
@@ -397,9 +409,12 @@ class Problem:
         # priors are centred on the registry (or the calibration trials), never on the
         # start of a refit, so every refit of one set has the same posterior
         centre = start_vector(data)
+        trials = data[0].calibration_prior if data else {}
         self.centre = np.array([centre[INDEX[f.name]] if f.name in INDEX and
                                 f.role in ('subject', 'calibration') else
-                                0.0 if f.role == 'condition' else np.nan
+                                0.0 if f.role == 'condition' else
+                                trials[f.name][0] if f.name in trials and f.name not in INDEX
+                                else np.nan
                                 for f in self.free])
         # the free parameters with a prior row, in order (priors() and the Jacobian's rows)
         self.with_prior = [i for i, (f, c) in enumerate(zip(self.free, self.centre))
@@ -638,7 +653,14 @@ CALIBRATED = ('device_offset_force', 'device_magnet_time_constant', 'device_vibr
 
 
 def predict_calibration(data, params, mechanisms=None, values=None, signals=None, n_sub=4):
-    """Predict calibration trials (``ConditionData.fixture``) through the sensors."""
+    """
+    Predict calibration trials (``ConditionData.fixture``) through the sensors.
+
+    Of ``mechanisms`` only the sensor hooks act (``hooks.in_calibration``: there is no
+    subject), from one call with trial and rng None, as the subject's prediction of a
+    mechanism that is not stochastic.
+    """
+    sensing = [m for m in as_list(mechanisms) if in_calibration(m)]
     out = []
     for cd in data:
         dt = float(cd.t_s[1] - cd.t_s[0])
@@ -646,23 +668,26 @@ def predict_calibration(data, params, mechanisms=None, values=None, signals=None
                                                  t_max_s=float(cd.t_s[-1]) + 1e-3, dt_s=dt,
                                                  n_sub=max(int(n_sub), 2))
         f_s, x_s = sensor_view(t, f_true, x_true, params, dt)
+        f_s, x_s = apply_sensors(sensing, values or {}, cd.condition, t, f_s, x_s)
         x_grid = np.interp(cd.t_s, t, x_s)
         out.append(Prediction(force_n=np.interp(cd.t_s, t, f_s), position_m=x_grid, trial=None,
                               velocity_m_s=velocity(x_grid, dt)))
     return out
 
 
-def calibrate(cal_data: list[ConditionData], budget: int = DEFAULT_BUDGET) -> FitResult:
+def calibrate(cal_data: list[ConditionData], budget: int = DEFAULT_BUDGET, mechanisms=None,
+              magnitude: float = 0.5) -> FitResult:
     """
     Fit the device and sensor constants to calibration trials (``CALIBRATED``).
 
     Coarse to fine as the subject's baseline, with the same priors; constants the recordings
-    declare (``ConditionData.calibration``) stay fixed.
+    declare (``ConditionData.calibration``) stay fixed.  ``mechanisms``: sensor effects fitted
+    with them (``predict_calibration``), started at ``magnitude`` of their physiological range.
     """
     declared = cal_data[0].calibration
     free = tuple(f for f in BASELINE if f.name in CALIBRATED and f.name not in declared)
-    prob = Problem(cal_data, None, None, free, predictor=predict_calibration)
-    u0 = staged_start(prob, prob.start_unit(), budget)
+    prob = Problem(cal_data, mechanisms, None, free, predictor=predict_calibration)
+    u0 = staged_start(prob, prob.start_unit(magnitude=magnitude), budget)
     columns = np.arange(u0.size)
     res = least_squares_lm(prob.residuals, lambda u: prob.fd_jacobian(u, columns), u0,
                            max(2, budget))

@@ -7,7 +7,12 @@ window_rms_after, window_noise_floor, signal}, parameters {name: {value, sd}}, c
 mechanisms (in order of acceptance: {name, kind, located, values {name: {value, sd}},
 delta_bic, cv_gain}; ``mechanism`` is its first entry), look_alikes, remaining (the misfit
 the final model leaves), discrepancy {signal: RMS in noise units}, calibration {name: {value,
-sd, source}}, rounds, failed_evaluations, uncertainty_method.  Values in SI units.
+sd, source}}, calibration_trials (the calibration stage, ``instrument``: conditions, trials,
+device_chi2_per_residual, misfit, sensor_effects [{mechanism, delta_bic, accepted, values,
+window_rms_after, window_noise_floor, leaves, at_bound}], chosen; None without calibration
+trials), rounds, failed_evaluations, uncertainty_method.  Values in SI units.  A misfit
+located in the calibration trials (``detected_by`` 'calibration trials') has its ``fit``
+numbers from them: the device alone before, with the chosen sensor effect after.
 """
 
 from __future__ import annotations
@@ -23,8 +28,8 @@ from . import figures as fig_mod
 from . import locate as loc_mod
 from . import uncertainty
 from .dataset import SIGNAL_WORDS
-from .explain import (MIN_DELTA_BIC, MIN_MARGIN_BIC, WINDOW_FACTOR, Diagnosis, Verdict,
-                      discrepancy)
+from .explain import (CALIBRATION_TRIALS, MIN_DELTA_BIC, MIN_MARGIN_BIC, WINDOW_FACTOR,
+                      Diagnosis, Verdict, calibration_view, discrepancy, located_in_calibration)
 from .locate import MIN_WINDOW_S, Z_THRESHOLD
 from .predict import mechanism_values
 
@@ -55,6 +60,7 @@ def as_dict(d: Diagnosis) -> dict:
         'remaining': d.remaining.as_dict() if d.remaining is not None else None,
         'discrepancy': _discrepancy(d),
         'calibration': _calibration(d),
+        'calibration_trials': _calibration_stage(d),
         'rounds': [[round_entry(c) for c in r] for r in d.rounds],
         # why each fit's optimizer stopped (``diagnosis.optimize.Status``): a budget spent
         # (MAX_STEPS) is not convergence, and its chi-square is an upper bound of the optimum's
@@ -68,6 +74,8 @@ def as_dict(d: Diagnosis) -> dict:
 
 def _fit_summary(d: Diagnosis) -> dict:
     """RMS residuals (noise units) before and after, overall and in the located window."""
+    if located_in_calibration(d):
+        return {**_fit_summary(calibration_view(d)), 'trials': 'calibration'}
     loc = d.location
     signal = loc.signal if loc else 'force_n'
     after_fit = d.final if (d.chosen and d.final is not None) else d.baseline
@@ -94,6 +102,19 @@ def _explanation(d: Diagnosis, fit: dict) -> tuple[str, dict]:
         pars = {k: {'value': v, 'sd': d.chosen.fit.uncertainty.get(k, float('nan'))}
                 for k, v in mechanism_values(d.chosen.fit.values).items()}
         return explanation, pars
+    if d.verdict == Verdict.UNEXPLAINED and located_in_calibration(d):
+        tried = d.calibration_stage.trials
+        ok = [t for t in tried if t.accepted]
+        if len(ok) > 1:
+            why = ('sensor effects explain it about equally well ('
+                   + ', '.join(f'{t.mechanism.name} (delta BIC {t.delta_bic:.0f})' for t in ok)
+                   + '), so none is named')
+        elif tried:
+            why = ('no sensor effect among the candidates removes it ('
+                   + ', '.join(t.mechanism.name for t in tried) + ' tried)')
+        else:
+            why = 'no candidate is a sensor effect that acts on calibration trials'
+        return f'A misfit beyond noise remains ({loc.signature}) and {why}. {d.description}.', {}
     if d.verdict == Verdict.UNEXPLAINED:
         accepted = [c for c in d.candidates if c.accepted]
         if accepted:
@@ -145,6 +166,25 @@ def _effect(c, final=None) -> dict:
             'delta_bic': float(c.delta_bic), 'cv_gain': _finite(c.cv_gain),
             'window_rms_after': _finite(c.window_rms), 'window_noise_floor':
             _finite(c.window_floor)}
+
+
+def _calibration_stage(d) -> dict | None:
+    """Return the calibration stage (``instrument.CalibrationStage``): misfit, explanation."""
+    st = d.calibration_stage
+    if st is None:
+        return None
+    return {'conditions': [cd.condition.label for cd in st.data],
+            'trials': int(sum(cd.n for cd in st.data)),
+            'device_chi2_per_residual': st.device.chi2 / st.device.n_residuals,
+            'misfit': st.misfit.as_dict() if st.misfit is not None else None,
+            'sensor_effects': [{'mechanism': t.mechanism.name, 'delta_bic': float(t.delta_bic),
+                                'accepted': bool(t.accepted),
+                                'values': mechanism_values(t.fit.values),
+                                'window_rms_after': _finite(t.window_rms),
+                                'window_noise_floor': _finite(t.window_floor),
+                                'leaves': t.leaves.as_dict() if t.leaves else None,
+                                'at_bound': list(t.at_bound)} for t in st.trials],
+            'chosen': st.mechanism.name if st.mechanism is not None else None}
 
 
 def _discrepancy(d) -> dict:
@@ -223,11 +263,11 @@ def _meaning(rep: dict) -> str:
                   if x['mechanism'] not in names]
         margin = (f' and beats the next candidate by {c["delta_bic"] - max(rivals):.0f} '
                   f'(at least {MIN_MARGIN_BIC:g} is required)' if c and rivals else '')
-        gain = f' lowers the BIC by {c["delta_bic"]:.0f}{margin}' if c else ''
+        gain = f' lowers the BIC by {c["delta_bic"]:.0f}{margin} and' if c else ''
         named = ' and '.join(f'**{m}**' for m in names)
         return (f'The paper\'s model, refitted to {data}, misses a systematic difference '
                 f'larger than their noise, and adding {named} to the model removes it: the '
-                f'refit with it{gain}, and brings the residual in the located window to '
+                f'refit with it{gain} brings the residual in the located window to '
                 f'within {WINDOW_FACTOR:g} times the noise floor.  Only the library\'s '
                 f'candidates were tried, under the same optimizer, budget and start; a '
                 f'mechanism outside the library with the same signature would be named the '
@@ -235,7 +275,17 @@ def _meaning(rep: dict) -> str:
                 f'of the cause.  A BIC difference of {MIN_DELTA_BIC:g} or more is "very '
                 f'strong" evidence (Kass and Raftery 1995); how often the finder names the '
                 f'right mechanism at a given magnitude is measured by bench/finder_power.py '
-                f'(README, "Blind benchmark").')
+                f'(README, "Blind benchmark").' + _instrument_note(rep))
+    if rep['verdict'] == Verdict.UNEXPLAINED and rep.get('detected_by') == CALIBRATION_TRIALS:
+        return ('The device and its sensors, fitted to the calibration trials (the bar '
+                'released against known fixtures, no subject), leave a systematic difference '
+                'larger than their noise (located below).  No muscle acts in those trials: '
+                'the instrument does something the device model lacks, and no sensor effect '
+                'among the candidates removes it unambiguously.  The subject\'s recordings are '
+                'read through that instrument, so nothing is named for them either: a fit of '
+                'the subject would bend its parameters to the instrument\'s error.  Give the '
+                'sensor effect you suspect as a plug-in with a ``sensor`` hook (README, '
+                '"Writing a mechanism").')
     if rep['verdict'] == Verdict.UNEXPLAINED:
         return (f'The paper\'s model, refitted to {data}, misses a systematic difference '
                 f'larger than their noise (located below), but no candidate mechanism of the '
@@ -253,6 +303,20 @@ def _meaning(rep: dict) -> str:
             f'found per mechanism) is not excluded.')
 
 
+def _instrument_note(rep: dict) -> str:
+    """Return a sentence on a sensor effect the calibration trials called for ('' if none)."""
+    st = rep.get('calibration_trials') or {}
+    chosen = next((t for t in st.get('sensor_effects', ()) if t['mechanism'] == st.get(
+        'chosen')), None)
+    if chosen is None:
+        return ''
+    return (f'  **{chosen["mechanism"]}** was found on the calibration trials alone (no '
+            f'subject): the device fitted without it leaves a misfit there, and with it the '
+            f'BIC falls by {chosen["delta_bic"]:.0f} and nothing is left beyond the noise.  It '
+            f'is part of every model of the subject, the baseline\'s included, held to the '
+            f'values those trials gave.')
+
+
 def _mechanism_names(rep: dict) -> list:
     """Return the named mechanism(s): a ``mechanisms`` list if there is one, else ``mechanism``."""
     many = rep.get('mechanisms')
@@ -267,7 +331,10 @@ def _located(rep: dict) -> list:
     found = {'locator': 'stands out of the noise in the residual map',
              'likelihood': 'spread too thinly to stand out in the residual map; found by '
                            'the BIC gain of a refit with a mechanism (window: where that '
-                           'refit improved the fit)'}.get(rep.get('detected_by'), '')
+                           'refit improved the fit)',
+             CALIBRATION_TRIALS: 'in the calibration trials (the bar released against known '
+                                 'fixtures, no subject): the device and its sensors, fitted '
+                                 'to them alone, leave it'}.get(rep.get('detected_by'), '')
     return ['## Located misfit', '', f'- signal: {loc["signal"]}',
             f'- detected: {found}',
             f'- window: {loc["t_start_ms"]} to {loc["t_end_ms"]} ms after the release',

@@ -22,7 +22,8 @@ from ..model.calibration_trial import DEFAULT_FIXTURES, simulate_calibration
 from ..model.parameters import INDEX, REGISTRY, defaults
 from ..recording.trials import TrialRecord
 from . import variants as variant_mod
-from ..mechanisms.hooks import apply_sensors, batch_state_hook, check_hooked_trials
+from ..mechanisms.hooks import (apply_sensors, batch_state_hook, check_hooked_trials,
+                                in_calibration)
 from .predict import SYNTH_HOLD_S, apply_all, mechanism_hooks, sensor_view
 
 DEFAULT_FSTARTS_N = (40.0, 70.0, 100.0)
@@ -131,24 +132,29 @@ def _hidden_values(mechs, mags, settings) -> dict:
     return values
 
 
-def calibration_trials(base: np.ndarray, protocol: Protocol, rng, dt: float) -> list:
+def calibration_trials(base: np.ndarray, protocol: Protocol, rng, dt: float, mechs=(),
+                       values: dict | None = None, seed=None, first_trial: int = 0) -> list:
     """
     Return the device's calibration session: each fixture released ``calibration_repeats`` times.
 
-    The device and sensors are the truth model's (variants included); no subject, so no
-    hidden mechanism acts.  Noise as on the subject trials.
+    The device and sensors are the truth model's (variants included).  No subject, so of the
+    hidden mechanisms only the sensors' act (``hooks.in_calibration``), trial ``first_trial``
+    on.  Noise as on the subject trials.
     """
     out = []
+    sensing = [m for m in mechs if in_calibration(m)]
     for fx in DEFAULT_FIXTURES:
         for r in range(protocol.calibration_repeats):
             t, f_true, x_true = simulate_calibration(fx, base, dt_s=dt)
             f, x = sensor_view(t, f_true, x_true, base, dt)
+            cond = Condition(fx.preload_n, REGISTRY['reference_mouth_opening'].value,
+                             fx.travel_m)
+            f, x = apply_sensors(sensing, values or {}, cond, t, f, x,
+                                 trial=first_trial + len(out), seed=seed)
             if protocol.noise:
                 f = f + FORCE_NOISE_N * rng.standard_normal(f.size)
                 x = x + POSITION_NOISE_M * rng.standard_normal(x.size)
                 x = np.round(x / POSITION_RESOLUTION_M) * POSITION_RESOLUTION_M
-            cond = Condition(fx.preload_n, REGISTRY['reference_mouth_opening'].value,
-                             fx.travel_m)
             out.append(TrialRecord(cond, t, f, x, 'calibration', r + 1, fixture=fx))
     return out
 
@@ -210,7 +216,7 @@ def synthesize(mechanism, seed: int, magnitude=None, protocol: Protocol | None =
         trials.append(TrialRecord(c, tr.t.copy(), f, x, subj, rep))
     # the sensors are the device's: a hidden calibration-kind effect acts on these trials too
     device = apply_all(base, [m for m in mechs if m.kind == 'calibration'], values)
-    trials += calibration_trials(device, protocol, rng, dt)
+    trials += calibration_trials(device, protocol, rng, dt, mechs, values, seed, len(trials))
     order = rng.permutation(len(trials))      # recording order says nothing either
     trials = [trials[i] for i in order]
     answer = {'mechanism': mechs[0].name if mechs else None,

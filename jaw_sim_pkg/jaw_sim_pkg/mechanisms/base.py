@@ -128,6 +128,11 @@ class Mechanism(abc.ABC):
     # ``hooks.DRAWS`` trials drawn with seeded generators; False, from one call with trial
     # and rng None; None (default), True if ``hook_values`` or ``sensor`` draws from its rng
     stochastic: bool | None = None
+    # the sensors record the calibration trials too (the bar released with no subject), so
+    # ``sensor`` transforms them as well, with the fixture's condition (its preload as
+    # ``fstart_n``, the reference mouth opening, its travel); False for a hook that stands
+    # for something the subject does to the recording
+    sensor_in_calibration: bool = True
 
     def hook_values(self, values: dict, condition, trial=None, rng=None):
         """

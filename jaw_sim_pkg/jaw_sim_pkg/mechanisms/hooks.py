@@ -54,6 +54,11 @@ def has_sensor(mech) -> bool:
     return getattr(type(mech), 'sensor', None) is not _base_sensor()
 
 
+def in_calibration(mech) -> bool:
+    """Tell whether the mechanism's ``sensor`` also acts on calibration trials."""
+    return has_sensor(mech) and bool(getattr(mech, 'sensor_in_calibration', True))
+
+
 def _base_sensor():
     return Mechanism.sensor
 
@@ -63,6 +68,9 @@ def check_hook_class(cls, who: str) -> None:
     if cls.stochastic not in (None, True, False):
         raise PluginError(f'{who}: stochastic must be True, False or None (detected), not '
                           f'{cls.stochastic!r}')
+    if not isinstance(getattr(cls, 'sensor_in_calibration', True), bool):
+        raise PluginError(f'{who}: sensor_in_calibration must be True or False, not '
+                          f'{cls.sensor_in_calibration!r}')
     fn = inspect.getattr_static(cls, 'state_hook', None)
     fn = fn.__func__ if isinstance(fn, staticmethod) else fn
     outs = cls.state_outputs

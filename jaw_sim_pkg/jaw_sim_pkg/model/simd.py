@@ -672,7 +672,7 @@ def _load_from_cache() -> None:
     """Before the first batch of the process: have ``_run`` in the cache (once)."""
     if not _CACHE_STATE['asked']:
         _CACHE_STATE['asked'] = True
-        compiled_by_child('simd_run', _CACHE_STATEMENT)
+        compiled_by_child('simd_run', _CACHE_STATEMENT, __file__)
 
 
 def _warn_if_compiled_here() -> None:
