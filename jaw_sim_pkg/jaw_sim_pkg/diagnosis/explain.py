@@ -46,8 +46,9 @@ from . import instrument
 from . import locate as loc_mod
 from . import uncertainty
 from .dataset import ConditionData
-from .refit import (DEFAULT_BUDGET, FIT_SIGNALS, FitResult, Problem, condition_free, fit,
-                    fit_many, fit_mask, noise_scale, residual_vector, start_vector)
+from .refit import (DEFAULT_BUDGET, FIT_SIGNALS, FitResult, Problem, at_upper_bound,
+                    condition_free, fit, fit_many, fit_mask, noise_scale, residual_vector,
+                    start_vector)
 
 WINDOW_FACTOR = 1.5
 MIN_DELTA_BIC = 10.0
@@ -62,7 +63,6 @@ SCREEN_MAGNITUDES = (0.1, 0.5, 0.9)
 REGISTRY_MAGNITUDES = (0.5,)   # ... and from the registry's subject (``screen``)
 LOCO_DAMPING = 0.01        # Marquardt damping of the leave-one-condition-out steps
 PROVISIONAL_SHARE = 0.5    # window RMS after / before for a provisional acceptance
-AT_BOUND_UNIT = 1e-3       # within this share of the range of the upper bound: at it
 CALIBRATION_TRIALS = 'calibration trials'   # ``Diagnosis.detected_by``: located in them
 
 
@@ -234,23 +234,6 @@ def loco_chi2(f: FitResult) -> float:
 def _bounded(u, step):
     """Cut a Gauss-Newton step back onto the [0, 1] box of the fit's coordinates."""
     return np.clip(u + step, 0.0, 1.0) - u
-
-
-def at_upper_bound(f: FitResult, mech: Mechanism) -> list[str]:
-    """
-    Names of ``mech``'s parameters the fit pushed onto their upper fitting bound.
-
-    Every library bound lies beyond the physiological range (``MechanismParameter``), so a
-    size at it is the mechanism stretched to mimic something else, as a reconstructed value
-    at its bound is a structural misfit: a hidden tongue force, not in the library, was
-    named sarcomere spread at its 0.2 bound (physiological 0.05-0.15).  Such a candidate is
-    never named; it still counts as a rival.
-    """
-    if f.unit_x is None:
-        return []
-    names = {q.name for q in mech.parameters}
-    return [fp.name for fp, u in zip(f.free, f.unit_x)
-            if fp.name in names and u >= 1.0 - AT_BOUND_UNIT]
 
 
 def judge(data, current: FitResult, cand_fit: FitResult, mech, round_, cv_current,

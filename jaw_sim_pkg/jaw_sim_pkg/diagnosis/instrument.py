@@ -26,12 +26,11 @@ import numpy as np
 from ..mechanisms import Mechanism
 from ..mechanisms.hooks import in_calibration
 from . import locate as loc_mod
-from .refit import FitResult, calibrate
+from .refit import FitResult, at_upper_bound, calibrate
 
 # a sensor effect's fit on the calibration trials starts from these shares of its
 # physiological range (a fit costs well under a second: three fixtures, no subject)
 MAGNITUDES = (0.1, 0.5, 0.9)
-AT_BOUND_UNIT = 1e-3     # within this share of its range of the upper bound: at it
 
 
 @dataclasses.dataclass
@@ -91,12 +90,6 @@ class CalibrationStage:
     def look_alikes(self) -> list:
         """Return the sensor effects that explained the misfit as well as the chosen one."""
         return [t.mechanism.name for t in self.trials if t.accepted and t is not self.chosen]
-
-
-def at_upper_bound(f: FitResult, mech: Mechanism) -> list:
-    """Return the names of ``mech``'s sizes that ``f`` left at their upper bound."""
-    return [q.name for q in mech.parameters
-            if f.values.get(q.name, q.lower) >= q.upper - AT_BOUND_UNIT * (q.upper - q.lower)]
 
 
 def try_effect(cal: list, device: FitResult, mech: Mechanism, budget: int,

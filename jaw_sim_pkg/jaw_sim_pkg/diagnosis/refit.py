@@ -386,6 +386,26 @@ class FitResult:
         return float(self.params[INDEX[name]])
 
 
+AT_BOUND_UNIT = 1e-3       # within this share of the range of the upper bound: at it
+
+
+def at_upper_bound(f: FitResult, mech) -> list[str]:
+    """
+    Names of ``mech``'s parameters the fit pushed onto their upper fitting bound.
+
+    Every library bound lies beyond the physiological range (``MechanismParameter``), so a
+    size at it is the mechanism stretched to mimic something else, as a reconstructed value
+    at its bound is a structural misfit: a hidden tongue force, not in the library, was
+    named sarcomere spread at its 0.2 bound (physiological 0.05-0.15).  Such a candidate is
+    never named; it still counts as a rival.
+    """
+    if f.unit_x is None:
+        return []
+    names = {q.name for q in mech.parameters}
+    return [fp.name for fp, u in zip(f.free, f.unit_x)
+            if fp.name in names and u >= 1.0 - AT_BOUND_UNIT]
+
+
 class Problem:
     """The least-squares problem of one refit: data, free parameters, priors, mechanisms."""
 
