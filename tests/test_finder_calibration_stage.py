@@ -142,3 +142,35 @@ def test_a_gauge_drift_is_unexplained_without_its_file_and_named_with_it(drift_s
     assert rep['fit']['trials'] == 'calibration'
     assert rep['fit']['window_rms_after'] < explain.WINDOW_FACTOR * rep['fit'][
         'window_noise_floor'] < rep['fit']['window_rms_before']
+
+
+def test_a_stochastic_sensor_hook_is_predicted_on_calibration_trials_as_its_mean():
+    """A hook that needs its generator: the mean of DRAWS seeded calls, never rng None."""
+    from jaw_sim_pkg.diagnosis.refit import predict_calibration
+    from jaw_sim_pkg.mechanisms.base import Mechanism, MechanismParameter
+    from jaw_sim_pkg.mechanisms.hooks import DRAWS, DRAWS_SEED, apply_sensors
+    from jaw_sim_pkg.model.parameters import defaults
+
+    class Hum(Mechanism):
+        name = 'gauge_hum_test'
+        kind = 'model-form'
+        summary = 'A mains hum of random phase on the strain gauge.'
+        parameters = (MechanismParameter('hum_n', 'N', 0.0, 5.0, (0.5, 2.0)),)
+
+        def sensor(self, values, condition, t_s, force_n, position_m, trial=None, rng=None):
+            phase = rng.uniform(0.0, 2.0 * np.pi)      # fails if called with rng None
+            return {'force_n': force_n + values['hum_n'] * np.sin(2 * np.pi * 50 * t_s + phase)}
+
+    hum = Hum()
+    trials, _ = synthesize('none', 4, 0.5, NOISE_FREE)
+    cal = [cd for cd in group(trials) if cd.fixture is not None]
+    plain = predict_calibration(cal, defaults())
+    got = predict_calibration(cal, defaults(), [hum], {'hum_n': 2.0})
+    for cd, p, g in zip(cal, plain, got):
+        t = cd.t_s
+        draws = [apply_sensors([hum], {'hum_n': 2.0}, cd.condition, t, p.force_n, p.position_m,
+                               trial=i, seed=DRAWS_SEED)[0] for i in range(DRAWS)]
+        # the hook acts on the model's own grid before the interpolation: compare in the mean
+        assert np.max(np.abs(g.force_n - np.mean(draws, axis=0))) < 0.05
+        assert np.max(np.abs(g.force_n - p.force_n)) > 0.05       # it did act
+        assert np.allclose(g.position_m, p.position_m, rtol=0.0, atol=1e-15)

@@ -40,7 +40,7 @@ from ..model.conditions import ConditionError
 from ..model.parameters import INDEX, REGISTRY, defaults
 from .dataset import ConditionData, velocity
 from .optimize import DEFAULT_BUDGET, least_squares_lm, least_squares_lm_many
-from ..mechanisms.hooks import DRAWS, apply_sensors, in_calibration
+from ..mechanisms.hooks import DRAWS, DRAWS_SEED, apply_sensors, in_calibration, is_stochastic
 from .predict import (PREDICT_N_SUB, Prediction, as_list, cocontraction_name, holds, predict,
                       predict_many, release_name, sensor_view)
 
@@ -677,10 +677,12 @@ def predict_calibration(data, params, mechanisms=None, values=None, signals=None
     Predict calibration trials (``ConditionData.fixture``) through the sensors.
 
     Of ``mechanisms`` only the sensor hooks act (``hooks.in_calibration``: there is no
-    subject), from one call with trial and rng None, as the subject's prediction of a
-    mechanism that is not stochastic.
+    subject), as in the subject's prediction: from one call with trial and rng None, or, for a
+    stochastic one (``hooks.is_stochastic``), the mean of ``DRAWS`` calls with the generators
+    of ``DRAWS_SEED`` (the same draws at every point).
     """
     sensing = [m for m in as_list(mechanisms) if in_calibration(m)]
+    values = values or {}
     out = []
     for cd in data:
         dt = float(cd.t_s[1] - cd.t_s[0])
@@ -688,7 +690,13 @@ def predict_calibration(data, params, mechanisms=None, values=None, signals=None
                                                  t_max_s=float(cd.t_s[-1]) + 1e-3, dt_s=dt,
                                                  n_sub=max(int(n_sub), 2))
         f_s, x_s = sensor_view(t, f_true, x_true, params, dt)
-        f_s, x_s = apply_sensors(sensing, values or {}, cd.condition, t, f_s, x_s)
+        if any(is_stochastic(m, values, cd.condition) for m in sensing):
+            draws = [apply_sensors(sensing, values, cd.condition, t, f_s, x_s, trial=i,
+                                   seed=DRAWS_SEED) for i in range(DRAWS)]
+            f_s = np.mean([f for f, _ in draws], axis=0)
+            x_s = np.mean([x for _, x in draws], axis=0)
+        else:
+            f_s, x_s = apply_sensors(sensing, values, cd.condition, t, f_s, x_s)
         x_grid = np.interp(cd.t_s, t, x_s)
         out.append(Prediction(force_n=np.interp(cd.t_s, t, f_s), position_m=x_grid, trial=None,
                               velocity_m_s=velocity(x_grid, dt)))
