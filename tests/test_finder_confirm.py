@@ -67,3 +67,33 @@ def test_a_stretch_reflex_outside_the_library_is_not_named_a_short_range_stiffne
     named = [c.mechanism.name for c in d.accepted]
     assert d.verdict == 'unexplained', (d.verdict, named)
     assert 'short_range_stiffness' in d.look_alikes
+
+
+def test_an_accepted_mechanism_is_not_named_while_the_final_model_leaves_a_located_misfit():
+    """
+    A hidden reflex, and a bump in one condition's position that no candidate can make.
+
+    The reflex alone is named (its set as synthesized); with the bump, at 2-4 ms in one
+    condition, far from the reflex's window, the final model leaves it located: nothing is
+    named, the reflex is listed as a look-alike (``explain.polished_final``).
+    """
+    from jaw_sim_pkg.diagnosis.synth import POSITION_NOISE_M
+    trials, _ = synthesize(['unloading_reflex'], 3, [0.8], SMALL)
+    clean = explain.diagnose(group(trials))
+    assert clean.verdict == 'missing_physics' and clean.remaining is None
+    assert [c.mechanism.name for c in clean.accepted] == ['unloading_reflex']
+    target = sorted({t.condition.label for t in trials if t.fixture is None})[0]
+    bumped = []
+    for t in trials:
+        if t.fixture is None and t.condition.label == target:
+            m = (t.t_s >= 0.002) & (t.t_s <= 0.004)
+            t = dataclasses.replace(t, position_m=t.position_m + np.where(
+                m, 4.0 * POSITION_NOISE_M, 0.0))
+        bumped.append(t)
+    d = explain.diagnose(group(bumped))
+    assert d.verdict == 'unexplained' and not d.accepted, (d.verdict, d.accepted)
+    assert 'unloading_reflex' in d.look_alikes and d.partial == ['unloading_reflex']
+    assert d.location is not None and target in d.location.conditions
+    from jaw_sim_pkg.diagnosis import report
+    rep = report.as_dict(d)
+    assert rep['partial'] == ['unloading_reflex'] and 'is partial' in rep['explanation']

@@ -24,7 +24,8 @@ Explain a misfit: forward selection of candidate mechanisms, then backward elimi
    difference of 10 is "very strong" evidence, Kass and Raftery 1995); otherwise its look-
    alikes are listed and selection stops.  Rivals stretched to a bound do not stop it: the
    best then joins provisionally (``choose``).  A provisional acceptance is confirmed only if the
-   final model also leaves no located misfit anywhere (``confirmed``).
+   final model also leaves no located misfit anywhere (``confirmed``), and nothing is named
+   at all while the final model leaves one (``polished_final``).
 4. *Backward elimination*: with two or more accepted, each is dropped in turn and the rest
    refitted; one whose removal costs less than ``MIN_DELTA_BIC`` goes.
 
@@ -114,6 +115,8 @@ class Diagnosis:
     removed: list = dataclasses.field(default_factory=list)    # dropped by elimination
     calibration: FitResult | None = None   # the device fitted to calibration trials
     calibration_stage: object = None       # ``instrument.CalibrationStage`` (None: no trials)
+    partial: list = dataclasses.field(default_factory=list)   # accepted, not named: a misfit
+    # was left located beside them (``polished_final``)
 
 
 @dataclasses.dataclass
@@ -525,6 +528,25 @@ def calibration_view(d: Diagnosis) -> Diagnosis:
                                final=st.fit if named else None, detected_by='locator')
 
 
+def polished_final(data, current: FitResult, budget) -> tuple:
+    """
+    Return (the final model polished, the misfit it still leaves located or None).
+
+    Nothing is named while the final model leaves a misfit that ``locate`` finds: what its
+    mechanisms explain is then partial, and one of them may be a look-alike of what is
+    missing.  The rule that confirms provisional acceptances (``confirmed``) applies to every
+    acceptance: under another compile of the SIMD kernel (rounding at 1e-10), the stretch
+    reflex outside the library of ``test_finder_confirm`` (family f, set 6006) was named a
+    short-range stiffness, accepted outright with its window at 1.46 x the floor, while the
+    final model left chi2 / N = 30 and a misfit located at 1.3-2.5 ms.  None of the 26 sets
+    named in the power runs of 2026-12-22 (families a-g) left a located misfit (chi2 / N
+    0.43-0.76).  The model is polished first (another budget from its optimum): a fit stopped
+    by its budget may leave what the converged one removes.
+    """
+    polished = polish(data, current, budget)
+    return polished, loc_mod.locate(data, polished.prediction)
+
+
 def _select(data, pool, budget, progress, max_effects, st=None) -> Diagnosis:
     """
     Baseline, detection, forward selection and elimination on the subject's conditions.
@@ -541,7 +563,7 @@ def _select(data, pool, budget, progress, max_effects, st=None) -> Diagnosis:
     location = loc_mod.locate(data, baseline.prediction)
     how = (CALIBRATION_TRIALS if sensing else 'locator' if location is not None
            else 'likelihood')
-    current, rounds, alikes = baseline, [], []
+    current, rounds, alikes, partial = baseline, [], [], []
     accepted = [instrument_candidate(st, baseline)] if sensing else []
     while len(accepted) < max_effects:
         remaining = [m for m in pool if m not in current.mechanisms]
@@ -576,6 +598,23 @@ def _select(data, pool, budget, progress, max_effects, st=None) -> Diagnosis:
         accepted, current = accepted[:len(sensing)], baseline
     first = rounds[0] if rounds else []
     remaining_loc = loc_mod.locate(data, current.prediction)
+    if remaining_loc is not None and len(accepted) > len(sensing):
+        current, remaining_loc = polished_final(data, current, budget)
+        if remaining_loc is not None:
+            # the final model leaves a misfit located beyond the noise: what the accepted
+            # mechanisms explain is partial, and one may be a look-alike of what is missing,
+            # so nothing is named with confidence (``polished_final``)
+            partial = [c.mechanism.name for c in accepted[len(sensing):]]
+            alikes = alikes + [n for n in partial if n not in alikes]
+            accepted, current = accepted[:len(sensing)], baseline
+            remaining_loc = loc_mod.locate(data, baseline.prediction) if sensing else None
+    if accepted and remaining_loc is not None:
+        # only the calibration trials' sensor effect is named; the subject's misfit is not
+        desc = sparse_description(data, baseline, remaining_loc)
+        return Diagnosis(Verdict.UNEXPLAINED, baseline, remaining_loc, first, None, data, desc,
+                         'locator', accepted=accepted, final=current, rounds=rounds,
+                         remaining=remaining_loc, look_alikes=alikes, removed=removed,
+                         partial=partial)
     if accepted:
         return Diagnosis(Verdict.MISSING_PHYSICS, baseline, accepted[0].location, first,
                          accepted[0], data, detected_by=how, accepted=accepted, final=current,
@@ -591,7 +630,8 @@ def _select(data, pool, budget, progress, max_effects, st=None) -> Diagnosis:
         location = max(strong, key=lambda c: c.delta_bic).location
     desc = sparse_description(data, baseline, location)
     return Diagnosis(Verdict.UNEXPLAINED, baseline, location, first, None, data, desc, how,
-                     final=baseline, rounds=rounds, remaining=location, look_alikes=alikes)
+                     final=baseline, rounds=rounds, remaining=location, look_alikes=alikes,
+                     partial=partial)
 
 
 def discrepancy(data, f: FitResult) -> dict:

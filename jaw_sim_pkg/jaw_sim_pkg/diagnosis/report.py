@@ -7,7 +7,8 @@ window_rms_after, window_noise_floor, signal}, parameters {name: {value, sd}}, c
 mechanisms (in order of acceptance: {name, kind, located, values {name: {value, sd}},
 delta_bic, cv_gain}; ``mechanism`` is its first entry), look_alikes, remaining (the misfit
 the final model leaves), discrepancy {signal: RMS in noise units}, calibration {name: {value,
-sd, source}}, calibration_trials (the calibration stage, ``instrument``: conditions, trials,
+sd, source}}, partial (mechanisms accepted but not named: the model with them still left a
+located misfit), calibration_trials (the calibration stage, ``instrument``: conditions, trials,
 device_chi2_per_residual, misfit, sensor_effects [{mechanism, delta_bic, accepted, values,
 window_rms_after, window_noise_floor, leaves, at_bound}], chosen; None without calibration
 trials), rounds, failed_evaluations, uncertainty_method.  Values in SI units.  A misfit
@@ -56,6 +57,7 @@ def as_dict(d: Diagnosis) -> dict:
         'trials': int(sum(cd.n for cd in d.data)),
         'mechanisms': [_effect(c, d.final) for c in d.accepted],
         'look_alikes': list(d.look_alikes),
+        'partial': list(d.partial),
         'removed_by_elimination': list(d.removed),
         'remaining': d.remaining.as_dict() if d.remaining is not None else None,
         'discrepancy': _discrepancy(d),
@@ -115,6 +117,14 @@ def _explanation(d: Diagnosis, fit: dict) -> tuple[str, dict]:
         else:
             why = 'no candidate is a sensor effect that acts on calibration trials'
         return f'A misfit beyond noise remains ({loc.signature}) and {why}. {d.description}.', {}
+    if d.verdict == Verdict.UNEXPLAINED and d.partial:
+        names = ', '.join(d.partial)
+        return (f'A misfit beyond noise remains ({loc.signature}).  Accepted on their own '
+                f'windows ({names}), the mechanisms removed part of the mismatch, but the '
+                f'model with them still leaves a misfit that stands out of the noise: what '
+                f'they explain is partial, and a look-alike of what is missing cannot be '
+                f'ruled out, so nothing is named.  Data-driven description: '
+                f'{d.description}'), {}
     if d.verdict == Verdict.UNEXPLAINED:
         accepted = [c for c in d.candidates if c.accepted]
         if accepted:
