@@ -134,8 +134,11 @@ def _explanation(d: Diagnosis, fit: dict) -> tuple[str, dict]:
                    f'named')
         else:
             why = 'no candidate mechanism removes it'
+        sensing = (f'  The sensor effect the calibration trials called for '
+                   f'({", ".join(c.mechanism.name for c in d.accepted)}) is in every model.'
+                   if d.accepted else '')
         return (f'A misfit beyond noise remains ({loc.signature}) and {why}. '
-                f'Data-driven description: {d.description}'), {}
+                f'Data-driven description: {d.description}{sensing}'), {}
     return ('The baseline model, refitted, matches the recordings within the noise '
             'estimated from the trial-to-trial spread; no misfit is located.'), {}
 
