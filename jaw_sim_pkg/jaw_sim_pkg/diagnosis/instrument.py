@@ -92,8 +92,7 @@ class CalibrationStage:
         return [t.mechanism.name for t in self.trials if t.accepted and t is not self.chosen]
 
 
-def try_effect(cal: list, device: FitResult, mech: Mechanism, budget: int,
-               window_factor: float) -> Trial:
+def try_effect(cal: list, device: FitResult, mech: Mechanism, budget: int) -> Trial:
     """Fit ``mech`` with the device from each of ``MAGNITUDES`` (the best kept), and judge it."""
     f = min((calibrate(cal, budget, [mech], magnitude=g) for g in MAGNITUDES),
             key=lambda r: r.bic())
@@ -122,7 +121,7 @@ def stage(cal: list, candidates, budget: int, min_delta_bic: float, window_facto
     for m in candidates:
         if not in_calibration(m):
             continue
-        t = try_effect(cal, device, m, budget, window_factor)
+        t = try_effect(cal, device, m, budget)
         t.accepted = (t.delta_bic >= min_delta_bic and np.isfinite(t.window_rms)
                       and t.window_rms <= window_factor * t.window_floor
                       and t.leaves is None and not t.at_bound)

@@ -683,6 +683,9 @@ def predict_calibration(data, params, mechanisms=None, values=None, signals=None
     """
     sensing = [m for m in as_list(mechanisms) if in_calibration(m)]
     values = values or {}
+    # asked once per call, at the first fixture, as ``predict.trial_draws`` asks
+    stochastic = bool(data) and any(is_stochastic(m, values, data[0].condition)
+                                    for m in sensing)
     out = []
     for cd in data:
         dt = float(cd.t_s[1] - cd.t_s[0])
@@ -690,7 +693,7 @@ def predict_calibration(data, params, mechanisms=None, values=None, signals=None
                                                  t_max_s=float(cd.t_s[-1]) + 1e-3, dt_s=dt,
                                                  n_sub=max(int(n_sub), 2))
         f_s, x_s = sensor_view(t, f_true, x_true, params, dt)
-        if any(is_stochastic(m, values, cd.condition) for m in sensing):
+        if stochastic:
             draws = [apply_sensors(sensing, values, cd.condition, t, f_s, x_s, trial=i,
                                    seed=DRAWS_SEED) for i in range(DRAWS)]
             f_s = np.mean([f for f, _ in draws], axis=0)

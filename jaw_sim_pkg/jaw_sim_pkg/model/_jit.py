@@ -71,13 +71,13 @@ def compiled_by_child(name: str, statement: str, py_file) -> bool:
     ``statement`` (which compiles it, in the same environment) and then loads it.
 
     The child compiles into an empty folder of its own (``CACHE_DIR_ENV``), whose files are
-    then installed into the cache, each replaced atomically: a kernel compiled beside a cache
-    that already held some of what it calls gave other numbers again (the SIMD kernel of the
-    cache written on 2026-12-22 at 01:44, for the same sources: every finder set of a test
-    but one the same, that one `missing_physics` where three cold compiles, one of them in
-    another checkout, gave `unexplained`).  A marker ``<name>.ready`` in numba's folder for
-    ``py_file`` (``marker``) says the kernel is there; a lock file makes concurrent first
-    processes wait for one child.
+    then installed into the cache, each replaced atomically: a kernel from a cache with
+    another compile history gave other numbers again (the SIMD kernel of the cache written
+    on 2026-12-22 at 01:44, for the same sources, turned a finder test's set into
+    `missing_physics` with a wrong name; three cold compiles, one in another checkout, agree
+    with each other and give `unexplained`; which history made the odd one was not found).
+    A marker ``<name>.ready`` in numba's folder for ``py_file`` (``marker``) says the kernel
+    is there; a lock file makes concurrent first processes wait for one child.
 
     Returns whether the kernel now comes from the cache; False (with a warning) when the
     child failed or the cache folder cannot be written, and the caller compiles in-process
